@@ -1,0 +1,148 @@
+"""Named plant configurations (MODEL.md §3.1, §3.2).
+
+Each family maps a flat dictionary of dotted parameters (the keys ``--set``
+accepts, SI units) to a plant. Defaults depend on the drilling phase (1: 500 m,
+2: 2000 m), which a scenario names.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from plants.chain import Chain, uniform_pipe_chain
+from plants.friction import FrictionLaw
+from plants.plant import Bit, LumpedPlant
+from plants.topdrive import TopDrive
+from plants.validation import ConfigError
+
+__all__ = ["PlantFamily", "PLANTS", "plant_defaults", "build_plant", "PHASES"]
+
+PHASES = (1, 2)
+
+# Table 1: the paper's dc-motor top drive and the friction law, shared by all its models.
+_TOP_DRIVE = {
+    "top_drive.kind": "dc-motor",
+    "top_drive.inductance": 0.005,
+    "top_drive.resistance": 0.01,
+    "top_drive.motor_constant": 6.0,
+    "top_drive.gear_ratio": 7.2,
+    "top_drive.damping": 425.0,
+}
+_FRICTION = {
+    "friction.mu_static": 0.8,
+    "friction.mu_coulomb": 0.5,
+    "friction.stribeck_decay": 0.9,
+    "friction.velocity_threshold": 1e-6,
+}
+# Bit radius is half the printed diameter (MODEL.md §3.1: 26-inch and 16-inch bits).
+_BIT_RADIUS = {1: 0.3302, 2: 0.2032}
+_BIT_DAMPING = {1: 30.0, 2: 40.0}
+
+
+def _two_dof_defaults(phase: int) -> dict:
+    table2 = {
+        1: {"string.stiffness": 1892.0, "string.damping": 10.0, "bit.inertia": 482.3},
+        2: {"string.stiffness": 473.0, "string.damping": 42.0, "bit.inertia": 529.0},
+    }[phase]
+    return {
+        **_TOP_DRIVE,
+        "top_drive.inertia": 2122.3,
+        **table2,
+        "bit.damping": _BIT_DAMPING[phase],
+        "bit.radius": _BIT_RADIUS[phase],
+        **_FRICTION,
+    }
+
+
+def _multi_dof_defaults(phase: int) -> dict:
+    return {
+        "n_dof": 200,
+        **_TOP_DRIVE,
+        "top_drive.inertia": 25.0,
+        "string.length": {1: 500.0, 2: 2000.0}[phase],
+        "string.polar_moment": 1.884e-5,
+        "string.shear_modulus": 79.6e9,
+        "string.density": 7850.0,
+        "string.kv_damping": 0.001,
+        "string.ground_damping": 0.0,
+        "bit.inertia": 312.0,
+        "bit.damping": _BIT_DAMPING[phase],
+        "bit.radius": _BIT_RADIUS[phase],
+        **_FRICTION,
+    }
+
+
+def _parts(params: dict) -> tuple[TopDrive, Bit, FrictionLaw]:
+    def group(prefix: str) -> dict:
+        return {k.split(".", 1)[1]: v for k, v in params.items() if k.startswith(prefix + ".")}
+
+    return TopDrive(**group("top_drive")), Bit(**group("bit")), FrictionLaw(**group("friction"))
+
+
+def _build_two_dof(name: str, params: dict) -> LumpedPlant:
+    top_drive, bit, friction = _parts(params)
+    chain = Chain(inertias=(), stiffness=(params["string.stiffness"],), damping=(params["string.damping"],))
+    return LumpedPlant(name, top_drive, chain, bit, friction, tuple(params.items()))
+
+
+def _build_multi_dof(name: str, params: dict) -> LumpedPlant:
+    top_drive, bit, friction = _parts(params)
+    chain = uniform_pipe_chain(
+        params["n_dof"],
+        length=params["string.length"],
+        polar_moment=params["string.polar_moment"],
+        shear_modulus=params["string.shear_modulus"],
+        density=params["string.density"],
+        kv_damping=params["string.kv_damping"],
+        ground_damping=params["string.ground_damping"],
+    )
+    return LumpedPlant(name, top_drive, chain, bit, friction, tuple(params.items()))
+
+
+@dataclass(frozen=True)
+class PlantFamily:
+    """A named plant configuration: its description, phase defaults and builder."""
+
+    description: str
+    defaults: Callable[[int], dict]
+    build: Callable[[str, dict], LumpedPlant]
+
+
+PLANTS: dict[str, PlantFamily] = {
+    "two-dof": PlantFamily(
+        "the paper's 2-DOF model (Table 2): top drive + BHA, one spring", _two_dof_defaults, _build_two_dof
+    ),
+    "multi-dof": PlantFamily(
+        "the paper's N-DOF model (Table 3, N = n_dof, default 200) built from the pipe",
+        _multi_dof_defaults,
+        _build_multi_dof,
+    ),
+}
+
+
+def _family(name: str) -> PlantFamily:
+    try:
+        return PLANTS[name]
+    except KeyError:
+        raise ConfigError(f"plant = {name!r}: unknown; expected one of {', '.join(PLANTS)}") from None
+
+
+def plant_defaults(name: str, phase: int) -> dict:
+    """The default parameters of plant ``name`` for drilling ``phase`` (1 or 2)."""
+    if phase not in PHASES:
+        raise ConfigError(f"phase = {phase!r}: expected 1 or 2")
+    return _family(name).defaults(phase)
+
+
+def build_plant(name: str, phase: int, overrides: dict | None = None) -> LumpedPlant:
+    """Build plant ``name`` for ``phase`` with dotted-key ``overrides`` (SI units).
+
+    Unknown keys raise :class:`ConfigError` listing the valid ones.
+    """
+    params = plant_defaults(name, phase)
+    for key, value in (overrides or {}).items():
+        if key not in params:
+            raise ConfigError(f"--set {key}: not a parameter of plant {name!r}; valid: {', '.join(params)}")
+        params[key] = value
+    return _family(name).build(name, params)

@@ -1,0 +1,102 @@
+"""The lumped torsional chain between the top drive and the bit (MODEL.md §3).
+
+A :class:`Chain` holds the disks strictly between the top-drive disk and the
+bit disk, and the N−1 springs/dampers joining all N disks in order from the top.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from plants.validation import ConfigError, require_nonnegative, require_positive
+
+__all__ = ["Chain", "uniform_pipe_chain"]
+
+
+@dataclass(frozen=True)
+class Chain:
+    """inertias: the N−2 inner disks [kg·m²]; stiffness, damping: the N−1
+    springs [N·m/rad] and dampers [N·m·s/rad] from the top; ground_damping:
+    viscous (mud) damping of each inner disk to ground [N·m·s/rad]."""
+
+    inertias: tuple[float, ...]
+    stiffness: tuple[float, ...]
+    damping: tuple[float, ...]
+    ground_damping: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "inertias", tuple(float(v) for v in self.inertias))
+        object.__setattr__(self, "stiffness", tuple(float(v) for v in self.stiffness))
+        object.__setattr__(self, "damping", tuple(float(v) for v in self.damping))
+        ground = tuple(float(v) for v in self.ground_damping) or (0.0,) * len(self.inertias)
+        object.__setattr__(self, "ground_damping", ground)
+        n_springs = len(self.inertias) + 1
+        for field, values in (("stiffness", self.stiffness), ("damping", self.damping)):
+            if len(values) != n_springs:
+                raise ConfigError(
+                    f"chain.{field} has {len(values)} entries: expected {n_springs} "
+                    f"(one more than chain.inertias, which has {len(self.inertias)})"
+                )
+        if len(ground) != len(self.inertias):
+            raise ConfigError(
+                f"chain.ground_damping has {len(ground)} entries: expected {len(self.inertias)} "
+                "(one per entry of chain.inertias)"
+            )
+        for i, value in enumerate(self.inertias):
+            require_positive(f"chain.inertias[{i}]", value)
+        for i, value in enumerate(self.stiffness):
+            require_positive(f"chain.stiffness[{i}]", value)
+        for i, value in enumerate(self.damping):
+            require_nonnegative(f"chain.damping[{i}]", value)
+        for i, value in enumerate(ground):
+            require_nonnegative(f"chain.ground_damping[{i}]", value)
+
+    @property
+    def n_disks(self) -> int:
+        """Number of disks including top drive and bit."""
+        return len(self.inertias) + 2
+
+    @property
+    def static_stiffness(self) -> float:
+        """Series stiffness of all springs, top drive to bit [N·m/rad]."""
+        return 1.0 / float(np.sum(1.0 / np.asarray(self.stiffness)))
+
+
+def uniform_pipe_chain(
+    n_disks: int,
+    length: float,
+    polar_moment: float,
+    shear_modulus: float,
+    density: float,
+    kv_damping: float,
+    ground_damping: float = 0.0,
+) -> Chain:
+    """The N-DOF chain of MODEL.md §3.2 for a uniform pipe.
+
+    n_s = N − 2 pipe disks of inertia ρ·I_p·l/n_s [kg·m²]; inner springs
+    K = n_s·G·I_p/l [N·m/rad] with Kelvin–Voigt damping d·K; the first and the
+    last spring are half segments (2K, 2d·K), so the total compliance is l/(G·I_p).
+    ``kv_damping`` is d [s]; ``ground_damping`` is per pipe disk [N·m·s/rad].
+    """
+    if int(n_disks) != n_disks or n_disks < 3:
+        raise ConfigError(f"n_dof = {n_disks!r}: expected an integer >= 3")
+    n_disks = int(n_disks)
+    require_positive("string.length", length)
+    require_positive("string.polar_moment", polar_moment)
+    require_positive("string.shear_modulus", shear_modulus)
+    require_positive("string.density", density)
+    require_nonnegative("string.kv_damping", kv_damping)
+    require_nonnegative("string.ground_damping", ground_damping)
+    n_seg = n_disks - 2
+    inertia = density * polar_moment * length / n_seg
+    k_seg = n_seg * shear_modulus * polar_moment / length
+    stiffness = (2 * k_seg,) + (k_seg,) * (n_seg - 1) + (2 * k_seg,)
+    damping = tuple(kv_damping * k for k in stiffness)
+    return Chain(
+        inertias=(inertia,) * n_seg,
+        stiffness=stiffness,
+        damping=damping,
+        ground_damping=(ground_damping,) * n_seg,
+    )

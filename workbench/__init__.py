@@ -1,0 +1,1 @@
+"""The workbench: simulation, metrics, reports and the command line."""

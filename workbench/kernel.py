@@ -1,0 +1,302 @@
+"""The compiled inner loop of the simulator: exact modal steps with an exact bit.
+
+Per step of length h the linear part advances exactly (modal form, O(n)); the
+friction torque is a first-order hold between its values at the two ends of
+the step, the end value solved implicitly (Newton on one scalar). Transitions
+are located inside the step: slip → stick when |ω_b| falls to D_v, stick →
+slip when |T_e| reaches T_s (regula falsi, Illinois variant). Sticking, the
+bit is held by the projected dynamics, so ω_b is exactly zero.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from plants.friction import sliding_torque_scalar
+from workbench.modal import phi12, phi_coefficients
+
+__all__ = ["advance", "SLIP", "STICK", "STATUS_OK", "STATUS_NONFINITE", "STATUS_EVENTS"]
+
+SLIP = 0.0
+STICK = 1.0
+STATUS_OK = 0
+STATUS_NONFINITE = 1
+STATUS_EVENTS = 2
+EVENT_STICK = 1.0
+EVENT_SLIP = 2.0
+
+_MAX_SUBSTEPS = 20
+
+
+@njit(cache=True)
+def _sliding(speed_along, ts, tc, decay):
+    """T_c at speed σω (>= 0 assumed; negative treated as 0) and its slope d T_c/d(σω)."""
+    s = speed_along if speed_along > 0.0 else 0.0
+    value = sliding_torque_scalar(s, ts, tc, decay)
+    slope = -(ts - tc) * decay * math.exp(-decay * s) if speed_along > 0.0 else 0.0
+    return value, slope
+
+
+@njit(cache=True)
+def _propagate(z, tau, u, f0, f1, lam, b, e, out):
+    """out = z(τ) for a held command u and friction ramping from f0 to f1 over [0, τ]."""
+    for i in range(z.shape[0]):
+        x = lam[i] * tau
+        ex = np.exp(x)
+        phi1, phi2 = phi12(x)
+        out[i] = ex * z[i] + tau * phi1 * (b[i] * u + e[i] * f0) + tau * phi2 * e[i] * (f1 - f0)
+
+
+@njit(cache=True)
+def _row(q, z):
+    acc = 0.0
+    for i in range(z.shape[0]):
+        acc += (q[i] * z[i]).real
+    return acc
+
+
+@njit(cache=True)
+def _root(z, tau_hi, u, f0, f1_fixed, lam, b, e, q, offset, sign, g_lo, g_hi, tmp):
+    """τ in (0, τ_hi] where sign·(q·z(τ) + offset) crosses 0, g_lo < 0 <= g_hi given.
+
+    ``f1_fixed`` is the friction at the end of the candidate interval.
+    """
+    lo, hi = 0.0, tau_hi
+    side = 0
+    for _ in range(100):
+        tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
+        if not (lo < tau < hi):
+            tau = 0.5 * (lo + hi)
+        _propagate(z, tau, u, f0, f1_fixed, lam, b, e, tmp)
+        g = sign * (_row(q, tmp) + offset)
+        if g >= 0.0:
+            hi, g_hi = tau, g
+            if side == 1:
+                g_lo *= 0.5
+            side = 1
+        else:
+            lo, g_lo = tau, g
+            if side == -1:
+                g_hi *= 0.5
+            side = -1
+        if hi - lo <= 1e-13 * tau_hi or abs(g) <= 1e-12 * (1.0 + abs(offset)):
+            break
+    return hi
+
+
+@njit(cache=True)
+def _to_state(V, w, z, x):
+    n, m = V.shape
+    for r in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += (V[r, i] * (w[i] * z[i])).real
+        x[r] = acc
+
+
+@njit(cache=True)
+def _from_state(W, x, z):
+    m, n = W.shape
+    for i in range(m):
+        acc = 0j
+        for r in range(n):
+            acc += W[i, r] * x[r]
+        z[i] = acc
+
+
+@njit(cache=True)
+def _project(x, cb, bf, cbe):
+    """Hold the bit: remove c_b·x along B_f (exactly zero bit speed)."""
+    s = 0.0
+    for r in range(x.shape[0]):
+        s += cb[r] * x[r]
+    s /= cbe
+    for r in range(x.shape[0]):
+        x[r] -= bf[r] * s
+
+
+@njit(cache=True)
+def advance(
+    n_steps, h, t0, u,
+    zs, zk, sc,
+    ls, bs, es, ad_s, pb_s, pe_s, pr_s, s2_h, qb_s, qte_s, Vs, ws, Ws, Cs,
+    lk, bk, ad_k, pb_k, qte_k, Vk, wk, Wk, Ck,
+    d_out, bit_out, cb, bf, cbe, te_cmd,
+    ts, tc, decay, dv,
+    rec_every, rec_state, Y, F, S, rec_pos, events, n_events, y_now,
+):
+    """Advance ``n_steps`` steps of ``h`` [s] from time ``t0`` with command ``u`` held.
+
+    State: ``zs``/``zk`` slip/stick modal coordinates, ``sc`` = [mode, σ, T_f].
+    Records every ``rec_every`` steps (``rec_state[0]`` counts steps since the
+    last record) into Y (outputs), F (friction torque) and S (stuck flag) at row
+    ``rec_pos[0]``; events (time, kind) into ``events``. Returns a status and
+    the time it refers to.
+    """
+    ms = zs.shape[0]
+    mk = zk.shape[0]
+    n = Vs.shape[0]
+    zero_e = np.zeros(mk, dtype=np.complex128)
+    zf = np.empty(ms, dtype=np.complex128)
+    tmp_s = np.empty(ms, dtype=np.complex128)
+    tmp_k = np.empty(mk, dtype=np.complex128)
+    x = np.empty(n)
+    c_ad_s = np.empty(ms, dtype=np.complex128)
+    c_pb_s = np.empty(ms, dtype=np.complex128)
+    c_pe_s = np.empty(ms, dtype=np.complex128)
+    c_pr_s = np.empty(ms, dtype=np.complex128)
+    c_ad_k = np.empty(mk, dtype=np.complex128)
+    c_pb_k = np.empty(mk, dtype=np.complex128)
+    c_pe_k = np.empty(mk, dtype=np.complex128)
+    c_pr_k = np.empty(mk, dtype=np.complex128)
+    n_out = Y.shape[1]
+    for step in range(n_steps):
+        t_step = t0 + step * h
+        remaining = h
+        for sub in range(_MAX_SUBSTEPS):
+            if remaining <= 1e-12 * h:
+                break
+            t_here = t_step + (h - remaining)
+            if sub == 0:
+                a_s, p_b, p_e, p_r, s2 = ad_s, pb_s, pe_s, pr_s, s2_h
+                a_k, p_bk = ad_k, pb_k
+            else:
+                phi_coefficients(ls, remaining, bs, es, c_ad_s, c_pb_s, c_pe_s, c_pr_s)
+                phi_coefficients(lk, remaining, bk, zero_e, c_ad_k, c_pb_k, c_pe_k, c_pr_k)
+                a_s, p_b, p_e, p_r = c_ad_s, c_pb_s, c_pe_s, c_pr_s
+                a_k, p_bk = c_ad_k, c_pb_k
+                s2 = _row(qb_s, c_pr_s)
+            if sc[0] == SLIP:
+                sigma = sc[1]
+                f0 = sc[2]
+                w0 = _row(qb_s, zs)
+                wf = 0.0
+                for i in range(ms):
+                    zf[i] = a_s[i] * zs[i] + p_b[i] * u + p_e[i] * f0
+                    wf += (qb_s[i] * zf[i]).real
+                if not math.isfinite(wf):
+                    sc[2] = t_here
+                    return STATUS_NONFINITE, t_here
+                # Implicit end friction: ω1 = wf + s2·(σ·T_c(σ·ω1) − f0).
+                val, slope = _sliding(sigma * wf, ts, tc, decay)
+                w1 = wf + s2 * (sigma * val - f0)
+                for _ in range(8):
+                    val, slope = _sliding(sigma * w1, ts, tc, decay)
+                    res = w1 - wf - s2 * (sigma * val - f0)
+                    w1 -= res / (1.0 - s2 * slope)
+                    if abs(res) <= 1e-14 * (1.0 + abs(w1)):
+                        break
+                val, slope = _sliding(sigma * w1, ts, tc, decay)
+                f1 = sigma * val
+                if sigma * w1 > dv or sigma * w0 <= dv:
+                    # Still slipping (or just broken away and not yet out of the band).
+                    for i in range(ms):
+                        zs[i] = zf[i] + p_r[i] * (f1 - f0)
+                    sc[2] = f1
+                    if sigma * w1 <= dv:
+                        te = _row(qte_s, zs) + te_cmd * u
+                        if abs(te) <= ts:
+                            _to_state(Vs, ws, zs, x)
+                            _project(x, cb, bf, cbe)
+                            _from_state(Wk, x, zk)
+                            sc[0] = STICK
+                            sc[2] = te
+                            if n_events[0] < events.shape[0]:
+                                events[n_events[0], 0] = t_here + remaining
+                                events[n_events[0], 1] = EVENT_STICK
+                                n_events[0] += 1
+                    remaining = 0.0
+                    continue
+                # The bit reaches the stick band within the interval: friction ramps to σ·T_s there.
+                f_end = sigma * ts
+                _propagate(zs, remaining, u, f0, f_end, ls, bs, es, tmp_s)
+                g_hi = -(sigma * _row(qb_s, tmp_s) - dv)
+                if g_hi < 0.0:
+                    for i in range(ms):
+                        zs[i] = tmp_s[i]
+                    w_end = _row(qb_s, zs)
+                    val, slope = _sliding(sigma * w_end, ts, tc, decay)
+                    sc[2] = sigma * val
+                    remaining = 0.0
+                    continue
+                g_lo = -(sigma * w0 - dv)
+                tau = _root(zs, remaining, u, f0, f_end, ls, bs, es, qb_s, -sigma * dv, -sigma, g_lo, g_hi, tmp_s)
+                _propagate(zs, tau, u, f0, f_end, ls, bs, es, tmp_s)
+                _to_state(Vs, ws, tmp_s, x)
+                _project(x, cb, bf, cbe)
+                _from_state(Ws, x, zs)
+                te = _row(qte_s, zs) + te_cmd * u
+                if abs(te) <= ts:
+                    _from_state(Wk, x, zk)
+                    sc[0] = STICK
+                    sc[2] = te
+                    if n_events[0] < events.shape[0]:
+                        events[n_events[0], 0] = t_here + tau
+                        events[n_events[0], 1] = EVENT_STICK
+                        n_events[0] += 1
+                else:
+                    sc[1] = 1.0 if te > 0.0 else -1.0
+                    sc[2] = sc[1] * ts
+                remaining -= tau
+            else:
+                for i in range(mk):
+                    tmp_k[i] = a_k[i] * zk[i] + p_bk[i] * u
+                te = _row(qte_k, tmp_k) + te_cmd * u
+                if not math.isfinite(te):
+                    return STATUS_NONFINITE, t_here
+                if abs(te) <= ts:
+                    for i in range(mk):
+                        zk[i] = tmp_k[i]
+                    sc[2] = te
+                    remaining = 0.0
+                    continue
+                sigma = 1.0 if te > 0.0 else -1.0
+                te0 = _row(qte_k, zk) + te_cmd * u
+                tau = _root(zk, remaining, u, 0.0, 0.0, lk, bk, zero_e, qte_k, te_cmd * u - sigma * ts, sigma,
+                            sigma * te0 - ts, sigma * te - ts, tmp_k)
+                _propagate(zk, tau, u, 0.0, 0.0, lk, bk, zero_e, tmp_k)
+                _to_state(Vk, wk, tmp_k, x)
+                _project(x, cb, bf, cbe)
+                _from_state(Ws, x, zs)
+                sc[0] = SLIP
+                sc[1] = sigma
+                sc[2] = sigma * ts
+                if n_events[0] < events.shape[0]:
+                    events[n_events[0], 0] = t_here + tau
+                    events[n_events[0], 1] = EVENT_SLIP
+                    n_events[0] += 1
+                remaining -= tau
+        rec_state[0] += 1
+        if rec_state[0] >= rec_every:
+            rec_state[0] = 0
+            row = rec_pos[0]
+            if row < Y.shape[0]:
+                stuck = sc[0] == STICK
+                C = Ck if stuck else Cs
+                z = zk if stuck else zs
+                for j in range(n_out):
+                    acc = d_out[j] * u
+                    for i in range(z.shape[0]):
+                        acc += (C[j, i] * z[i]).real
+                    Y[row, j] = acc
+                if stuck:
+                    Y[row, bit_out] = 0.0
+                F[row] = sc[2]
+                S[row] = 1.0 if stuck else 0.0
+                rec_pos[0] = row + 1
+    stuck = sc[0] == STICK
+    C = Ck if stuck else Cs
+    z = zk if stuck else zs
+    for j in range(n_out):
+        acc = d_out[j] * u
+        for i in range(z.shape[0]):
+            acc += (C[j, i] * z[i]).real
+        y_now[j] = acc
+    if stuck:
+        y_now[bit_out] = 0.0
+    if n_events[0] >= events.shape[0]:
+        return STATUS_EVENTS, t0 + n_steps * h
+    return STATUS_OK, t0 + n_steps * h

@@ -1,0 +1,148 @@
+"""Modal forms of the linear part, for the exact sampled simulation.
+
+The plant is ẋ = A·x + B_u·u + B_f·T_f. Slipping, the bit is free and T_f is
+an input; sticking, the bit is held (ω_b ≡ 0) and T_f is the constraint torque
+T_e, which gives the projected dynamics ẋ = P·A·x + P·B_u·u with
+P = I − B_f·c_b/(c_b·B_f) (c_b: the bit-speed row). Both are diagonalised once,
+A = V·Λ·V⁻¹, so a step of any length τ is exact and costs O(n): every mode
+advances by exp(λτ) and the inputs enter through the φ-functions. Only one
+mode of each complex-conjugate pair is kept (weight 2), since the state is real.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from plants.validation import ConfigError
+
+__all__ = ["ModalForm", "modal_form", "phi12", "phi_coefficients", "ModalPair", "modal_pair"]
+
+#: Eigenvector condition numbers above this make the modal step untrustworthy.
+MAX_EIGENVECTOR_CONDITION = 1e10
+
+
+@njit(cache=True)
+def phi12(x):
+    """φ1(x) = (eˣ−1)/x and φ2(x) = (eˣ−1−x)/x² for complex x, accurate near 0."""
+    if abs(x) < 0.5:
+        term = 1.0 + 0j
+        phi1 = 0j
+        phi2 = 0j
+        # eˣ = Σ xᵏ/k!: φ1 = Σ xᵏ/(k+1)!, φ2 = Σ xᵏ/(k+2)!
+        for k in range(20):
+            term_1 = term / (k + 1)
+            phi1 += term_1
+            phi2 += term_1 / (k + 2)
+            term = term * x / (k + 1)
+        return phi1, phi2
+    ex = np.exp(x)
+    return (ex - 1.0) / x, (ex - 1.0 - x) / (x * x)
+
+
+@njit(cache=True)
+def phi_coefficients(lam, tau, b, e, ad, pb, pe, pr):
+    """Fill the step coefficients for duration ``tau`` [s].
+
+    ad = exp(λτ); pb = τφ1(λτ)·b (held command); pe = τφ1(λτ)·e (held
+    friction); pr = τφ2(λτ)·e (friction ramping from 0 to 1 over the step).
+    """
+    for i in range(lam.shape[0]):
+        x = lam[i] * tau
+        phi1, phi2 = phi12(x)
+        ad[i] = np.exp(x)
+        pb[i] = tau * phi1 * b[i]
+        pe[i] = tau * phi1 * e[i]
+        pr[i] = tau * phi2 * e[i]
+
+
+@dataclass(frozen=True)
+class ModalForm:
+    """One diagonalised system: ż = Λz + b·u + e·f, x = Re(V·(w∘z)), z = W·x.
+
+    ``outputs`` are the weighted output rows C·V·diag(w) (take the real part of
+    the product with z); ``feedthrough`` is D's command column.
+    """
+
+    lam: np.ndarray
+    weight: np.ndarray
+    V: np.ndarray
+    W: np.ndarray
+    b: np.ndarray
+    e: np.ndarray
+    outputs: np.ndarray
+    feedthrough: np.ndarray
+
+    def to_state(self, z: np.ndarray) -> np.ndarray:
+        return np.real(self.V @ (self.weight * z))
+
+
+def modal_form(A: np.ndarray, b: np.ndarray, e: np.ndarray, C: np.ndarray, d: np.ndarray, what: str) -> ModalForm:
+    """Diagonalise (A, b, e, C) keeping one mode of each conjugate pair."""
+    lam, V = np.linalg.eig(A)
+    condition = np.linalg.cond(V)
+    if not np.isfinite(condition) or condition > MAX_EIGENVECTOR_CONDITION:
+        raise ConfigError(
+            f"the {what} dynamics are not diagonalisable to working accuracy (eigenvector condition "
+            f"{condition:.3g} > {MAX_EIGENVECTOR_CONDITION:.0e}); the exact modal step cannot be used"
+        )
+    W = np.linalg.inv(V)
+    keep = lam.imag >= 0.0
+    weight = np.where(lam.imag[keep] > 0.0, 2.0, 1.0)
+    V, W, lam = V[:, keep], W[keep, :], lam[keep]
+    return ModalForm(
+        lam=lam.astype(complex),
+        weight=weight,
+        V=V,
+        W=W,
+        b=W @ b,
+        e=W @ e,
+        outputs=(C @ V) * weight,
+        feedthrough=np.asarray(d, dtype=float),
+    )
+
+
+@dataclass(frozen=True)
+class ModalPair:
+    """The slip and stick modal forms of one linear part, and the rows the bit logic needs.
+
+    ``bit_speed``: c_b (full state row); ``friction_column``: B_f; ``te_row``,
+    ``te_command``: T_e = te_row·x + te_command·u, the torque on the bit if friction were zero.
+    """
+
+    slip: ModalForm
+    stick: ModalForm
+    bit_speed: np.ndarray
+    friction_column: np.ndarray
+    te_row: np.ndarray
+    te_command: float
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        """Remove the bit-speed component along B_f, so that c_b·x = 0 exactly (bit held)."""
+        cbe = self.bit_speed @ self.friction_column
+        return x - self.friction_column * (self.bit_speed @ x) / cbe
+
+
+def modal_pair(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, bit_row: int) -> ModalPair:
+    """Build the slip and stick forms from the linear part's matrices.
+
+    B's columns are (command, friction); ``bit_row`` is the index of ω_bit in C.
+    The friction must act on the bit speed directly (c_b·B_f ≠ 0) and the
+    command must not (c_b·B_u = 0), as in every lumped chain.
+    """
+    cb = C[bit_row]
+    bu, bf = B[:, 0], B[:, 1]
+    cbe = float(cb @ bf)
+    if abs(cbe) < 1e-12 * np.linalg.norm(cb) * np.linalg.norm(bf) or abs(cb @ bu) > 1e-9 * abs(cbe) * np.linalg.norm(bu) / max(np.linalg.norm(bf), 1e-300):
+        raise ConfigError(
+            "linear part: the friction input must accelerate the bit directly and the command must "
+            "not (relative degree one from T_f to omega_bit, zero from the command)"
+        )
+    te_row = -(cb @ A) / cbe
+    te_command = float(-(cb @ bu) / cbe)
+    P = np.eye(A.shape[0]) - np.outer(bf, cb) / cbe
+    slip = modal_form(A, bu, bf, C, D[:, 0], "slipping")
+    stick = modal_form(P @ A, P @ bu, np.zeros_like(bf), C, D[:, 0], "sticking")
+    return ModalPair(slip, stick, cb, bf, te_row, te_command)

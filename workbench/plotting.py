@@ -1,0 +1,70 @@
+"""The paper's figures, with several plants overlaid (as the paper compares 2-DOF and 200-DOF)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+__all__ = ["paper_figures"]
+
+_COLOURS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown")
+
+
+def _overlay(results: dict, signal: str, ylabel: str, title: str, path: Path, levels: bool) -> None:
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for colour, (label, result) in zip(_COLOURS, results.items()):
+        ax.plot(result.t, result[signal] / 1e3, color=colour, lw=0.9, label=label)
+    if levels:
+        first = next(iter(results.values()))
+        cfg = first.config["plant"]
+        fr, radius, wob = cfg["friction"], cfg["bit"]["radius"], first.config["scenario"]["wob"]
+        ax.axhline(radius * wob * fr["mu_static"] / 1e3, color="0.4", ls="--", lw=0.8, label="static $T_s$")
+        ax.axhline(radius * wob * fr["mu_coulomb"] / 1e3, color="0.4", ls=":", lw=0.8, label="Coulomb $R_bW\\mu_c$")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def paper_figures(results: dict, out_dir: Path, title: str) -> list[Path]:
+    """Write the paper's four figures for ``results`` (label -> SimResult) into ``out_dir``."""
+    out_dir = Path(out_dir)
+    paths = [out_dir / n for n in ("torque_bit.png", "torque_friction.png", "speeds.png", "bit_speed_vs_twist.png")]
+    _overlay(results, "torque_bit", "driving torque on bit [kN·m]", f"Driving torque on the bit: {title}", paths[0], True)
+    _overlay(results, "torque_friction", "friction torque [kN·m]", f"Friction torque: {title}", paths[1], True)
+
+    fig, axes = plt.subplots(len(results), 1, figsize=(8, 2.6 * len(results)), sharex=True, squeeze=False)
+    for ax, (label, result) in zip(axes[:, 0], results.items()):
+        ax.plot(result.t, result["omega_td"], color="tab:red", lw=0.9, label="top drive $\\omega_{td}$")
+        ax.plot(result.t, result["omega_bit"], color="tab:blue", lw=0.9, label="bit $\\omega_b$")
+        ax.axhline(result.omega_d, color="0.4", ls="--", lw=0.8, label="desired $\\omega_D$")
+        ax.set_ylabel("speed [rad/s]")
+        ax.set_title(f"{label}: angular velocities", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(paths[2], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for colour, (label, result) in zip(_COLOURS, results.items()):
+        ax.plot(result["twist"], result["omega_bit"], color=colour, lw=0.7, label=label)
+    ax.set_xlabel("twist $\\theta_{td}-\\theta_b$ [rad]")
+    ax.set_ylabel("bit speed [rad/s]")
+    ax.set_title(f"Bit speed against twist: {title}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(paths[3], dpi=110)
+    plt.close(fig)
+    return paths

@@ -1,0 +1,54 @@
+"""The result of one simulation: sampled signals, events and the resolved configuration."""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["SimResult"]
+
+
+@dataclass
+class SimResult:
+    """Signals sampled at ``t`` [s], by the names of MODEL.md §6 (SI units).
+
+    ``stuck`` is 1 where the bit is held by static friction. ``events`` is an
+    (k, 2) array of (time [s], kind) with kind 1 = stick onset, 2 = break-away,
+    located inside the simulation step. ``config`` is the resolved plant,
+    scenario, controller and simulation settings.
+    """
+
+    t: np.ndarray
+    signals: dict[str, np.ndarray]
+    events: np.ndarray
+    config: dict = field(default_factory=dict)
+    omega_d: float = float("nan")
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "t":
+            return self.t
+        return self.signals[name]
+
+    @property
+    def names(self) -> list[str]:
+        return ["t", *self.signals]
+
+    def stick_onsets(self) -> np.ndarray:
+        """Times [s] at which the bit became stuck."""
+        return self.events[self.events[:, 1] == 1.0, 0]
+
+    def write_csv(self, path: Path) -> None:
+        """One header row, one row per sample, columns named as MODEL.md §6."""
+        names = self.names
+        columns = np.column_stack([self[n] for n in names])
+        with open(path, "w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(names)
+            np.savetxt(handle, columns, delimiter=",", fmt="%.10g")
+
+    def write_metrics(self, path: Path, metrics: dict) -> None:
+        Path(path).write_text(json.dumps({"metrics": metrics, "config": self.config}, indent=2, default=float))

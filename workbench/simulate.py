@@ -1,0 +1,207 @@
+"""The sampled-data simulator: exact linear part, exact Karnopp bit, ZOH command.
+
+Time is owned here. The plant advances in steps of ``dt`` through the compiled
+kernel (:mod:`workbench.kernel`); a controller with a sample period runs at
+that period and its command is held in between; a constant command (the
+open-loop drive) runs the whole duration in one call.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from plants.validation import ConfigError, require_positive
+from workbench import kernel
+from workbench.modal import ModalPair, modal_pair, phi_coefficients
+from workbench.result import SimResult
+
+__all__ = ["simulate", "SimulationError", "Discretization", "discretize", "max_time_step"]
+
+#: Ratio of the bit's local period to the largest step that still resolves it.
+STEPS_PER_LOCAL_PERIOD = 20.0
+#: Largest allowed |∂ω_b(h)/∂T_f(h)|·|dT_c/dω| (the implicit end-friction solve must contract).
+MAX_FRICTION_COUPLING = 0.5
+
+_MAX_EVENTS = 200_000
+
+
+class SimulationError(RuntimeError):
+    """The simulation could not go on (non-finite state, a failing controller)."""
+
+
+@dataclass(frozen=True)
+class Discretization:
+    """A linear part diagonalised for one step ``dt`` [s], with its step coefficients."""
+
+    pair: ModalPair
+    dt: float
+    output_names: tuple[str, ...]
+    slip_coeffs: tuple[np.ndarray, ...]
+    stick_coeffs: tuple[np.ndarray, ...]
+    s2: float
+    local_frequency: float
+
+
+def _coefficients(lam, b, e, dt):
+    out = [np.empty(lam.shape[0], dtype=complex) for _ in range(4)]
+    phi_coefficients(lam, dt, b, e, *out)
+    return tuple(out)
+
+
+@lru_cache(maxsize=32)
+def _discretize_cached(plant, dt: float) -> Discretization:
+    sys = plant.linear_part()
+    names = tuple(sys.output_labels)
+    pair = modal_pair(sys.A, sys.B, sys.C, sys.D, names.index("omega_bit"))
+    slip = _coefficients(pair.slip.lam, pair.slip.b, pair.slip.e, dt)
+    stick = _coefficients(pair.stick.lam, pair.stick.b, pair.stick.e, dt)
+    qb = pair.slip.outputs[names.index("omega_bit")]
+    s2 = float(np.real(qb @ slip[3]))
+    cb, bf = pair.bit_speed, pair.friction_column
+    # Local frequency of the bit on the string: ω_loc² = |c_b·A²·B_f| / |c_b·B_f| (Markov parameters).
+    local = math.sqrt(abs(cb @ sys.A @ sys.A @ bf) / abs(cb @ bf))
+    return Discretization(pair, dt, names, slip, stick, s2, local)
+
+
+def discretize(plant, dt: float) -> Discretization:
+    """The plant's modal discretisation for step ``dt`` (cached per plant and step)."""
+    return _discretize_cached(plant, float(dt))
+
+
+def max_time_step(plant, wob: float, dt_probe: float = 1e-3) -> float:
+    """Largest simulation step [s] the exact bit treatment admits at weight on bit ``wob`` [N].
+
+    Two bounds: the step resolves the bit's local oscillation on the string
+    (h <= 2π/(20·ω_loc), ω_loc² = |c_b·A²·B_f|/|c_b·B_f|), and the implicit
+    end-of-step friction is a contraction (|∂ω_b/∂T_f|·(T_s − T_c,∞)·γ_b <= 0.5,
+    where ∂ω_b/∂T_f ≈ −h/(2·J_b) grows with h).
+    """
+    disc = discretize(plant, dt_probe)
+    fr = plant.friction
+    slope = (fr.static_torque(plant.bit_radius, wob) - fr.coulomb_torque(plant.bit_radius, wob)) * fr.stribeck_decay
+    h_local = 2.0 * math.pi / (STEPS_PER_LOCAL_PERIOD * disc.local_frequency) if disc.local_frequency > 0 else math.inf
+    # s2 is proportional to h for small h.
+    h_contract = MAX_FRICTION_COUPLING * dt_probe / (abs(disc.s2) * slope) if slope > 0 else math.inf
+    return min(h_local, h_contract)
+
+
+def simulate(
+    plant,
+    scenario,
+    controller=None,
+    *,
+    dt: float = 1e-3,
+    record_interval: float = 0.01,
+    duration: float | None = None,
+) -> SimResult:
+    """Simulate ``plant`` from rest with the bit stuck, under ``scenario``.
+
+    ``controller`` defaults to the paper's open-loop drive. ``dt`` is the
+    plant step [s], ``record_interval`` [s] a multiple of it, ``duration`` [s]
+    defaults to the scenario's.
+    """
+    from controllers.open_loop import OpenLoop
+
+    require_positive("dt", dt)
+    require_positive("record_interval", record_interval)
+    duration = scenario.duration if duration is None else require_positive("duration", duration)
+    rec_every = round(record_interval / dt)
+    if rec_every < 1 or abs(rec_every * dt - record_interval) > 1e-9 * record_interval:
+        raise ConfigError(f"record_interval = {record_interval!r}: expected a whole multiple of dt = {dt!r} s")
+    bound = max_time_step(plant, scenario.wob)
+    if dt > bound:
+        raise ConfigError(
+            f"dt = {dt!r} s: too large for the exact bit treatment of plant {plant.name!r} at "
+            f"wob = {scenario.wob:g} N; expected dt <= {bound:.3g} s"
+        )
+    controller = controller or OpenLoop.from_plant(plant, scenario)
+    ctrl_every = None
+    if controller.dt is not None:
+        ctrl_every = round(controller.dt / dt)
+        if ctrl_every < 1 or abs(ctrl_every * dt - controller.dt) > 1e-9 * controller.dt:
+            raise ConfigError(
+                f"controller.dt = {controller.dt!r}: expected a positive whole multiple of the simulation step dt = {dt!r} s"
+            )
+    disc = discretize(plant, dt)
+    n_steps = round(duration / dt)
+    n_records = n_steps // rec_every + 1
+    return _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every)
+
+
+def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every) -> SimResult:
+    pair, names, dt = disc.pair, disc.output_names, disc.dt
+    slip, stick = pair.slip, pair.stick
+    fr, wob = plant.friction, scenario.wob
+    ts = fr.static_torque(plant.bit_radius, wob)
+    tc = fr.coulomb_torque(plant.bit_radius, wob)
+    bit = names.index("omega_bit")
+    qte_s = (pair.te_row @ slip.V) * slip.weight
+    qte_k = (pair.te_row @ stick.V) * stick.weight
+    cbe = float(pair.bit_speed @ pair.friction_column)
+
+    zs = np.zeros(slip.lam.shape[0], dtype=complex)
+    zk = np.zeros(stick.lam.shape[0], dtype=complex)
+    sc = np.array([kernel.STICK, 1.0, 0.0])
+    Y = np.zeros((n_records, len(names)))
+    F = np.zeros(n_records)
+    S = np.zeros(n_records)
+    events = np.zeros((_MAX_EVENTS, 2))
+    n_events = np.zeros(1, dtype=np.int64)
+    rec_pos = np.ones(1, dtype=np.int64)
+    rec_state = np.zeros(1, dtype=np.int64)
+    y_now = np.zeros(len(names))
+    S[0] = 1.0
+
+    controller.reset()
+    t = 0.0
+    y = dict(zip(names, y_now))
+    y["torque_friction"] = 0.0
+    first = True
+    chunk = n_steps if ctrl_every is None else ctrl_every
+    done = 0
+    while done < n_steps:
+        u, info = controller.step(t, y, scenario.omega_d)
+        if not math.isfinite(u):
+            raise SimulationError(f"controller {controller.name!r} returned a non-finite command {u!r} at t = {t:.6g} s")
+        if first:  # the t = 0 sample sees the command just applied (feedthrough)
+            Y[0] = slip.feedthrough * u
+            Y[0, bit] = 0.0
+            first = False
+        steps = min(chunk, n_steps - done)
+        status, t_status = kernel.advance(
+            steps, dt, t, float(u), zs, zk, sc,
+            slip.lam, slip.b, slip.e, *disc.slip_coeffs, disc.s2, slip.outputs[bit], qte_s,
+            slip.V, slip.weight, slip.W, slip.outputs,
+            stick.lam, stick.b, disc.stick_coeffs[0], disc.stick_coeffs[1], qte_k,
+            stick.V, stick.weight, stick.W, stick.outputs,
+            slip.feedthrough, bit, pair.bit_speed, pair.friction_column, cbe, pair.te_command,
+            ts, tc, fr.stribeck_decay, fr.velocity_threshold,
+            rec_every, rec_state, Y, F, S, rec_pos, events, n_events, y_now,
+        )
+        if status == kernel.STATUS_NONFINITE:
+            raise SimulationError(
+                f"the state of plant {plant.name!r} became non-finite at t = {t_status:.6g} s"
+            )
+        if status == kernel.STATUS_EVENTS:
+            raise SimulationError(f"more than {_MAX_EVENTS} stick/slip events by t = {t_status:.6g} s")
+        done += steps
+        t = done * dt
+        y = dict(zip(names, y_now))
+        y["torque_friction"] = float(sc[2])
+
+    t_axis = np.arange(n_records) * rec_every * dt
+    signals = {name: Y[:, j].copy() for j, name in enumerate(names)}
+    signals["torque_friction"] = F
+    signals["wob"] = np.full(n_records, wob)
+    signals["stuck"] = S
+    config = {
+        "plant": plant.config(),
+        "scenario": scenario.config(),
+        "controller": controller.config(),
+        "simulation": {"dt": dt, "record_interval": rec_every * dt, "duration": n_steps * dt},
+    }
+    return SimResult(t_axis, signals, events[: n_events[0]].copy(), config, scenario.omega_d)
