@@ -14,7 +14,7 @@ from plants.chain import Chain, uniform_pipe_chain
 from plants.friction import FrictionLaw
 from plants.plant import Bit, LumpedPlant
 from plants.topdrive import TopDrive
-from plants.validation import ConfigError
+from plants.validation import ConfigError, require_nonnegative, require_positive
 
 __all__ = ["PlantFamily", "PLANTS", "plant_defaults", "build_plant", "PHASES"]
 
@@ -82,7 +82,9 @@ def _parts(params: dict) -> tuple[TopDrive, Bit, FrictionLaw]:
 
 def _build_two_dof(name: str, params: dict) -> LumpedPlant:
     top_drive, bit, friction = _parts(params)
-    chain = Chain(inertias=(), stiffness=(params["string.stiffness"],), damping=(params["string.damping"],))
+    stiffness = require_positive("string.stiffness", params["string.stiffness"])
+    damping = require_nonnegative("string.damping", params["string.damping"])
+    chain = Chain(inertias=(), stiffness=(stiffness,), damping=(damping,))
     return LumpedPlant(name, top_drive, chain, bit, friction, tuple(params.items()))
 
 

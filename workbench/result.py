@@ -27,6 +27,7 @@ class SimResult:
     events: np.ndarray
     config: dict = field(default_factory=dict)
     omega_d: float = float("nan")
+    states: np.ndarray | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "t":

@@ -81,5 +81,6 @@ def apply_scenario_overrides(scenario: Scenario, overrides: dict) -> Scenario:
     changes = {}
     for key, value in overrides.items():
         field, scale = SCENARIO_KEYS[key]
-        changes[field] = require_finite(key, value) * scale
+        check = require_positive if field in ("wob", "duration") else require_finite
+        changes[field] = check(key, value) * scale
     return replace(scenario, **changes)

@@ -52,18 +52,25 @@ def _coefficients(lam, b, e, dt):
     return tuple(out)
 
 
-@lru_cache(maxsize=32)
-def _discretize_cached(plant, dt: float) -> Discretization:
+@lru_cache(maxsize=16)
+def _modal(plant) -> tuple[ModalPair, tuple[str, ...], float]:
+    """The plant's slip/stick modal forms, output names and the bit's local frequency [rad/s]."""
     sys = plant.linear_part()
     names = tuple(sys.output_labels)
     pair = modal_pair(sys.A, sys.B, sys.C, sys.D, names.index("omega_bit"))
+    cb, bf = pair.bit_speed, pair.friction_column
+    # Local frequency of the bit on the string: ω_loc² = |c_b·A²·B_f| / |c_b·B_f| (Markov parameters).
+    local = math.sqrt(abs(cb @ sys.A @ sys.A @ bf) / abs(cb @ bf))
+    return pair, names, local
+
+
+@lru_cache(maxsize=32)
+def _discretize_cached(plant, dt: float) -> Discretization:
+    pair, names, local = _modal(plant)
     slip = _coefficients(pair.slip.lam, pair.slip.b, pair.slip.e, dt)
     stick = _coefficients(pair.stick.lam, pair.stick.b, pair.stick.e, dt)
     qb = pair.slip.outputs[names.index("omega_bit")]
     s2 = float(np.real(qb @ slip[3]))
-    cb, bf = pair.bit_speed, pair.friction_column
-    # Local frequency of the bit on the string: ω_loc² = |c_b·A²·B_f| / |c_b·B_f| (Markov parameters).
-    local = math.sqrt(abs(cb @ sys.A @ sys.A @ bf) / abs(cb @ bf))
     return Discretization(pair, dt, names, slip, stick, s2, local)
 
 
@@ -72,20 +79,20 @@ def discretize(plant, dt: float) -> Discretization:
     return _discretize_cached(plant, float(dt))
 
 
-def max_time_step(plant, wob: float, dt_probe: float = 1e-3) -> float:
+def max_time_step(plant, wob: float, dt: float = 1e-3) -> float:
     """Largest simulation step [s] the exact bit treatment admits at weight on bit ``wob`` [N].
 
     Two bounds: the step resolves the bit's local oscillation on the string
     (h <= 2π/(20·ω_loc), ω_loc² = |c_b·A²·B_f|/|c_b·B_f|), and the implicit
-    end-of-step friction is a contraction (|∂ω_b/∂T_f|·(T_s − T_c,∞)·γ_b <= 0.5,
-    where ∂ω_b/∂T_f ≈ −h/(2·J_b) grows with h).
+    end-of-step friction is a contraction (|∂ω_b(h)/∂T_f(h)|·(T_s − R_b·W·μ_c)·γ_b
+    <= 0.5). The sensitivity ∂ω_b/∂T_f ≈ −h/(2·J_b) is proportional to h; it is
+    evaluated at step ``dt`` and scaled.
     """
-    disc = discretize(plant, dt_probe)
+    disc = discretize(plant, dt)
     fr = plant.friction
     slope = (fr.static_torque(plant.bit_radius, wob) - fr.coulomb_torque(plant.bit_radius, wob)) * fr.stribeck_decay
     h_local = 2.0 * math.pi / (STEPS_PER_LOCAL_PERIOD * disc.local_frequency) if disc.local_frequency > 0 else math.inf
-    # s2 is proportional to h for small h.
-    h_contract = MAX_FRICTION_COUPLING * dt_probe / (abs(disc.s2) * slope) if slope > 0 else math.inf
+    h_contract = MAX_FRICTION_COUPLING * dt / (abs(disc.s2) * slope) if slope > 0 else math.inf
     return min(h_local, h_contract)
 
 
@@ -97,27 +104,29 @@ def simulate(
     dt: float = 1e-3,
     record_interval: float = 0.01,
     duration: float | None = None,
+    record_states: bool = False,
 ) -> SimResult:
     """Simulate ``plant`` from rest with the bit stuck, under ``scenario``.
 
     ``controller`` defaults to the paper's open-loop drive. ``dt`` is the
     plant step [s], ``record_interval`` [s] a multiple of it, ``duration`` [s]
-    defaults to the scenario's.
+    defaults to the scenario's. With ``record_states`` the full state of the
+    linear part is kept too (``result.states``, one row per sample; costly for large N).
     """
     from controllers.open_loop import OpenLoop
 
     require_positive("dt", dt)
     require_positive("record_interval", record_interval)
     duration = scenario.duration if duration is None else require_positive("duration", duration)
-    rec_every = round(record_interval / dt)
-    if rec_every < 1 or abs(rec_every * dt - record_interval) > 1e-9 * record_interval:
-        raise ConfigError(f"record_interval = {record_interval!r}: expected a whole multiple of dt = {dt!r} s")
-    bound = max_time_step(plant, scenario.wob)
+    bound = max_time_step(plant, scenario.wob, dt)
     if dt > bound:
         raise ConfigError(
             f"dt = {dt!r} s: too large for the exact bit treatment of plant {plant.name!r} at "
             f"wob = {scenario.wob:g} N; expected dt <= {bound:.3g} s"
         )
+    rec_every = round(record_interval / dt)
+    if rec_every < 1 or abs(rec_every * dt - record_interval) > 1e-9 * record_interval:
+        raise ConfigError(f"record_interval = {record_interval!r}: expected a whole multiple of dt = {dt!r} s")
     controller = controller or OpenLoop.from_plant(plant, scenario)
     ctrl_every = None
     if controller.dt is not None:
@@ -129,10 +138,10 @@ def simulate(
     disc = discretize(plant, dt)
     n_steps = round(duration / dt)
     n_records = n_steps // rec_every + 1
-    return _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every)
+    return _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, record_states)
 
 
-def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every) -> SimResult:
+def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, record_states) -> SimResult:
     pair, names, dt = disc.pair, disc.output_names, disc.dt
     slip, stick = pair.slip, pair.stick
     fr, wob = plant.friction, scenario.wob
@@ -142,18 +151,24 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
     qte_s = (pair.te_row @ slip.V) * slip.weight
     qte_k = (pair.te_row @ stick.V) * stick.weight
     cbe = float(pair.bit_speed @ pair.friction_column)
+    out_s, out_k, d_out = slip.outputs, stick.outputs, slip.feedthrough
+    if record_states:  # the identity as extra output rows
+        n = slip.V.shape[0]
+        out_s = np.vstack([out_s, slip.V * slip.weight])
+        out_k = np.vstack([out_k, stick.V * stick.weight])
+        d_out = np.concatenate([d_out, np.zeros(n)])
 
     zs = np.zeros(slip.lam.shape[0], dtype=complex)
     zk = np.zeros(stick.lam.shape[0], dtype=complex)
     sc = np.array([kernel.STICK, 1.0, 0.0])
-    Y = np.zeros((n_records, len(names)))
+    Y = np.zeros((n_records, len(d_out)))
     F = np.zeros(n_records)
     S = np.zeros(n_records)
     events = np.zeros((_MAX_EVENTS, 2))
     n_events = np.zeros(1, dtype=np.int64)
     rec_pos = np.ones(1, dtype=np.int64)
     rec_state = np.zeros(1, dtype=np.int64)
-    y_now = np.zeros(len(names))
+    y_now = np.zeros(len(d_out))
     S[0] = 1.0
 
     controller.reset()
@@ -168,17 +183,17 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
         if not math.isfinite(u):
             raise SimulationError(f"controller {controller.name!r} returned a non-finite command {u!r} at t = {t:.6g} s")
         if first:  # the t = 0 sample sees the command just applied (feedthrough)
-            Y[0] = slip.feedthrough * u
+            Y[0] = d_out * u
             Y[0, bit] = 0.0
             first = False
         steps = min(chunk, n_steps - done)
         status, t_status = kernel.advance(
             steps, dt, t, float(u), zs, zk, sc,
             slip.lam, slip.b, slip.e, *disc.slip_coeffs, disc.s2, slip.outputs[bit], qte_s,
-            slip.V, slip.weight, slip.W, slip.outputs,
+            slip.V, slip.weight, slip.W, out_s,
             stick.lam, stick.b, disc.stick_coeffs[0], disc.stick_coeffs[1], qte_k,
-            stick.V, stick.weight, stick.W, stick.outputs,
-            slip.feedthrough, bit, pair.bit_speed, pair.friction_column, cbe, pair.te_command,
+            stick.V, stick.weight, stick.W, out_k,
+            d_out, bit, pair.bit_speed, pair.friction_column, cbe, pair.te_command,
             ts, tc, fr.stribeck_decay, fr.velocity_threshold,
             rec_every, rec_state, Y, F, S, rec_pos, events, n_events, y_now,
         )
@@ -204,4 +219,7 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
         "controller": controller.config(),
         "simulation": {"dt": dt, "record_interval": rec_every * dt, "duration": n_steps * dt},
     }
-    return SimResult(t_axis, signals, events[: n_events[0]].copy(), config, scenario.omega_d)
+    result = SimResult(t_axis, signals, events[: n_events[0]].copy(), config, scenario.omega_d)
+    if record_states:
+        result.states = Y[:, len(names):].copy()
+    return result

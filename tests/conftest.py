@@ -1,0 +1,26 @@
+"""Shared fixtures: the paper's runs are simulated once per test session."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import pytest
+
+import plants
+from workbench.scenarios import get_scenario
+from workbench.simulate import simulate
+
+FIDELITIES = ("two-dof", "multi-dof")
+SCENARIO_NAMES = ("phase1-smooth", "phase1-stick-slip", "phase2-smooth", "phase2-stick-slip")
+
+
+@lru_cache(maxsize=None)
+def paper_run(plant_name: str, scenario_name: str, dt: float = 1e-3):
+    scenario = get_scenario(scenario_name)
+    plant = plants.build_plant(plant_name, scenario.phase)
+    return simulate(plant, scenario, dt=dt)
+
+
+@pytest.fixture(scope="session")
+def run():
+    return paper_run

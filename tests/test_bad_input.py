@@ -1,0 +1,99 @@
+"""Bad input: one line naming the field, the value and what was expected; exit status 2."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import plants
+from controllers import OpenLoop
+from workbench.cli import main
+from workbench.scenarios import get_scenario
+from workbench.simulate import SimulationError, simulate
+
+CASES = [
+    # (extra arguments, words the message must contain)
+    (["--set", "top_drive.inertia=nan"], ["top_drive.inertia", "nan", "finite"]),
+    (["--set", "bit.inertia=0"], ["bit.inertia", "0", "> 0"]),
+    (["--set", "top_drive.inertia=abc"], ["top_drive.inertia", "abc", "number"]),
+    (["--set", "string.stiffness=-3"], ["string.stiffness", "-3", "> 0"]),
+    (["--plant", "multi-dof", "--set", "string.length=0"], ["string.length", "0", "> 0"]),
+    (["--set", "bit.radius=-0.1"], ["bit.radius", "-0.1", "> 0"]),
+    (["--set", "wob_kN=-5"], ["wob_kN", "-5", "> 0"]),
+    (["--set", "wob=inf"], ["wob", "inf", "finite"]),
+    (["--set", "bit.damping=-1"], ["bit.damping", "-1", ">= 0"]),
+    (["--plant", "multi-dof", "--set", "string.kv_damping=-0.1"], ["string.kv_damping", "-0.1", ">= 0"]),
+    (["--set", "friction.mu_coulomb=0.9"], ["friction.mu_coulomb", "0.9", "mu_static"]),
+    (["--plant", "three-dof"], ["plant", "three-dof", "two-dof"]),
+    (["--scenario", "nope"], ["scenario", "nope", "phase1-smooth"]),
+    (["--set", "foo=1"], ["foo", "unknown", "top_drive.inertia"]),
+    (["--set", "n_dof=100"], ["n_dof", "unknown"]),  # two-dof has no n_dof
+    (["--plant", "multi-dof", "--set", "n_dof=2"], ["n_dof", "2", ">= 3"]),
+    (["--dt", "0.5"], ["dt", "0.5", "expected dt <="]),
+    (["--plant", "multi-dof", "--dt", "0.02"], ["dt", "0.02", "expected dt <= 0.0114"]),
+    (["--controller", "pid"], ["controller", "pid", "open-loop"]),
+    (["--set", "top_drive.kind=steam"], ["top_drive.kind", "steam", "dc-motor"]),
+    (["--set", "omega_rpm"], ["omega_rpm", "KEY=VALUE"]),
+]
+
+
+def _run(args, tmp_path):
+    base = {"--plant": "two-dof", "--scenario": "phase2-stick-slip"}
+    argv = ["simulate"]
+    for flag, value in base.items():
+        if flag not in args:
+            argv += [flag, value]
+    return main(argv + args + ["--out", str(tmp_path), "--no-plots"])
+
+
+@pytest.mark.parametrize("args, words", CASES, ids=[" ".join(c[0]) for c in CASES])
+def test_bad_input_gives_one_line_and_status_2(args, words, tmp_path, capsys):
+    status = _run(args, tmp_path)
+    err = capsys.readouterr().err
+    assert status == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    for word in words:
+        assert word in lines[0], (word, lines[0])
+    assert "Traceback" not in err
+    assert not any(tmp_path.iterdir())  # nothing half-written
+
+
+def test_command_line_exit_status_and_no_traceback(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "workbench", "simulate", "--plant", "two-dof", "--scenario", "phase2-stick-slip",
+         "--set", "bit.radius=-1", "--out", str(tmp_path)],
+        capture_output=True, text=True,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "bit.radius" in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "workbench", "simulate", "--bogus"], capture_output=True, text=True)
+    assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0
+
+
+def test_non_finite_state_stops_with_the_time():
+    # A finite command of 1.7e308 V overflows the state (di/dt = V/L) in the first step.
+    scenario = get_scenario("phase2-stick-slip")
+    plant = plants.build_plant("two-dof", 2)
+    with pytest.raises(SimulationError, match=r"non-finite at t = \d"):
+        simulate(plant, scenario, controller=OpenLoop(1.7e308), duration=1.0)
+
+
+def test_good_run_writes_the_files(tmp_path, capsys):
+    status = main(["simulate", "--plant", "two-dof,multi-dof", "--scenario", "phase1-stick-slip", "--duration", "20",
+                   "--set", "n_dof=20", "--set", "omega_rpm=40", "--out", str(tmp_path)])
+    assert status == 0
+    import json
+
+    for name in ("two-dof", "multi-dof"):
+        header = (tmp_path / name / "timeseries.csv").read_text().splitlines()[0].split(",")
+        assert header[:8] == ["t", "omega_td", "omega_bit", "torque_td", "torque_surface", "torque_bit", "twist", "current"]
+        assert {"voltage", "torque_friction"} <= set(header)
+        data = json.loads((tmp_path / name / "metrics.json").read_text())
+        assert set(data["metrics"]) == {"ssi", "stick_fraction", "omega_bit_peak_ratio", "period",
+                                        "torque_surface_range", "tracking_rms", "settling_time", "energy_in"}
+        assert data["config"]["scenario"]["omega_d"] == pytest.approx(40 * 2 * np.pi / 60)
+    assert json.loads((tmp_path / "multi-dof" / "metrics.json").read_text())["config"]["plant"]["n_disks"] == 20
+    for png in ("torque_bit.png", "torque_friction.png", "speeds.png", "bit_speed_vs_twist.png"):
+        assert (tmp_path / png).stat().st_size > 10_000
