@@ -1,0 +1,12 @@
+"""Run every benchmark script in bench/ (``make bench``)."""
+
+import runpy
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))  # the benchmark scripts import each other as plain modules
+
+for script in ("bench_simulate.py",):
+    print(f"\n## {script}")
+    runpy.run_path(str(HERE / script), run_name="__main__")
