@@ -119,6 +119,26 @@ def _project(x, cb, bf, cbe):
 
 
 @njit(cache=True)
+def _log_event(events, n_events, time, kind):
+    if n_events[0] < events.shape[0]:
+        events[n_events[0], 0] = time
+        events[n_events[0], 1] = kind
+        n_events[0] += 1
+
+
+@njit(cache=True)
+def _outputs(C, z, d_out, u, stuck, bit_out, out):
+    """out = Re(C·z) + d·u; the bit speed is exactly zero while stuck."""
+    for j in range(C.shape[0]):
+        acc = d_out[j] * u
+        for i in range(z.shape[0]):
+            acc += (C[j, i] * z[i]).real
+        out[j] = acc
+    if stuck:
+        out[bit_out] = 0.0
+
+
+@njit(cache=True)
 def advance(
     n_steps, h, t0, u,
     zs, zk, sc,
@@ -152,7 +172,6 @@ def advance(
     c_pb_k = np.empty(mk, dtype=np.complex128)
     c_pe_k = np.empty(mk, dtype=np.complex128)
     c_pr_k = np.empty(mk, dtype=np.complex128)
-    n_out = Y.shape[1]
     for step in range(n_steps):
         t_step = t0 + step * h
         remaining = h
@@ -204,10 +223,7 @@ def advance(
                             _from_state(Wk, x, zk)
                             sc[0] = STICK
                             sc[2] = te
-                            if n_events[0] < events.shape[0]:
-                                events[n_events[0], 0] = t_here + remaining
-                                events[n_events[0], 1] = EVENT_STICK
-                                n_events[0] += 1
+                            _log_event(events, n_events, t_here + remaining, EVENT_STICK)
                     remaining = 0.0
                     continue
                 # The bit reaches the stick band within the interval: friction ramps to σ·T_s there.
@@ -233,10 +249,7 @@ def advance(
                     _from_state(Wk, x, zk)
                     sc[0] = STICK
                     sc[2] = te
-                    if n_events[0] < events.shape[0]:
-                        events[n_events[0], 0] = t_here + tau
-                        events[n_events[0], 1] = EVENT_STICK
-                        n_events[0] += 1
+                    _log_event(events, n_events, t_here + tau, EVENT_STICK)
                 else:
                     sc[1] = 1.0 if te > 0.0 else -1.0
                     sc[2] = sc[1] * ts
@@ -264,10 +277,7 @@ def advance(
                 sc[0] = SLIP
                 sc[1] = sigma
                 sc[2] = sigma * ts
-                if n_events[0] < events.shape[0]:
-                    events[n_events[0], 0] = t_here + tau
-                    events[n_events[0], 1] = EVENT_SLIP
-                    n_events[0] += 1
+                _log_event(events, n_events, t_here + tau, EVENT_SLIP)
                 remaining -= tau
         rec_state[0] += 1
         if rec_state[0] >= rec_every:
@@ -275,28 +285,12 @@ def advance(
             row = rec_pos[0]
             if row < Y.shape[0]:
                 stuck = sc[0] == STICK
-                C = Ck if stuck else Cs
-                z = zk if stuck else zs
-                for j in range(n_out):
-                    acc = d_out[j] * u
-                    for i in range(z.shape[0]):
-                        acc += (C[j, i] * z[i]).real
-                    Y[row, j] = acc
-                if stuck:
-                    Y[row, bit_out] = 0.0
+                _outputs(Ck if stuck else Cs, zk if stuck else zs, d_out, u, stuck, bit_out, Y[row])
                 F[row] = sc[2]
                 S[row] = 1.0 if stuck else 0.0
                 rec_pos[0] = row + 1
     stuck = sc[0] == STICK
-    C = Ck if stuck else Cs
-    z = zk if stuck else zs
-    for j in range(n_out):
-        acc = d_out[j] * u
-        for i in range(z.shape[0]):
-            acc += (C[j, i] * z[i]).real
-        y_now[j] = acc
-    if stuck:
-        y_now[bit_out] = 0.0
+    _outputs(Ck if stuck else Cs, zk if stuck else zs, d_out, u, stuck, bit_out, y_now)
     if n_events[0] >= events.shape[0]:
         return STATUS_EVENTS, t0 + n_steps * h
     return STATUS_OK, t0 + n_steps * h
