@@ -197,7 +197,6 @@ def advance(
                     zf[i] = a_s[i] * zs[i] + p_b[i] * u + p_e[i] * f0
                     wf += (qb_s[i] * zf[i]).real
                 if not math.isfinite(wf):
-                    sc[2] = t_here
                     return STATUS_NONFINITE, t_here
                 # Implicit end friction: ω1 = wf + s2·(σ·T_c(σ·ω1) − f0).
                 val, slope = _sliding(sigma * wf, ts, tc, decay)
