@@ -29,6 +29,9 @@ EVENT_STICK = 1.0
 EVENT_SLIP = 2.0
 
 _MAX_SUBSTEPS = 20
+#: Reassociation lets LLVM vectorise the modal sums; "nnan"/"ninf" stay off so the
+#: non-finite checks keep their meaning.
+_FAST = {"contract", "reassoc", "nsz", "arcp"}
 
 
 @njit(cache=True)
@@ -45,12 +48,11 @@ def _propagate(z, tau, u, f0, f1, lam, b, e, out):
     """out = z(τ) for a held command u and friction ramping from f0 to f1 over [0, τ]."""
     for i in range(z.shape[0]):
         x = lam[i] * tau
-        ex = np.exp(x)
-        phi1, phi2 = phi12(x)
+        ex, phi1, phi2 = phi12(x)
         out[i] = ex * z[i] + tau * phi1 * (b[i] * u + e[i] * f0) + tau * phi2 * e[i] * (f1 - f0)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def _row(q, z):
     acc = 0.0
     for i in range(z.shape[0]):
@@ -138,7 +140,7 @@ def _outputs(C, z, d_out, u, stuck, bit_out, out):
         out[bit_out] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def advance(
     n_steps, h, t0, u,
     zs, zk, sc,
@@ -191,7 +193,6 @@ def advance(
             if sc[0] == SLIP:
                 sigma = sc[1]
                 f0 = sc[2]
-                w0 = _row(qb_s, zs)
                 wf = 0.0
                 for i in range(ms):
                     zf[i] = a_s[i] * zs[i] + p_b[i] * u + p_e[i] * f0
@@ -209,7 +210,9 @@ def advance(
                         break
                 val, slope = _sliding(sigma * w1, ts, tc, decay)
                 f1 = sigma * val
-                if sigma * w1 > dv or sigma * w0 <= dv:
+                leaves_band = sigma * w1 > dv
+                w0 = 0.0 if leaves_band else _row(qb_s, zs)  # ω_b at the start, needed only near the band
+                if leaves_band or sigma * w0 <= dv:
                     # Still slipping (or just broken away and not yet out of the band).
                     for i in range(ms):
                         zs[i] = zf[i] + p_r[i] * (f1 - f0)
