@@ -35,6 +35,8 @@ CASES = [
     (["--controller", "pid"], ["controller", "pid", "open-loop"]),
     (["--set", "top_drive.kind=steam"], ["top_drive.kind", "steam", "dc-motor"]),
     (["--set", "omega_rpm"], ["omega_rpm", "KEY=VALUE"]),
+    (["--record-interval", "0.0015"], ["record_interval", "0.0015", "multiple of dt"]),
+    (["--duration", "-1"], ["duration", "-1", "> 0"]),
 ]
 
 

@@ -44,7 +44,7 @@ def _cmd_simulate(args) -> int:
     names = [n.strip() for n in args.plant.split(",") if n.strip()]
     runs = simulate_and_write(
         names, args.scenario, parse_assignments(args.set), Path(args.out),
-        dt=args.dt, duration=args.duration, plots=not args.no_plots,
+        dt=args.dt, record_interval=args.record_interval, duration=args.duration, plots=not args.no_plots,
     )
     for name, (_, metrics) in runs.items():
         summary = ", ".join(f"{k}={v:.4g}" for k, v in metrics.items())
@@ -63,6 +63,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--controller", default="open-loop")
     sim.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
     sim.add_argument("--dt", type=float, default=1e-3, help="simulation step [s] (default 0.001)")
+    sim.add_argument("--record-interval", type=float, default=0.01,
+                     help="sampling interval of the written signals [s], a multiple of --dt (default 0.01)")
     sim.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario or plant parameter")
     sim.add_argument("--out", required=True, help="output directory")
     sim.add_argument("--no-plots", action="store_true")

@@ -30,6 +30,7 @@ def simulate_and_write(
     out_dir: Path,
     *,
     dt: float = 1e-3,
+    record_interval: float = 0.01,
     duration: float | None = None,
     plots: bool = True,
 ) -> dict:
@@ -42,7 +43,7 @@ def simulate_and_write(
     out_dir = Path(out_dir)
     runs = {}
     for name, plant in plants.items():
-        result = simulate(plant, scenario, dt=dt, duration=duration)
+        result = simulate(plant, scenario, dt=dt, record_interval=record_interval, duration=duration)
         metrics = all_metrics(result)
         target = out_dir / name
         target.mkdir(parents=True, exist_ok=True)
