@@ -13,6 +13,7 @@ from typing import Callable
 from plants.chain import Chain, uniform_pipe_chain
 from plants.friction import FrictionLaw
 from plants.plant import Bit, LumpedPlant
+from plants.sections import PipeSection
 from plants.topdrive import TopDrive
 from plants.validation import ConfigError, require_nonnegative, require_positive
 
@@ -99,7 +100,48 @@ def _build_multi_dof(name: str, params: dict) -> LumpedPlant:
         kv_damping=params["string.kv_damping"],
         ground_damping=params["string.ground_damping"],
     )
-    return LumpedPlant(name, top_drive, chain, bit, friction, tuple(params.items()))
+    section = PipeSection(
+        params["string.length"], params["string.polar_moment"], params["string.shear_modulus"],
+        params["string.density"], params["n_dof"] - 2, params["string.kv_damping"], params["string.ground_damping"],
+        label="string",
+    )
+    return LumpedPlant(name, top_drive, chain, bit, friction, tuple(params.items()), (section,))
+
+
+def _navarro_lopez_defaults(phase) -> dict:
+    # Navarro-López & Cortés 2007, values as encoded in public code (REFERENCES.md §1).
+    return {
+        "top_drive.kind": "torque",
+        "top_drive.inertia": 2122.0,
+        "top_drive.damping": 425.0,
+        "string.stiffness": 861.5336,
+        "string.damping": 172.3067,
+        "bit.inertia": 471.9698,
+        "bit.damping": 50.0,
+        "bit.radius": 0.155575,
+        **_FRICTION,
+    }
+
+
+#: Cheng, Wu & Chen 2018 4-DOF (REFERENCES.md §1): rotary table, drill pipes, collars, bit.
+_CHENG_CHAIN = Chain(inertias=(2782.25, 750.0), stiffness=(698.063, 1080.0, 907.48), damping=(139.6126, 190.0, 181.49))
+
+
+def _cheng_defaults(phase) -> dict:
+    return {
+        "top_drive.kind": "torque",
+        "top_drive.inertia": 930.0,
+        "top_drive.damping": 425.0,
+        "bit.inertia": 471.9698,
+        "bit.damping": 50.0,
+        "bit.radius": 0.155575,
+        **_FRICTION,
+    }
+
+
+def _build_cheng(name: str, params: dict) -> LumpedPlant:
+    top_drive, bit, friction = _parts(params)
+    return LumpedPlant(name, top_drive, _CHENG_CHAIN, bit, friction, tuple(params.items()))
 
 
 @dataclass(frozen=True)
@@ -120,7 +162,16 @@ PLANTS: dict[str, PlantFamily] = {
         _multi_dof_defaults,
         _build_multi_dof,
     ),
+    "navarro-lopez-2dof": PlantFamily(
+        "Navarro-López & Cortés 2007: rotary table + BHA, torque-driven", _navarro_lopez_defaults, _build_two_dof,
+    ),
+    "cheng-4dof": PlantFamily(
+        "Cheng, Wu & Chen 2018: table, pipes, collars, bit; torque-driven", _cheng_defaults, _build_cheng,
+    ),
 }
+
+#: Families whose parameters depend on the drilling phase.
+PHASED = ("two-dof", "multi-dof")
 
 
 def _family(name: str) -> PlantFamily:
@@ -130,14 +181,17 @@ def _family(name: str) -> PlantFamily:
         raise ConfigError(f"plant = {name!r}: unknown; expected one of {', '.join(PLANTS)}") from None
 
 
-def plant_defaults(name: str, phase: int) -> dict:
-    """The default parameters of plant ``name`` for drilling ``phase`` (1 or 2)."""
-    if phase not in PHASES:
-        raise ConfigError(f"phase = {phase!r}: expected 1 or 2")
-    return _family(name).defaults(phase)
+def plant_defaults(name: str, phase: int | None) -> dict:
+    """The default parameters of plant ``name`` for drilling ``phase`` (1 or 2; ignored by published models)."""
+    family = _family(name)
+    if name in PHASED and phase not in PHASES:
+        raise ConfigError(
+            f"plant {name!r} needs the drilling phase (1 or 2) from the scenario; got phase = {phase!r}"
+        )
+    return family.defaults(phase)
 
 
-def build_plant(name: str, phase: int, overrides: dict | None = None) -> LumpedPlant:
+def build_plant(name: str, phase: int | None, overrides: dict | None = None) -> LumpedPlant:
     """Build plant ``name`` for ``phase`` with dotted-key ``overrides`` (SI units).
 
     Unknown keys raise :class:`ConfigError` listing the valid ones.

@@ -49,6 +49,7 @@ class LumpedPlant:
     bit: Bit
     friction: FrictionLaw = field(default_factory=FrictionLaw)
     parameters: tuple[tuple[str, object], ...] = ()
+    sections: tuple = ()  # the PipeSections the chain was built from, if any
 
     @property
     def n_disks(self) -> int:
@@ -67,6 +68,7 @@ class LumpedPlant:
             "top_drive": asdict(self.top_drive),
             "bit": asdict(self.bit),
             "friction": asdict(self.friction),
+            "sections": [asdict(s) for s in self.sections],
             "chain": {
                 "inertias": list(self.chain.inertias),
                 "stiffness": list(self.chain.stiffness),

@@ -24,16 +24,22 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _cmd_list(args) -> int:
-    print("plants:")
-    for name, family in PLANTS.items():
-        print(f"  {name:<12} {family.description}")
-    print("scenarios:")
-    for name, s in SCENARIOS.items():
-        print(f"  {name:<19} {s.description}")
-    print("controllers:")
-    for name, text in CONTROLLERS.items():
-        print(f"  {name:<12} {text}")
+    sections = (
+        ("plants", {**{n: f.description for n, f in PLANTS.items()},
+                    "rom": "balanced truncation of rom.of (default multi-dof) to rom.order states or rom.tolerance"}),
+        ("scenarios", {n: s.description for n, s in SCENARIOS.items()}),
+        ("controllers", CONTROLLERS),
+    )
+    for title, entries in sections:
+        width = max(map(len, entries)) + 2
+        print(f"{title}:")
+        for name, text in entries.items():
+            print(f"  {name:<{width}}{text}")
     return 0
+
+
+def _names(text: str | None) -> list[str]:
+    return [n.strip() for n in (text or "").split(",") if n.strip()]
 
 
 def _cmd_simulate(args) -> int:
@@ -41,9 +47,9 @@ def _cmd_simulate(args) -> int:
 
     if args.controller not in CONTROLLERS:
         raise ConfigError(f"--controller {args.controller!r}: unknown; expected one of {', '.join(CONTROLLERS)}")
-    names = [n.strip() for n in args.plant.split(",") if n.strip()]
     runs = simulate_and_write(
-        names, args.scenario, parse_assignments(args.set), Path(args.out),
+        _names(args.plant), args.scenario, parse_assignments(args.set), Path(args.out),
+        plant_files=args.plant_file or [], scenario_file=args.scenario_file,
         dt=args.dt, record_interval=args.record_interval, duration=args.duration, plots=not args.no_plots,
     )
     for name, (_, metrics) in runs.items():
@@ -53,22 +59,108 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _one_plant(args):
+    """The one plant of ``linear``/``reduce`` and the scenario, if one was given."""
+    from workbench.runs import resolve
+    from workbench.sources import plant_sources, route_overrides
+
+    names, files = _names(args.plant), args.plant_file or []
+    if len(names) + len(files) != 1:
+        raise ConfigError("expected exactly one plant: --plant NAME or --plant-file FILE")
+    overrides = parse_assignments(args.set)
+    if args.scenario is None and args.scenario_file is None:
+        source = plant_sources(names, files)[0]
+        scenario_over, (over,) = route_overrides(overrides, [source], None)
+        if scenario_over:
+            raise ConfigError(f"--set {next(iter(scenario_over))}: a scenario key, but no scenario was given")
+        return None, source.build(None, over)
+    scenario, built = resolve(names, args.scenario, overrides, files, args.scenario_file)
+    return scenario, next(iter(built.values()))
+
+
+def _cmd_linear(args) -> int:
+    import json
+
+    from workbench.linear import linear_report
+
+    scenario, plant = _one_plant(args)
+    report = linear_report(plant, scenario, args.modes)
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    print(f"plant {report['plant']}")
+    print("natural frequencies [Hz]: " + ", ".join(f"{f:.4f}" for f in report["natural_frequencies_hz"]))
+    if report["wave_speed"] is not None:
+        print(f"wave speed [m/s]: {report['wave_speed']}")
+        print(f"impedance [N·m·s/rad]: {report['impedance']}")
+    if report["equilibria"] is not None:
+        print(f"steady sliding states at {scenario.name} (wob {scenario.wob:g} N):")
+        for e in report["equilibria"]:
+            worst = max(e["eigenvalues"], key=lambda z: z[0])
+            print(f"  omega_bit = {e['omega_bit']:.6g} rad/s, friction slope {e['friction_slope']:.4g} N·m·s/rad, "
+                  f"{'stable' if e['stable'] else 'UNSTABLE'} (rightmost pole {worst[0]:.4g} {worst[1]:+.4g}j)")
+        if not report["equilibria"]:
+            print("  none")
+    hsv = report["hankel_singular_values"]
+    print(f"Hankel singular values (per unit, first 10 of {len(hsv)}): " + ", ".join(f"{s:.4g}" for s in hsv[:10]))
+    return 0
+
+
+def _cmd_reduce(args) -> int:
+    from plants.rom import reduce_plant
+    from workbench.reduction import reduction_report, write_reduction
+
+    if (args.order is None) == (args.tolerance is None):
+        raise ConfigError("expected exactly one of --order R or --tolerance TOL")
+    _, full = _one_plant(args)
+    rom = reduce_plant(full, args.order, args.tolerance)
+    report = reduction_report(rom)
+    write_reduction(rom, report, Path(args.out))
+    hsv = report["hankel_singular_values"]
+    print(f"{report['plant']}: {report['full_order']} states -> {report['order']}")
+    print("Hankel singular values (per unit): " + ", ".join(f"{s:.4g}" for s in hsv[: report["order"] + 2]) + ", ...")
+    print(f"a-priori bound 2·sum(sigma_i>r) = {report['error_bound_per_unit']:.4g}; measured per-unit H-inf error "
+          f"{report['error_hinf_per_unit']:.4g} (of ||G|| = {report['hinf_norm_per_unit']:.4g})")
+    for channel, c in report["channels"].items():
+        print(f"  {channel}: H-inf error {c['hinf_error']:.4g} ({100 * c['relative']:.3g} % of {c['hinf_norm']:.4g})")
+    print(f"written: {args.out}/reduction.json, hankel_singular_values.png, bode.png")
+    return 0
+
+
+def _plant_arguments(parser, many: bool) -> None:
+    parser.add_argument("--plant", help="plant name" + (", or several separated by commas" if many else "")
+                        + " (rom: a reduced model, --set rom.order=R)")
+    parser.add_argument("--plant-file", action="append", metavar="FILE", help="a plant file (TOML)")
+    parser.add_argument("--scenario", help="scenario name")
+    parser.add_argument("--scenario-file", metavar="FILE", help="a scenario file (TOML)")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario or plant parameter")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="workbench", description="Stick-slip control-design workbench")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub.add_parser("list", help="plants, scenarios and controllers").set_defaults(func=_cmd_list)
     sim = sub.add_parser("simulate", help="simulate plants under a scenario")
-    sim.add_argument("--plant", required=True, help="plant name, or several separated by commas")
-    sim.add_argument("--scenario", required=True)
+    _plant_arguments(sim, many=True)
     sim.add_argument("--controller", default="open-loop")
     sim.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
     sim.add_argument("--dt", type=float, default=1e-3, help="simulation step [s] (default 0.001)")
     sim.add_argument("--record-interval", type=float, default=0.01,
                      help="sampling interval of the written signals [s], a multiple of --dt (default 0.01)")
-    sim.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario or plant parameter")
     sim.add_argument("--out", required=True, help="output directory")
     sim.add_argument("--no-plots", action="store_true")
     sim.set_defaults(func=_cmd_simulate)
+    lin = sub.add_parser("linear", help="torsional modes, steady sliding states and their stability, Hankel singular values")
+    _plant_arguments(lin, many=False)
+    lin.add_argument("--modes", type=int, default=5, help="how many natural frequencies (default 5)")
+    lin.add_argument("--json", action="store_true", help="one JSON object on standard output")
+    lin.set_defaults(func=_cmd_linear)
+    red = sub.add_parser("reduce", help="balanced truncation of a plant's linear part")
+    _plant_arguments(red, many=False)
+    red.add_argument("--order", type=int)
+    red.add_argument("--tolerance", type=float, help="bound 2·sum(sigma_i>r) relative to ||G||_inf (per unit)")
+    red.add_argument("--out", required=True)
+    red.set_defaults(func=_cmd_reduce)
     return parser
 
 

@@ -129,16 +129,16 @@ def modal_pair(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, bit_r
     """Build the slip and stick forms from the linear part's matrices.
 
     B's columns are (command, friction); ``bit_row`` is the index of ω_bit in C.
-    The friction must act on the bit speed directly (c_b·B_f ≠ 0) and the
-    command must not (c_b·B_u = 0), as in every lumped chain.
+    The friction must act on the bit speed directly (c_b·B_f ≠ 0), as in every
+    lumped chain; a reduced model may also have c_b·B_u ≠ 0, which enters T_e.
     """
     cb = C[bit_row]
     bu, bf = B[:, 0], B[:, 1]
     cbe = float(cb @ bf)
-    if abs(cbe) < 1e-12 * np.linalg.norm(cb) * np.linalg.norm(bf) or abs(cb @ bu) > 1e-9 * abs(cbe) * np.linalg.norm(bu) / max(np.linalg.norm(bf), 1e-300):
+    if abs(cbe) < 1e-12 * np.linalg.norm(cb) * np.linalg.norm(bf):
         raise ConfigError(
-            "linear part: the friction input must accelerate the bit directly and the command must "
-            "not (relative degree one from T_f to omega_bit, zero from the command)"
+            "linear part: the friction input must act on the bit speed directly "
+            "(relative degree one from torque_friction to omega_bit); it does not"
         )
     te_row = -(cb @ A) / cbe
     te_command = float(-(cb @ bu) / cbe)

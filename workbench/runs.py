@@ -4,31 +4,45 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from plants import build_plant
+from plants.validation import ConfigError
 from workbench.metrics import SSI_DEFINITION, all_metrics
-from workbench.overrides import split_overrides
 from workbench.plotting import paper_figures
-from workbench.scenarios import apply_scenario_overrides, get_scenario
+from workbench.scenarios import apply_scenario_overrides, get_scenario, load_scenario_file
 from workbench.simulate import simulate
+from workbench.sources import plant_sources, route_overrides
 
 __all__ = ["resolve", "simulate_and_write"]
 
 
-def resolve(plant_names: list[str], scenario_name: str, overrides: dict):
-    """The scenario and the plants it names, with ``--set`` overrides applied."""
-    base = get_scenario(scenario_name)
-    scenario_over, plant_over = split_overrides(overrides, plant_names, base.phase)
+def resolve(plant_names: list[str], scenario_name: str | None, overrides: dict,
+            plant_files: list[str] = (), scenario_file: str | None = None):
+    """The scenario (by name or file) and the plants, with ``--set`` overrides applied.
+
+    Returns (scenario, {label: plant}).
+    """
+    if (scenario_name is None) == (scenario_file is None):
+        raise ConfigError("expected exactly one of --scenario NAME or --scenario-file FILE")
+    base = get_scenario(scenario_name) if scenario_file is None else load_scenario_file(scenario_file)
+    sources = plant_sources(plant_names, list(plant_files))
+    scenario_over, per_source = route_overrides(overrides, sources, base.phase)
     scenario = apply_scenario_overrides(base, scenario_over)
-    plants = {name: build_plant(name, scenario.phase, plant_over[name]) for name in plant_names}
-    return scenario, plants
+    built = {}
+    for source, over in zip(sources, per_source):
+        label = source.label
+        while label in built:
+            label += "'"
+        built[label] = source.build(scenario.phase, over)
+    return scenario, built
 
 
 def simulate_and_write(
     plant_names: list[str],
-    scenario_name: str,
+    scenario_name: str | None,
     overrides: dict,
     out_dir: Path,
     *,
+    plant_files: list[str] = (),
+    scenario_file: str | None = None,
     dt: float = 1e-3,
     record_interval: float = 0.01,
     duration: float | None = None,
@@ -39,7 +53,7 @@ def simulate_and_write(
 
     Returns {plant name: (SimResult, metrics dict)}.
     """
-    scenario, plants = resolve(plant_names, scenario_name, overrides)
+    scenario, plants = resolve(plant_names, scenario_name, overrides, plant_files, scenario_file)
     out_dir = Path(out_dir)
     runs = {}
     for name, plant in plants.items():

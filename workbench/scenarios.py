@@ -20,10 +20,12 @@ RPM = 2.0 * math.pi / 60.0
 
 @dataclass(frozen=True)
 class Scenario:
-    """An operating point. omega_d [rad/s], wob [N], duration [s], torque [N·m] or None."""
+    """An operating point. phase: 1 or 2 (the paper's plants depend on it) or None;
+    omega_d [rad/s]: the desired speed (for a torque-driven open loop, the
+    reference speed the metrics use); wob [N]; duration [s]; torque [N·m] or None."""
 
     name: str
-    phase: int
+    phase: int | None
     omega_d: float
     wob: float
     duration: float = 100.0
@@ -31,8 +33,8 @@ class Scenario:
     description: str = ""
 
     def __post_init__(self) -> None:
-        if self.phase not in (1, 2):
-            raise ConfigError(f"phase = {self.phase!r}: expected 1 or 2")
+        if self.phase not in (1, 2, None):
+            raise ConfigError(f"phase = {self.phase!r}: expected 1 or 2 (or none, for a plant that does not depend on it)")
         require_finite("omega_d", self.omega_d)
         require_positive("wob", self.wob)
         require_positive("duration", self.duration)
@@ -54,6 +56,14 @@ SCENARIOS: dict[str, Scenario] = {
                  "phase 2 (2000 m), 13 rad/s, 50 kN: smooth after the start-up transient"),
         Scenario("phase2-stick-slip", 2, 13.0, 100e3, 100.0, None,
                  "phase 2 (2000 m), 13 rad/s, 100 kN: sustained stick-slip"),
+        # Published torque-driven models (REFERENCES.md §1). omega_d is the stable steady sliding
+        # speed at that torque and WOB (`workbench linear`), the reference for the metrics.
+        Scenario("navarro-lopez-smooth", None, 4.3450, 50e3, 100.0, 6000.0,
+                 "navarro-lopez-2dof: u = 6 kN·m, 50 kN: settles on the sliding equilibrium (4.345 rad/s)"),
+        Scenario("navarro-lopez-stick-slip", None, 5.0050, 97347.0, 100.0, 10e3,
+                 "navarro-lopez-2dof: u = 10 kN·m, 97.347 kN: stick-slip from rest"),
+        Scenario("cheng-stick-slip", None, 5.0050, 97347.0, 100.0, 10e3,
+                 "cheng-4dof: u = 10 kN·m, 97.347 kN: stick-slip from rest"),
     )
 }
 
@@ -84,3 +94,36 @@ def apply_scenario_overrides(scenario: Scenario, overrides: dict) -> Scenario:
         check = require_positive if field in ("wob", "duration") else require_finite
         changes[field] = check(key, value) * scale
     return replace(scenario, **changes)
+
+
+_FILE_KEYS = ("name", "phase", "description", *SCENARIO_KEYS)
+
+
+def load_scenario_file(path) -> Scenario:
+    """A scenario from TOML: omega_d or omega_rpm, wob or wob_kN, optional torque (or torque_kNm),
+    duration [s] (default 100), phase (1 or 2, needed by the paper's plants), name, description."""
+    import tomllib
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        table = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such scenario file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    for key in table:
+        if key not in _FILE_KEYS:
+            raise ConfigError(f"{path}: unknown key {key!r}; allowed: {', '.join(_FILE_KEYS)}")
+    for pair in (("omega_d", "omega_rpm"), ("wob", "wob_kN"), ("torque", "torque_kNm")):
+        if all(k in table for k in pair):
+            raise ConfigError(f"{path}: give {pair[0]} or {pair[1]}, not both")
+    for pair in (("omega_d", "omega_rpm"), ("wob", "wob_kN")):
+        if not any(k in table for k in pair):
+            raise ConfigError(f"{path}: missing {pair[0]} (or {pair[1]}); allowed: {', '.join(_FILE_KEYS)}")
+    base = Scenario(str(table.get("name", path.stem)), table.get("phase"), 1.0, 1.0,
+                    description=str(table.get("description", "")))
+    try:
+        return apply_scenario_overrides(base, {k: v for k, v in table.items() if k in SCENARIO_KEYS})
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None

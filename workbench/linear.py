@@ -1,0 +1,136 @@
+"""Linear analysis of a plant: torsional modes, steady sliding equilibria and their stability.
+
+Units: frequencies in Hz, speeds in rad/s, torques in N·m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import eigh
+from scipy.optimize import brentq
+
+from plants.rom import hankel_singular_values
+from plants.validation import ConfigError
+
+__all__ = ["natural_frequencies", "Equilibrium", "equilibria", "open_loop_command", "linear_report"]
+
+
+def natural_frequencies(plant, modes: int = 5) -> np.ndarray:
+    """The first ``modes`` undamped torsional frequencies [Hz], ascending, rigid-body mode excluded.
+
+    A lumped plant: K·v = ω²·M·v of the chain, the top end fixed for a ``speed``
+    top drive and carrying the top-drive inertia otherwise. A plant without a
+    chain (a reduced model): |λ| of the oscillatory poles of its linear part.
+    """
+    if int(modes) != modes or modes < 1:
+        raise ConfigError(f"--modes = {modes!r}: expected an integer >= 1")
+    if hasattr(plant, "disk_arrays"):
+        inertia, k, _, _ = plant.disk_arrays()
+        n = len(inertia)
+        K = np.zeros((n, n))
+        for i, ki in enumerate(k):
+            K[i : i + 2, i : i + 2] += ki * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        M = np.diag(inertia)
+        if plant.top_drive.kind == "speed":
+            K, M = K[1:, 1:], M[1:, 1:]
+        omega2 = eigh(K, M, eigvals_only=True)
+        omega = np.sqrt(np.clip(omega2, 0.0, None))
+        omega = omega[omega > 1e-6 * omega.max()]
+    else:
+        lam = np.linalg.eigvals(plant.linear_part().A)
+        omega = np.sort(np.abs(lam[lam.imag > 0]))
+    return np.sort(omega)[: int(modes)] / (2.0 * math.pi)
+
+
+def open_loop_command(plant, scenario) -> float:
+    """The constant command of the open-loop drive at the scenario (V, N·m or rad/s)."""
+    from controllers.open_loop import OpenLoop
+
+    return OpenLoop.from_plant(plant, scenario).command
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """A steady sliding state: bit speed [rad/s], friction slope [N·m·s/rad], poles, stability."""
+
+    omega_bit: float
+    friction_torque: float
+    friction_slope: float
+    eigenvalues: np.ndarray
+    stable: bool
+
+    def as_dict(self) -> dict:
+        return {
+            "omega_bit": self.omega_bit,
+            "friction_torque": self.friction_torque,
+            "friction_slope": self.friction_slope,
+            "eigenvalues": [[float(z.real), float(z.imag)] for z in self.eigenvalues],
+            "stable": self.stable,
+        }
+
+
+def equilibria(plant, scenario, omega_max: float = 1000.0) -> list[Equilibrium]:
+    """Every steady sliding state (ω_b > 0) under the open-loop command at ``scenario``.
+
+    In steady state ẋ = 0, so ω_b = g_u·u + g_f·T_c(ω_b) with the DC gains
+    g = c_b·(−A)⁻¹·B; velocity-weakening friction can give several roots. Each
+    is linearised with the friction slope dT_c/dω at that speed,
+    A + B_f·(dT_c/dω)·c_b, and is stable when every eigenvalue has Re < 0.
+    """
+    sys = plant.linear_part()
+    names = list(sys.output_labels)
+    cb = sys.C[names.index("omega_bit")]
+    try:
+        dc = -np.linalg.solve(sys.A, sys.B)
+    except np.linalg.LinAlgError:
+        raise ConfigError(
+            f"plant {plant.name!r}: the linear part is singular (no damping to ground), so steady sliding "
+            "speeds are not determined"
+        ) from None
+    g_u, g_f = cb @ dc
+    u = open_loop_command(plant, scenario)
+    fr, radius, wob = plant.friction, plant.bit_radius, scenario.wob
+
+    def residual(w):
+        return w - g_u * u - g_f * fr.sliding_torque(w, radius, wob)
+
+    grid = np.concatenate([[1e-9], np.geomspace(1e-6, omega_max, 20000)])
+    values = residual(grid)
+    roots = []
+    for i in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) <= 0):
+        if values[i] == 0.0:
+            roots.append(grid[i])
+        elif values[i + 1] != 0.0:
+            roots.append(brentq(residual, grid[i], grid[i + 1], xtol=1e-14, rtol=1e-15, maxiter=200))
+    roots = sorted(set(roots))
+    result = []
+    for w in roots:
+        slope = fr.sliding_slope(w, radius, wob)
+        A = sys.A + np.outer(sys.B[:, 1], cb) * slope
+        lam = np.linalg.eigvals(A)
+        lam = lam[np.argsort(-lam.real)]
+        result.append(Equilibrium(float(w), float(fr.sliding_torque(w, radius, wob)), float(slope), lam,
+                                  bool(np.max(lam.real) < 0.0)))
+    return result
+
+
+def linear_report(plant, scenario=None, modes: int = 5) -> dict:
+    """The ``workbench linear`` answer as plain data."""
+    sections = getattr(plant, "sections", ())
+    report = {
+        "plant": plant.name,
+        "natural_frequencies_hz": [float(f) for f in natural_frequencies(plant, modes)],
+        "wave_speed": [s.wave_speed for s in sections] if sections else None,
+        "impedance": [s.impedance for s in sections] if sections else None,
+        "equilibria": None,
+        "hankel_singular_values": [float(s) for s in hankel_singular_values(plant)],
+    }
+    if len(sections) == 1:
+        report["wave_speed"], report["impedance"] = report["wave_speed"][0], report["impedance"][0]
+    if scenario is not None:
+        report["scenario"] = scenario.name
+        report["equilibria"] = [e.as_dict() for e in equilibria(plant, scenario)]
+    return report

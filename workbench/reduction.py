@@ -1,0 +1,103 @@
+"""The reduction report: Hankel singular values, the a-priori bound and measured H∞ errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import control
+import numpy as np
+
+from plants.rom import channel_scales, hankel_singular_values, per_unit
+
+__all__ = ["CHANNELS", "hinf_error", "reduction_report", "write_reduction"]
+
+#: The output channels whose errors are reported: bit speed and surface torque.
+CHANNELS = ("omega_bit", "torque_surface")
+
+
+def hinf_error(full: control.StateSpace, rom: control.StateSpace) -> float:
+    """‖full − rom‖∞ (same inputs and outputs)."""
+    return float(control.norm(full - rom, p="inf"))
+
+
+def _siso(sys, output: str, inp: int) -> control.StateSpace:
+    i = list(sys.output_labels).index(output)
+    return control.ss(sys.A, sys.B[:, [inp]], sys.C[[i], :], sys.D[[i], [inp]])
+
+
+def reduction_report(rom_plant) -> dict:
+    """Everything ``workbench reduce`` prints and writes, as plain data (SI units unless per-unit)."""
+    full_plant = rom_plant.full
+    full, rom = full_plant.linear_part(), rom_plant.linear_part()
+    hsv = hankel_singular_values(full_plant)
+    scales = channel_scales(full_plant, full)
+    channels = {}
+    for output in CHANNELS:
+        for j, inp in enumerate(full.input_labels):
+            g, r = _siso(full, output, j), _siso(rom, output, j)
+            norm = float(control.norm(g, p="inf"))
+            err = hinf_error(g, r)
+            channels[f"{inp}->{output}"] = {"hinf_error": err, "hinf_norm": norm, "relative": err / norm}
+    return {
+        "plant": full_plant.name,
+        "full_order": int(full.nstates),
+        "order": rom_plant.order,
+        "hankel_singular_values": [float(s) for s in hsv],
+        "error_bound_per_unit": rom_plant.error_bound(),
+        "error_hinf_per_unit": hinf_error(per_unit(full, *scales), per_unit(rom, *scales)),
+        "hinf_norm_per_unit": float(control.norm(per_unit(full, *scales), p="inf")),
+        "channels": channels,
+        "per_unit_scales": {
+            "inputs": dict(zip(full.input_labels, map(float, scales[0]))),
+            "outputs": dict(zip(full.output_labels, map(float, scales[1]))),
+        },
+    }
+
+
+def write_reduction(rom_plant, report: dict, out_dir: Path) -> list[Path]:
+    """``reduction.json``, ``hankel_singular_values.png`` and ``bode.png`` into ``out_dir``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "reduction.json").write_text(json.dumps(report, indent=2))
+    hsv = np.array(report["hankel_singular_values"])
+    r = report["order"]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.semilogy(np.arange(1, len(hsv) + 1), hsv, ".", color="tab:blue", label="Hankel singular values (per unit)")
+    tails = 2 * np.concatenate([np.cumsum(hsv[::-1])[::-1][1:], [0.0]])
+    ax.semilogy(np.arange(1, len(hsv)), tails[:-1], "-", color="tab:red", lw=0.9, label="bound $2\\sum_{i>r}\\sigma_i$")
+    ax.axvline(r, color="0.3", ls="--", lw=0.8, label=f"order r = {r}")
+    ax.set_xlabel("index / order r")
+    ax.set_xlim(0, min(len(hsv), 10 * r + 20))
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out_dir / "hankel_singular_values.png", dpi=110)
+    plt.close(fig)
+
+    full, rom = rom_plant.full.linear_part(), rom_plant.linear_part()
+    omega = np.logspace(-2, 3, 600)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    for col, output in enumerate(CHANNELS):
+        g, gr = _siso(full, output, 1), _siso(rom, output, 1)
+        for sys, style, label in ((g, "-", f"full ({full.nstates} states)"), (gr, "--", f"ROM ({rom.nstates})")):
+            resp = sys(1j * omega)
+            h = np.squeeze(resp)
+            axes[0, col].loglog(omega / (2 * np.pi), np.abs(h), style, lw=1.0, label=label)
+            axes[1, col].semilogx(omega / (2 * np.pi), np.degrees(np.unwrap(np.angle(h))), style, lw=1.0)
+        axes[0, col].set_title(f"torque_friction → {output}", fontsize=10)
+        axes[0, col].grid(alpha=0.3, which="both")
+        axes[1, col].grid(alpha=0.3, which="both")
+        axes[1, col].set_xlabel("frequency [Hz]")
+    axes[0, 0].set_ylabel("magnitude [SI]")
+    axes[1, 0].set_ylabel("phase [deg]")
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out_dir / "bode.png", dpi=110)
+    plt.close(fig)
+    return [out_dir / "reduction.json", out_dir / "hankel_singular_values.png", out_dir / "bode.png"]

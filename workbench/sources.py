@@ -1,0 +1,120 @@
+"""Where plants come from: the catalog, plant files and reduced models of either.
+
+A :class:`PlantSource` knows which ``--set`` keys it accepts and builds its
+plant for a scenario's phase. ``rom`` reduces ``rom.of`` (a catalog name or a
+plant file; default ``multi-dof``) to ``rom.order`` states or to the smallest
+order meeting ``rom.tolerance``; the other keys go to the plant being reduced.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from plants import PLANTS, build_plant, plant_defaults
+from plants.files import apply_table_overrides, flatten_table, plant_from_table, read_plant_table
+from plants.rom import reduce_plant
+from plants.validation import ConfigError
+from workbench.scenarios import SCENARIO_KEYS
+
+__all__ = ["PlantSource", "ROM_KEYS", "plant_sources", "route_overrides"]
+
+ROM_KEYS = ("rom.order", "rom.tolerance", "rom.of")
+DEFAULT_ROM_OF = "multi-dof"
+
+
+@dataclass(frozen=True)
+class PlantSource:
+    """kind: 'catalog' (name), 'file' (path) or 'rom' (reduce another source)."""
+
+    kind: str
+    name: str
+
+    @property
+    def label(self) -> str:
+        return Path(self.name).stem if self.kind == "file" else self.name
+
+    def _file_table(self) -> dict:
+        return read_plant_table(Path(self.name))
+
+    def keys(self, phase, rom_of: str | None = None) -> set[str]:
+        """The override keys this source accepts."""
+        if self.kind == "catalog":
+            return set(plant_defaults(self.name, phase))
+        if self.kind == "file":
+            table = self._file_table()
+            return {k for k in flatten_table(table) if "." in k and not k.startswith("rom.")} | (
+                set(ROM_KEYS[:2]) if "rom" in table else set())
+        return set(ROM_KEYS) | _of_source(rom_of).keys(phase)
+
+    def build(self, phase, overrides: dict):
+        if self.kind == "catalog":
+            return build_plant(self.name, phase, overrides)
+        if self.kind == "file":
+            table = self._file_table()
+            rom = dict(table.pop("rom", {}))
+            plain = {k: v for k, v in overrides.items() if not k.startswith("rom.")}
+            apply_table_overrides(table, plain, self.name)
+            plant = plant_from_table(table, self.name, self.label)
+            if not rom and not any(k.startswith("rom.") for k in overrides):
+                return plant
+            for key in ("order", "tolerance"):
+                if f"rom.{key}" in overrides:
+                    rom = {key: overrides[f"rom.{key}"]}
+            return reduce_plant(plant, rom.get("order"), rom.get("tolerance"))
+        of = overrides.get("rom.of", DEFAULT_ROM_OF)
+        inner = {k: v for k, v in overrides.items() if k not in ROM_KEYS}
+        full = _of_source(of).build(phase, inner)
+        order, tolerance = overrides.get("rom.order"), overrides.get("rom.tolerance")
+        if order is None and tolerance is None:
+            raise ConfigError("plant 'rom' needs --set rom.order=R or --set rom.tolerance=TOL")
+        return reduce_plant(full, order, tolerance)
+
+
+def _of_source(of: str | None) -> PlantSource:
+    of = of or DEFAULT_ROM_OF
+    if str(of).endswith(".toml"):
+        return PlantSource("file", str(of))
+    if of not in PLANTS:
+        raise ConfigError(f"rom.of = {of!r}: expected a plant name ({', '.join(PLANTS)}) or a plant file (.toml)")
+    return PlantSource("catalog", of)
+
+
+def plant_sources(names: list[str], files: list[str]) -> list[PlantSource]:
+    """Sources for ``--plant`` names (catalog or ``rom``) and ``--plant-file`` paths."""
+    sources = []
+    for name in names:
+        if name == "rom":
+            sources.append(PlantSource("rom", "rom"))
+        elif name in PLANTS:
+            sources.append(PlantSource("catalog", name))
+        else:
+            raise ConfigError(f"plant = {name!r}: unknown; expected one of {', '.join([*PLANTS, 'rom'])}")
+    for path in files:
+        if not Path(path).is_file():
+            raise ConfigError(f"--plant-file {path}: no such file")
+        sources.append(PlantSource("file", str(path)))
+    if not sources:
+        raise ConfigError("no plant given: expected --plant NAME or --plant-file FILE")
+    return sources
+
+
+def route_overrides(overrides: dict, sources: list[PlantSource], phase) -> tuple[dict, list[dict]]:
+    """Split ``--set`` into scenario overrides and, per source, the keys it accepts.
+
+    A plant key applies to every source that accepts it and must belong to at least one.
+    """
+    scenario = {k: v for k, v in overrides.items() if k in SCENARIO_KEYS}
+    rom_of = overrides.get("rom.of")
+    accepted = [src.keys(phase, rom_of) for src in sources]
+    per_source = [{} for _ in sources]
+    for key, value in overrides.items():
+        if key in SCENARIO_KEYS:
+            continue
+        owners = [i for i, keys in enumerate(accepted) if key in keys]
+        if not owners:
+            valid = sorted(set(SCENARIO_KEYS).union(*accepted))
+            raise ConfigError(f"--set {key}: unknown key; valid: {', '.join(valid)}")
+        for i in owners:
+            per_source[i][key] = value
+    return scenario, per_source
