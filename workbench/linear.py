@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import eigh
-from scipy.optimize import brentq
+from scipy.optimize import brentq, minimize_scalar
 
 from plants.rom import hankel_singular_values
 from plants.validation import ConfigError
@@ -36,9 +36,9 @@ def natural_frequencies(plant, modes: int = 5) -> np.ndarray:
         M = np.diag(inertia)
         if plant.top_drive.kind == "speed":
             K, M = K[1:, 1:], M[1:, 1:]
-        omega2 = eigh(K, M, eigvals_only=True)
-        omega = np.sqrt(np.clip(omega2, 0.0, None))
-        omega = omega[omega > 1e-6 * omega.max()]
+        omega = np.sqrt(np.clip(np.sort(eigh(K, M, eigvals_only=True)), 0.0, None))
+        if plant.top_drive.kind != "speed":
+            omega = omega[1:]  # the free chain's rigid-body mode (ω = 0)
     else:
         lam = np.linalg.eigvals(plant.linear_part().A)
         omega = np.sort(np.abs(lam[lam.imag > 0]))
@@ -98,6 +98,16 @@ def equilibria(plant, scenario, omega_max: float = 1000.0) -> list[Equilibrium]:
         return w - g_u * u - g_f * fr.sliding_torque(w, radius, wob)
 
     grid = np.concatenate([[1e-9], np.geomspace(1e-6, omega_max, 20000)])
+    values = residual(grid)
+    # Two roots close together (near a fold) hide in one grid cell: add each local
+    # extremum of the residual as a bracket point, so both are seen.
+    extra = []
+    for i in np.flatnonzero(np.diff(np.sign(np.diff(values))) != 0) + 1:
+        sign = 1.0 if values[i] < values[i - 1] else -1.0
+        found = minimize_scalar(lambda w: sign * residual(w), bounds=(grid[i - 1], grid[i + 1]), method="bounded",
+                                options={"xatol": 1e-12})
+        extra.append(found.x)
+    grid = np.sort(np.concatenate([grid, extra]))
     values = residual(grid)
     roots = []
     for i in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) <= 0):

@@ -121,9 +121,9 @@ def load_scenario_file(path) -> Scenario:
     for pair in (("omega_d", "omega_rpm"), ("wob", "wob_kN")):
         if not any(k in table for k in pair):
             raise ConfigError(f"{path}: missing {pair[0]} (or {pair[1]}); allowed: {', '.join(_FILE_KEYS)}")
-    base = Scenario(str(table.get("name", path.stem)), table.get("phase"), 1.0, 1.0,
-                    description=str(table.get("description", "")))
     try:
+        base = Scenario(str(table.get("name", path.stem)), table.get("phase"), 1.0, 1.0,
+                        description=str(table.get("description", "")))
         return apply_scenario_overrides(base, {k: v for k, v in table.items() if k in SCENARIO_KEYS})
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None

@@ -105,6 +105,7 @@ def simulate(
     record_interval: float = 0.01,
     duration: float | None = None,
     record_states: bool = False,
+    initial_state: np.ndarray | None = None,
 ) -> SimResult:
     """Simulate ``plant`` from rest with the bit stuck, under ``scenario``.
 
@@ -112,6 +113,8 @@ def simulate(
     plant step [s], ``record_interval`` [s] a multiple of it, ``duration`` [s]
     defaults to the scenario's. With ``record_states`` the full state of the
     linear part is kept too (``result.states``, one row per sample; costly for large N).
+    ``initial_state`` (in the linear part's state coordinates, with the bit
+    slipping: |ω_b| > D_v) replaces the start from rest with the bit stuck.
     """
     from controllers.open_loop import OpenLoop
 
@@ -138,10 +141,12 @@ def simulate(
     disc = discretize(plant, dt)
     n_steps = round(duration / dt)
     n_records = n_steps // rec_every + 1
-    return _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, record_states)
+    return _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, record_states,
+                initial_state)
 
 
-def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, record_states) -> SimResult:
+def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, record_states,
+         initial_state) -> SimResult:
     pair, names, dt = disc.pair, disc.output_names, disc.dt
     slip, stick = pair.slip, pair.stick
     fr, wob = plant.friction, scenario.wob
@@ -161,6 +166,16 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
     zs = np.zeros(slip.lam.shape[0], dtype=complex)
     zk = np.zeros(stick.lam.shape[0], dtype=complex)
     sc = np.array([kernel.STICK, 1.0, 0.0])
+    if initial_state is not None:
+        x0 = np.asarray(initial_state, dtype=float)
+        if x0.shape != (slip.V.shape[0],) or not np.all(np.isfinite(x0)):
+            raise ConfigError(f"initial_state: expected {slip.V.shape[0]} finite values, got shape {x0.shape}")
+        w0 = float(pair.bit_speed @ x0)
+        if abs(w0) <= fr.velocity_threshold:
+            raise ConfigError(f"initial_state: omega_bit = {w0!r}; expected a slipping bit, |omega_bit| > D_v")
+        sigma = 1.0 if w0 > 0 else -1.0
+        zs[:] = slip.W @ x0
+        sc[:] = (kernel.SLIP, sigma, sigma * float(fr.sliding_torque(w0, plant.bit_radius, wob)))
     Y = np.zeros((n_records, len(d_out)))
     F = np.zeros(n_records)
     S = np.zeros(n_records)
@@ -169,7 +184,6 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
     rec_pos = np.ones(1, dtype=np.int64)
     rec_state = np.zeros(1, dtype=np.int64)
     y_now = np.zeros(len(d_out))
-    S[0] = 1.0
 
     controller.reset()
     t = 0.0
@@ -183,8 +197,13 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
         if not math.isfinite(u):
             raise SimulationError(f"controller {controller.name!r} returned a non-finite command {u!r} at t = {t:.6g} s")
         if first:  # the t = 0 sample sees the command just applied (feedthrough)
-            Y[0] = d_out * u
-            Y[0, bit] = 0.0
+            if initial_state is None:
+                Y[0] = d_out * u
+                Y[0, bit] = 0.0
+                S[0] = 1.0
+            else:
+                Y[0] = np.real(out_s @ zs) + d_out * u
+                F[0] = sc[2]
             first = False
         steps = min(chunk, n_steps - done)
         status, t_status = kernel.advance(
