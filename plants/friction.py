@@ -1,8 +1,8 @@
 """Bit–rock friction: the Karnopp law with Stribeck decay (MODEL.md §4).
 
 Torques in N·m, speeds in rad/s, weight on bit in N, radius in m.
-The simulator calls :func:`sliding_torque_scalar` from its compiled loop; the
-array functions here are the same law for analysis, plots and tests.
+The simulator's compiled loop evaluates the same law on scalars
+(:func:`workbench.kernel._sliding`); the functions here serve analysis, plots and tests.
 """
 
 from __future__ import annotations
@@ -11,23 +11,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from plants.validation import ConfigError, require_nonnegative, require_positive
 
-__all__ = ["FrictionLaw", "sliding_torque_scalar"]
+__all__ = ["FrictionLaw", "STRIBECK_SPEED"]
 
 #: Reference speed ν that makes the Stribeck exponent dimensionless [rad/s].
 STRIBECK_SPEED = 1.0
-
-
-@njit(cache=True)
-def sliding_torque_scalar(speed_abs, torque_static, torque_coulomb, decay):
-    """Magnitude of the sliding friction torque T_c(|ω|) [N·m].
-
-    ``torque_static`` = R_b·W·μ_s, ``torque_coulomb`` = R_b·W·μ_c, ``decay`` = γ_b/ν [s/rad].
-    """
-    return torque_coulomb + (torque_static - torque_coulomb) * math.exp(-decay * speed_abs)
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,6 @@ import math
 import numpy as np
 from numba import njit
 
-from plants.friction import sliding_torque_scalar
 from workbench.modal import phi12, phi_coefficients
 
 __all__ = ["advance", "SLIP", "STICK", "STATUS_OK", "STATUS_NONFINITE", "STATUS_EVENTS"]
@@ -29,18 +28,33 @@ EVENT_STICK = 1.0
 EVENT_SLIP = 2.0
 
 _MAX_SUBSTEPS = 20
-#: Reassociation lets LLVM vectorise the modal sums; "nnan"/"ninf" stay off so the
-#: non-finite checks keep their meaning.
+#: Reassociation lets LLVM vectorise the modal sums ("nnan"/"ninf" stay off). It may also
+#: cancel an overflow inside a sum, so non-finite states are caught in plain arithmetic too.
 _FAST = {"contract", "reassoc", "nsz", "arcp"}
 
 
 @njit(cache=True)
 def _sliding(speed_along, ts, tc, decay):
-    """T_c at speed σω (>= 0 assumed; negative treated as 0) and its slope d T_c/d(σω)."""
+    """T_c at speed σω (negative treated as 0), its slope dT_c/d(σω) and exp(−γ·σω).
+
+    The law of :meth:`plants.friction.FrictionLaw.sliding_torque` with T_s = R_b·W·μ_s,
+    T_c,∞ = R_b·W·μ_c and γ = γ_b/ν (the tests check the two agree on every recorded sample).
+    """
     s = speed_along if speed_along > 0.0 else 0.0
-    value = sliding_torque_scalar(s, ts, tc, decay)
-    slope = -(ts - tc) * decay * math.exp(-decay * s) if speed_along > 0.0 else 0.0
-    return value, slope
+    e = math.exp(-decay * s)
+    slope = -(ts - tc) * decay * e if speed_along > 0.0 else 0.0
+    return tc + (ts - tc) * e, slope, e
+
+
+@njit(cache=True)
+def _sliding_near(speed_along, speed_ref, e_ref, ts, tc, decay):
+    """As :func:`_sliding`, reusing e_ref = exp(−γ·speed_ref) when the speed has moved little:
+    exp(−γ·s) = e_ref·exp(−γ·(s − s_ref)), the second factor by its Taylor series (to 1e-18)."""
+    d = -decay * (speed_along - speed_ref)
+    if speed_along <= 0.0 or speed_ref <= 0.0 or abs(d) > 1e-2:
+        return _sliding(speed_along, ts, tc, decay)
+    e = e_ref * (1.0 + d * (1.0 + d / 2.0 * (1.0 + d / 3.0 * (1.0 + d / 4.0 * (1.0 + d / 5.0 * (1.0 + d / 6.0))))))
+    return tc + (ts - tc) * e, -(ts - tc) * decay * e, e
 
 
 @njit(cache=True)
@@ -121,6 +135,37 @@ def _project(x, cb, bf, cbe):
 
 
 @njit(cache=True)
+def _finite(x):
+    """math.isfinite outside the fast-math code (whose flags may fold the test away)."""
+    return math.isfinite(x)
+
+
+@njit(cache=True, fastmath=_FAST)
+def _prepare(a, pb, pe, pr, q, u, qa, bu, pep):
+    """Per-call (command held) products for the hot loop: qa = q∘a, bu = pb·u, pep = pe − pr,
+    and the scalars Re Σ q·bu, Re Σ q·pe, Re Σ q·pr (the row q read through the step)."""
+    c_bu = 0.0
+    c_pe = 0.0
+    c_pr = 0.0
+    for i in range(a.shape[0]):
+        qa[i] = q[i] * a[i]
+        bu[i] = pb[i] * u
+        pep[i] = pe[i] - pr[i]
+        c_bu += (q[i] * bu[i]).real
+        c_pe += (q[i] * pe[i]).real
+        c_pr += (q[i] * pr[i]).real
+    return c_bu, c_pe, c_pr
+
+
+@njit(cache=True, fastmath=_FAST)
+def _re_dot(q, z):
+    acc = 0.0
+    for i in range(z.shape[0]):
+        acc += q[i].real * z[i].real - q[i].imag * z[i].imag
+    return acc
+
+
+@njit(cache=True)
 def _log_event(events, n_events, time, kind):
     if n_events[0] < events.shape[0]:
         events[n_events[0], 0] = time
@@ -166,14 +211,17 @@ def advance(
     tmp_s = np.empty(ms, dtype=np.complex128)
     tmp_k = np.empty(mk, dtype=np.complex128)
     x = np.empty(n)
-    c_ad_s = np.empty(ms, dtype=np.complex128)
-    c_pb_s = np.empty(ms, dtype=np.complex128)
-    c_pe_s = np.empty(ms, dtype=np.complex128)
-    c_pr_s = np.empty(ms, dtype=np.complex128)
-    c_ad_k = np.empty(mk, dtype=np.complex128)
-    c_pb_k = np.empty(mk, dtype=np.complex128)
     c_pe_k = np.empty(mk, dtype=np.complex128)
     c_pr_k = np.empty(mk, dtype=np.complex128)
+    # The loop always reads the coefficients from a_*/p_* (no array rebinding in the hot
+    # path); after a transition they are recomputed for the rest of the step, then restored.
+    a_s, p_b, p_e, p_r = ad_s.copy(), pb_s.copy(), pe_s.copy(), pr_s.copy()
+    a_k, p_bk = ad_k.copy(), pb_k.copy()
+    qa_s, bu_s, pep_s = np.empty(ms, np.complex128), np.empty(ms, np.complex128), np.empty(ms, np.complex128)
+    qa_k, bu_k, pep_k = np.empty(mk, np.complex128), np.empty(mk, np.complex128), np.empty(mk, np.complex128)
+    c_bu, c_pe, s2 = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
+    c_bu_k, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
+    replaced = False
     for step in range(n_steps):
         t_step = t0 + step * h
         remaining = h
@@ -181,51 +229,53 @@ def advance(
             if remaining <= 1e-12 * h:
                 break
             t_here = t_step + (h - remaining)
-            if sub == 0:
-                a_s, p_b, p_e, p_r, s2 = ad_s, pb_s, pe_s, pr_s, s2_h
-                a_k, p_bk = ad_k, pb_k
-            else:
-                phi_coefficients(ls, remaining, bs, es, c_ad_s, c_pb_s, c_pe_s, c_pr_s)
-                phi_coefficients(lk, remaining, bk, zero_e, c_ad_k, c_pb_k, c_pe_k, c_pr_k)
-                a_s, p_b, p_e, p_r = c_ad_s, c_pb_s, c_pe_s, c_pr_s
-                a_k, p_bk = c_ad_k, c_pb_k
-                s2 = _row(qb_s, c_pr_s)
+            if sub > 0:
+                phi_coefficients(ls, remaining, bs, es, a_s, p_b, p_e, p_r)
+                phi_coefficients(lk, remaining, bk, zero_e, a_k, p_bk, c_pe_k, c_pr_k)
+                c_bu, c_pe, s2 = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
+                c_bu_k, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
+                replaced = True
             if sc[0] == SLIP:
                 sigma = sc[1]
                 f0 = sc[2]
-                wf = 0.0
-                for i in range(ms):
-                    zf[i] = a_s[i] * zs[i] + p_b[i] * u + p_e[i] * f0
-                    wf += (qb_s[i] * zf[i]).real
-                if not math.isfinite(wf):
+                # ω_b at the end of the interval with the friction held at f0.
+                wf = _re_dot(qa_s, zs) + c_bu + c_pe * f0
+                if not _finite(wf):
                     return STATUS_NONFINITE, t_here
                 # Implicit end friction: ω1 = wf + s2·(σ·T_c(σ·ω1) − f0).
-                val, slope = _sliding(sigma * wf, ts, tc, decay)
+                val, slope, e_ref = _sliding(sigma * wf, ts, tc, decay)
                 w1 = wf + s2 * (sigma * val - f0)
-                for _ in range(8):
-                    val, slope = _sliding(sigma * w1, ts, tc, decay)
-                    res = w1 - wf - s2 * (sigma * val - f0)
-                    w1 -= res / (1.0 - s2 * slope)
-                    if abs(res) <= 1e-14 * (1.0 + abs(w1)):
-                        break
-                val, slope = _sliding(sigma * w1, ts, tc, decay)
                 f1 = sigma * val
-                leaves_band = sigma * w1 > dv
-                w0 = 0.0 if leaves_band else _row(qb_s, zs)  # ω_b at the start, needed only near the band
-                if leaves_band or sigma * w0 <= dv:
-                    # Still slipping (or just broken away and not yet out of the band).
+                for _ in range(8):
+                    val, slope, _ = _sliding_near(sigma * w1, sigma * wf, e_ref, ts, tc, decay)
+                    dw = -(w1 - wf - s2 * (sigma * val - f0)) / (1.0 - s2 * slope)
+                    w1 += dw
+                    f1 = sigma * val + slope * dw  # T_c at the updated speed, to first order in dw
+                    # Newton converges quadratically: after a correction below 1e-7 the next is ~1e-14.
+                    if abs(dw) <= 1e-7 * (1.0 + abs(w1)):
+                        break
+                if sigma * w1 > dv:  # the common case: still slipping at the end of the step
+                    for i in range(ms):
+                        zs[i] = a_s[i] * zs[i] + bu_s[i] + pep_s[i] * f0 + p_r[i] * f1
+                    sc[2] = f1
+                    remaining = 0.0
+                    continue
+                for i in range(ms):
+                    zf[i] = a_s[i] * zs[i] + bu_s[i] + p_e[i] * f0
+                w0 = _row(qb_s, zs)  # ω_b at the start of the interval
+                if sigma * w0 <= dv:
+                    # Just broken away and not yet out of the band: it sticks again if |T_e| <= T_s.
                     for i in range(ms):
                         zs[i] = zf[i] + p_r[i] * (f1 - f0)
                     sc[2] = f1
-                    if sigma * w1 <= dv:
-                        te = _row(qte_s, zs) + te_cmd * u
-                        if abs(te) <= ts:
-                            _to_state(Vs, ws, zs, x)
-                            _project(x, cb, bf, cbe)
-                            _from_state(Wk, x, zk)
-                            sc[0] = STICK
-                            sc[2] = te
-                            _log_event(events, n_events, t_here + remaining, EVENT_STICK)
+                    te = _row(qte_s, zs) + te_cmd * u
+                    if abs(te) <= ts:
+                        _to_state(Vs, ws, zs, x)
+                        _project(x, cb, bf, cbe)
+                        _from_state(Wk, x, zk)
+                        sc[0] = STICK
+                        sc[2] = te
+                        _log_event(events, n_events, t_here + remaining, EVENT_STICK)
                     remaining = 0.0
                     continue
                 # The bit reaches the stick band within the interval: friction ramps to σ·T_s there.
@@ -236,7 +286,7 @@ def advance(
                     for i in range(ms):
                         zs[i] = tmp_s[i]
                     w_end = _row(qb_s, zs)
-                    val, slope = _sliding(sigma * w_end, ts, tc, decay)
+                    val, slope, _ = _sliding(sigma * w_end, ts, tc, decay)
                     sc[2] = sigma * val
                     remaining = 0.0
                     continue
@@ -257,14 +307,12 @@ def advance(
                     sc[2] = sc[1] * ts
                 remaining -= tau
             else:
-                for i in range(mk):
-                    tmp_k[i] = a_k[i] * zk[i] + p_bk[i] * u
-                te = _row(qte_k, tmp_k) + te_cmd * u
-                if not math.isfinite(te):
+                te = _re_dot(qa_k, zk) + c_bu_k + te_cmd * u  # T_e at the end of the interval
+                if not _finite(te):
                     return STATUS_NONFINITE, t_here
                 if abs(te) <= ts:
                     for i in range(mk):
-                        zk[i] = tmp_k[i]
+                        zk[i] = a_k[i] * zk[i] + bu_k[i]
                     sc[2] = te
                     remaining = 0.0
                     continue
@@ -281,18 +329,38 @@ def advance(
                 sc[2] = sigma * ts
                 _log_event(events, n_events, t_here + tau, EVENT_SLIP)
                 remaining -= tau
+        if replaced:  # coefficients were replaced after a transition: restore the step's
+            a_s[:] = ad_s
+            p_b[:] = pb_s
+            p_e[:] = pe_s
+            p_r[:] = pr_s
+            a_k[:] = ad_k
+            p_bk[:] = pb_k
+            c_bu, c_pe, s2 = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
+            c_bu_k, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
+            replaced = False
         rec_state[0] += 1
         if rec_state[0] >= rec_every:
             rec_state[0] = 0
             row = rec_pos[0]
             if row < Y.shape[0]:
-                stuck = sc[0] == STICK
-                _outputs(Ck if stuck else Cs, zk if stuck else zs, d_out, u, stuck, bit_out, Y[row])
+                if sc[0] == STICK:
+                    _outputs(Ck, zk, d_out, u, True, bit_out, Y[row])
+                    S[row] = 1.0
+                else:
+                    _outputs(Cs, zs, d_out, u, False, bit_out, Y[row])
+                    S[row] = 0.0
                 F[row] = sc[2]
-                S[row] = 1.0 if stuck else 0.0
                 rec_pos[0] = row + 1
-    stuck = sc[0] == STICK
-    _outputs(Ck if stuck else Cs, zk if stuck else zs, d_out, u, stuck, bit_out, y_now)
+                # The fast-math sums may reassociate an overflow away; the recorded outputs
+                # (plain arithmetic) cannot, so every record also checks the state.
+                for j in range(Y.shape[1]):
+                    if not _finite(Y[row, j]):
+                        return STATUS_NONFINITE, t_step
+    if sc[0] == STICK:
+        _outputs(Ck, zk, d_out, u, True, bit_out, y_now)
+    else:
+        _outputs(Cs, zs, d_out, u, False, bit_out, y_now)
     if n_events[0] >= events.shape[0]:
         return STATUS_EVENTS, t0 + n_steps * h
     return STATUS_OK, t0 + n_steps * h

@@ -14,6 +14,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from plants.friction import STRIBECK_SPEED
 from plants.validation import ConfigError, require_positive
 from workbench import kernel
 from workbench.modal import ModalPair, modal_pair, phi_coefficients
@@ -90,7 +91,7 @@ def max_time_step(plant, wob: float, dt: float = 1e-3) -> float:
     """
     disc = discretize(plant, dt)
     fr = plant.friction
-    slope = (fr.static_torque(plant.bit_radius, wob) - fr.coulomb_torque(plant.bit_radius, wob)) * fr.stribeck_decay
+    slope = (fr.static_torque(plant.bit_radius, wob) - fr.coulomb_torque(plant.bit_radius, wob)) * fr.stribeck_decay / STRIBECK_SPEED
     h_local = 2.0 * math.pi / (STEPS_PER_LOCAL_PERIOD * disc.local_frequency) if disc.local_frequency > 0 else math.inf
     h_contract = MAX_FRICTION_COUPLING * dt / (abs(disc.s2) * slope) if slope > 0 else math.inf
     return min(h_local, h_contract)
@@ -213,7 +214,7 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
             stick.lam, stick.b, disc.stick_coeffs[0], disc.stick_coeffs[1], qte_k,
             stick.V, stick.weight, stick.W, out_k,
             d_out, bit, pair.bit_speed, pair.friction_column, cbe, pair.te_command,
-            ts, tc, fr.stribeck_decay, fr.velocity_threshold,
+            ts, tc, fr.stribeck_decay / STRIBECK_SPEED, fr.velocity_threshold,
             rec_every, rec_state, Y, F, S, rec_pos, events, n_events, y_now,
         )
         if status == kernel.STATUS_NONFINITE:
