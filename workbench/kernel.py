@@ -222,6 +222,8 @@ def advance(
     c_bu, c_pe, s2 = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
     c_bu_k, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
     replaced = False
+    carried = False  # wa holds Re Σ (q∘a)·z of the current mode's state and step coefficients
+    wa = 0.0
     for step in range(n_steps):
         t_step = t0 + step * h
         remaining = h
@@ -229,6 +231,8 @@ def advance(
             if remaining <= 1e-12 * h:
                 break
             t_here = t_step + (h - remaining)
+            use_carry = carried and sub == 0
+            carried = False
             if sub > 0:
                 phi_coefficients(ls, remaining, bs, es, a_s, p_b, p_e, p_r)
                 phi_coefficients(lk, remaining, bk, zero_e, a_k, p_bk, c_pe_k, c_pr_k)
@@ -239,7 +243,9 @@ def advance(
                 sigma = sc[1]
                 f0 = sc[2]
                 # ω_b at the end of the interval with the friction held at f0.
-                wf = _re_dot(qa_s, zs) + c_bu + c_pe * f0
+                if not use_carry:
+                    wa = _re_dot(qa_s, zs)
+                wf = wa + c_bu + c_pe * f0
                 if not _finite(wf):
                     return STATUS_NONFINITE, t_here
                 # Implicit end friction: ω1 = wf + s2·(σ·T_c(σ·ω1) − f0).
@@ -255,8 +261,12 @@ def advance(
                     if abs(dw) <= 1e-7 * (1.0 + abs(w1)):
                         break
                 if sigma * w1 > dv:  # the common case: still slipping at the end of the step
+                    wa = 0.0  # and the next step's Re(q∘a·z), in the same pass
                     for i in range(ms):
-                        zs[i] = a_s[i] * zs[i] + bu_s[i] + pep_s[i] * f0 + p_r[i] * f1
+                        znew = a_s[i] * zs[i] + bu_s[i] + pep_s[i] * f0 + p_r[i] * f1
+                        zs[i] = znew
+                        wa += qa_s[i].real * znew.real - qa_s[i].imag * znew.imag
+                    carried = sub == 0
                     sc[2] = f1
                     remaining = 0.0
                     continue
@@ -307,12 +317,18 @@ def advance(
                     sc[2] = sc[1] * ts
                 remaining -= tau
             else:
-                te = _re_dot(qa_k, zk) + c_bu_k + te_cmd * u  # T_e at the end of the interval
+                if not use_carry:
+                    wa = _re_dot(qa_k, zk)
+                te = wa + c_bu_k + te_cmd * u  # T_e at the end of the interval
                 if not _finite(te):
                     return STATUS_NONFINITE, t_here
                 if abs(te) <= ts:
+                    wa = 0.0  # and the next step's Re(q∘a·z), in the same pass
                     for i in range(mk):
-                        zk[i] = a_k[i] * zk[i] + bu_k[i]
+                        znew = a_k[i] * zk[i] + bu_k[i]
+                        zk[i] = znew
+                        wa += qa_k[i].real * znew.real - qa_k[i].imag * znew.imag
+                    carried = sub == 0
                     sc[2] = te
                     remaining = 0.0
                     continue
