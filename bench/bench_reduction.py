@@ -1,6 +1,6 @@
 """Reduced-order models: simulation speed against the full 200-DOF model, and the cost of reducing.
 
-Wall-clock seconds, best of three after a warm-up (kernel compiled, modal forms cached).
+Wall-clock seconds, best of seven after a warm-up (kernel compiled, modal forms cached).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from workbench.simulate import simulate
 ORDERS = (12, 16, 20)
 
 
-def _timed(plant, scenario, repeats=3):
+def _timed(plant, scenario, repeats=7):
     simulate(plant, scenario, duration=1.0)
     best, result = np.inf, None
     for _ in range(repeats):
