@@ -121,7 +121,7 @@ def equilibria(plant, scenario, omega_max: float = 1000.0) -> list[Equilibrium]:
         slope = fr.sliding_slope(w, radius, wob)
         A = sys.A + np.outer(sys.B[:, 1], cb) * slope
         lam = np.linalg.eigvals(A)
-        lam = lam[np.argsort(-lam.real)]
+        lam = lam[np.lexsort((-lam.imag, -lam.real))]  # rightmost first, positive frequency first
         result.append(Equilibrium(float(w), float(fr.sliding_torque(w, radius, wob)), float(slope), lam,
                                   bool(np.max(lam.real) < 0.0)))
     return result
