@@ -16,7 +16,7 @@ import numpy as np
 import plants
 from solve_ivp_baseline import simulate_solve_ivp
 from workbench import metrics
-from workbench.scenarios import SCENARIOS, get_scenario
+from workbench.scenarios import PAPER_SCENARIOS, get_scenario
 from workbench import simulate as simulate_module
 from workbench.simulate import discretize, simulate
 
@@ -36,7 +36,7 @@ def scenario_table() -> None:
     print("\n### 100 s of each paper scenario (dt = 1 ms, 10 ms records)\n")
     print("| scenario | two-dof [s] | multi-dof N=200 [s] | solve_ivp N=200 [s] | speed-up | peak ratio: workbench / solve_ivp |")
     print("|---|---|---|---|---|---|")
-    for name in SCENARIOS:
+    for name in PAPER_SCENARIOS:
         scenario = get_scenario(name)
         times = {}
         for plant_name in ("two-dof", "multi-dof"):

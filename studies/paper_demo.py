@@ -15,7 +15,7 @@ from pathlib import Path
 
 from workbench.metrics import SSI_DEFINITION
 from workbench.runs import simulate_and_write
-from workbench.scenarios import SCENARIOS
+from workbench.scenarios import PAPER_SCENARIOS, SCENARIOS
 
 PLANTS = ["two-dof", "multi-dof"]
 COLUMNS = ["ssi", "stick_fraction", "omega_bit_peak_ratio", "period", "torque_surface_range", "tracking_rms", "settling_time"]
@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     rows = []
     start = time.perf_counter()
-    for name, scenario in SCENARIOS.items():
+    for name in PAPER_SCENARIOS:
         runs = simulate_and_write(PLANTS, name, {}, out / name)
         for plant, (_, metrics) in runs.items():
             rows.append((name, plant, metrics))
@@ -54,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, plant, metrics in rows:
         lines.append(f"| {name} | {plant} | " + " | ".join(_cell(metrics[c]) for c in COLUMNS) + " |")
     lines.append("")
-    for name, scenario in SCENARIOS.items():
+    for name in PAPER_SCENARIOS:
+        scenario = SCENARIOS[name]
         lines += [f"## {name}", "", scenario.description, ""]
         for fig in ("speeds", "torque_bit", "torque_friction", "bit_speed_vs_twist"):
             lines.append(f"![{fig}]({name}/{fig}.png)")

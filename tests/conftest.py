@@ -11,7 +11,6 @@ from workbench.scenarios import get_scenario
 from workbench.simulate import simulate
 
 FIDELITIES = ("two-dof", "multi-dof")
-SCENARIO_NAMES = ("phase1-smooth", "phase1-stick-slip", "phase2-smooth", "phase2-stick-slip")
 
 
 @lru_cache(maxsize=None)

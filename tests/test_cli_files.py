@@ -11,8 +11,8 @@ from workbench.scenarios import load_scenario_file
 from plants.validation import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
-PAPER_FILE = str(ROOT / "studies" / "plants" / "paper-phase2-200dof.toml")
-SCENARIO_FILE = str(ROOT / "studies" / "scenarios" / "phase2-heavy.toml")
+PAPER_FILE = str(ROOT / "studies" / "plant_files" / "paper-phase2-200dof.toml")
+SCENARIO_FILE = str(ROOT / "studies" / "scenario_files" / "phase2-heavy.toml")
 
 
 def test_scenario_file_units():

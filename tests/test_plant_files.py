@@ -64,7 +64,7 @@ def test_two_disk_chain_frequency():
 
 
 def test_multi_section_static_stiffness_is_the_series_sum():
-    plant = load_plant_file(ROOT / "studies" / "plants" / "pipe-hwdp-collars.toml")
+    plant = load_plant_file(ROOT / "studies" / "plant_files" / "pipe-hwdp-collars.toml")
     series = 1.0 / sum(1.0 / s.stiffness for s in plant.sections)
     assert plant.chain.static_stiffness == pytest.approx(series, rel=1e-12)
     sys = plant.linear_part()  # and in the assembled linear part (speed source at rest holding a bit torque)
@@ -79,11 +79,11 @@ def test_multi_section_static_stiffness_is_the_series_sum():
 def _table_of(plant) -> dict:
     import tomllib
 
-    return tomllib.loads((ROOT / "studies" / "plants" / f"{plant.name}.toml").read_text())
+    return tomllib.loads((ROOT / "studies" / "plant_files" / f"{plant.name}.toml").read_text())
 
 
 def test_paper_plant_file_equals_the_catalog():
-    from_file = load_plant_file(ROOT / "studies" / "plants" / "paper-phase2-200dof.toml")
+    from_file = load_plant_file(ROOT / "studies" / "plant_files" / "paper-phase2-200dof.toml")
     catalog = plants.build_plant("multi-dof", 2)
     assert from_file.chain == catalog.chain
     assert np.array_equal(from_file.linear_part().A, catalog.linear_part().A)

@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, replace
 
 from plants.validation import ConfigError, require_positive, require_finite
 
-__all__ = ["Scenario", "SCENARIOS", "get_scenario", "SCENARIO_KEYS", "apply_scenario_overrides", "RPM"]
+__all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "get_scenario", "SCENARIO_KEYS", "apply_scenario_overrides", "RPM"]
 
 #: One revolution per minute in rad/s.
 RPM = 2.0 * math.pi / 60.0
@@ -66,6 +66,9 @@ SCENARIOS: dict[str, Scenario] = {
                  "cheng-4dof: u = 10 kN·m, 97.347 kN: stick-slip from rest"),
     )
 }
+
+#: The paper's four scenarios (MODEL.md §5), run on its 2-DOF and N-DOF models.
+PAPER_SCENARIOS = ("phase1-smooth", "phase1-stick-slip", "phase2-smooth", "phase2-stick-slip")
 
 #: Keys of ``--set`` that act on the scenario, with their conversion to SI.
 SCENARIO_KEYS = {
