@@ -108,19 +108,20 @@ def _build_multi_dof(name: str, params: dict) -> LumpedPlant:
     return LumpedPlant(name, top_drive, chain, bit, friction, tuple(params.items()), (section,))
 
 
+# Shared by the published torque-driven models (REFERENCES.md §1): table damping, bit and friction.
+_PUBLISHED = {
+    "top_drive.kind": "torque",
+    "top_drive.damping": 425.0,
+    "bit.inertia": 471.9698,
+    "bit.damping": 50.0,
+    "bit.radius": 0.155575,
+    **_FRICTION,
+}
+
+
 def _navarro_lopez_defaults(phase) -> dict:
     # Navarro-López & Cortés 2007, values as encoded in public code (REFERENCES.md §1).
-    return {
-        "top_drive.kind": "torque",
-        "top_drive.inertia": 2122.0,
-        "top_drive.damping": 425.0,
-        "string.stiffness": 861.5336,
-        "string.damping": 172.3067,
-        "bit.inertia": 471.9698,
-        "bit.damping": 50.0,
-        "bit.radius": 0.155575,
-        **_FRICTION,
-    }
+    return {**_PUBLISHED, "top_drive.inertia": 2122.0, "string.stiffness": 861.5336, "string.damping": 172.3067}
 
 
 #: Cheng, Wu & Chen 2018 4-DOF (REFERENCES.md §1): rotary table, drill pipes, collars, bit.
@@ -128,15 +129,7 @@ _CHENG_CHAIN = Chain(inertias=(2782.25, 750.0), stiffness=(698.063, 1080.0, 907.
 
 
 def _cheng_defaults(phase) -> dict:
-    return {
-        "top_drive.kind": "torque",
-        "top_drive.inertia": 930.0,
-        "top_drive.damping": 425.0,
-        "bit.inertia": 471.9698,
-        "bit.damping": 50.0,
-        "bit.radius": 0.155575,
-        **_FRICTION,
-    }
+    return {**_PUBLISHED, "top_drive.inertia": 930.0}
 
 
 def _build_cheng(name: str, params: dict) -> LumpedPlant:
