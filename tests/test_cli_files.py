@@ -76,3 +76,49 @@ def test_linear_json_keys(capsys):
 def test_linear_needs_a_phase_for_the_paper_plants(capsys):
     assert main(["linear", "--plant", "two-dof"]) == 2
     assert "needs the drilling phase" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("edit, words", [
+    (("elements = 198", "elements = 0"), "elements = 0"),
+    (("length = 2000.0", "length = -2000.0"), "length = -2000.0"),
+    (("polar_moment = 1.884e-5 # m⁴", "outer_diameter = 0.1\ninner_diameter = 0.12"), "inner_diameter = 0.12"),
+    (("radius = 0.2032", "radius = 0.0"), "bit.radius = 0.0"),
+    (("damping = 40.0 ", "dampin = 40.0 "), "unknown key 'dampin'"),
+])
+def test_bad_plant_file_on_the_command_line(tmp_path, capsys, edit, words):
+    text = Path(PAPER_FILE).read_text()
+    assert edit[0] in text
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace(edit[0], edit[1], 1))
+    assert main(["linear", "--plant-file", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and words in err and "bad.toml" in err
+
+
+def test_chain_with_inconsistent_lists_and_no_ground_damping(tmp_path, capsys):
+    base = """
+[top_drive]
+kind = "torque"
+inertia = 2000.0
+damping = {td}
+[chain]
+inertias = [100.0]
+stiffness = {k}
+damping = [10.0, 10.0]
+[bit]
+inertia = 400.0
+damping = {bit}
+radius = 0.15
+[friction]
+mu_static = 0.8
+mu_coulomb = 0.5
+stribeck_decay = 0.9
+"""
+    path = tmp_path / "chain.toml"
+    path.write_text(base.format(td=425.0, k="[900.0]", bit=50.0))
+    assert main(["linear", "--plant-file", str(path)]) == 2
+    assert "chain.stiffness has 1 entries: expected 2" in capsys.readouterr().err
+    path.write_text(base.format(td=0.0, k="[900.0, 900.0]", bit=0.0))
+    assert main(["reduce", "--plant-file", str(path), "--order", "2", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "rigid-body mode" in err

@@ -175,14 +175,18 @@ def _log_event(events, n_events, time, kind):
 
 @njit(cache=True)
 def _outputs(C, z, d_out, u, stuck, bit_out, out):
-    """out = Re(C·z) + d·u; the bit speed is exactly zero while stuck."""
+    """out = Re(C·z) + d·u; the bit speed is exactly zero while stuck. Returns the sum of
+    the outputs before that (plain arithmetic: non-finite if any output is)."""
+    total = 0.0
     for j in range(C.shape[0]):
         acc = d_out[j] * u
         for i in range(z.shape[0]):
             acc += (C[j, i] * z[i]).real
         out[j] = acc
+        total += acc
     if stuck:
         out[bit_out] = 0.0
+    return total
 
 
 @njit(cache=True, fastmath=_FAST)
@@ -361,18 +365,17 @@ def advance(
             row = rec_pos[0]
             if row < Y.shape[0]:
                 if sc[0] == STICK:
-                    _outputs(Ck, zk, d_out, u, True, bit_out, Y[row])
+                    total = _outputs(Ck, zk, d_out, u, True, bit_out, Y[row])
                     S[row] = 1.0
                 else:
-                    _outputs(Cs, zs, d_out, u, False, bit_out, Y[row])
+                    total = _outputs(Cs, zs, d_out, u, False, bit_out, Y[row])
                     S[row] = 0.0
                 F[row] = sc[2]
                 rec_pos[0] = row + 1
                 # The fast-math sums may reassociate an overflow away; the recorded outputs
                 # (plain arithmetic) cannot, so every record also checks the state.
-                for j in range(Y.shape[1]):
-                    if not _finite(Y[row, j]):
-                        return STATUS_NONFINITE, t_step
+                if not _finite(total):
+                    return STATUS_NONFINITE, t_step
     if sc[0] == STICK:
         _outputs(Ck, zk, d_out, u, True, bit_out, y_now)
     else:
