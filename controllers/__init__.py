@@ -1,12 +1,39 @@
 """Top-drive controllers: discrete-time, physical gains, tuning rules from the plant."""
 
 from controllers.base import Controller
+from controllers.industrial import (
+    CONTROLLER_KEYS, build_pi, build_soft_speed, build_soft_torque, build_z_torque,
+)
+from controllers.linear import CONTROLLER_INPUTS, LinearController
 from controllers.open_loop import OpenLoop
+from plants.validation import ConfigError
 
-__all__ = ["Controller", "OpenLoop", "CONTROLLERS"]
+__all__ = ["Controller", "OpenLoop", "LinearController", "CONTROLLERS", "CONTROLLER_INPUTS", "build_controller"]
 
 #: Controller names known to the command line, with a one-line description.
 CONTROLLERS = {
     "open-loop": "the paper's drive: constant armature voltage V = K_m·n·ω_D (dc-motor), "
     "ω_D (speed source) or the scenario torque (torque source)",
+    "pi": "stiff PI speed control (K_p = 50·Z, K_i = 5·J_td), anti-windup at the torque limit",
+    "soft-speed": "tuned PI (K_p = 4·Z, K_i = (2π·f_t)²·J_td, f_t the first torsional frequency)",
+    "soft-torque": "surface-torque feedback, high-pass filtered, into a stiff speed loop",
+    "z-torque": "impedance matching: speed error corrected by the estimated pipe torque over Z",
 }
+
+_BUILDERS = {"pi": build_pi, "soft-speed": build_soft_speed, "soft-torque": build_soft_torque,
+             "z-torque": build_z_torque}
+
+
+def build_controller(name: str, plant, scenario, settings: dict | None = None):
+    """The controller ``name`` tuned for ``plant`` (its tuning rules), with ``settings`` overriding."""
+    settings = dict(settings or {})
+    if name == "open-loop":
+        if settings:
+            raise ConfigError(f"controller.{next(iter(settings))}: the open-loop drive has no settings")
+        return OpenLoop.from_plant(plant, scenario)
+    if name not in _BUILDERS:
+        raise ConfigError(f"controller = {name!r}: unknown; expected one of {', '.join(CONTROLLERS)}")
+    for key in settings:
+        if key not in CONTROLLER_KEYS[name]:
+            raise ConfigError(f"controller.{key}: not a setting of {name!r}; valid: {', '.join(CONTROLLER_KEYS[name])}")
+    return _BUILDERS[name](plant, **settings)

@@ -42,9 +42,9 @@ _BIT_DAMPING = {1: 30.0, 2: 40.0}
 
 
 def _two_dof_defaults(phase: int) -> dict:
-    table2 = {
-        1: {"string.stiffness": 1892.0, "string.damping": 10.0, "bit.inertia": 482.3},
-        2: {"string.stiffness": 473.0, "string.damping": 42.0, "bit.inertia": 529.0},
+    table2 = {  # string.length is Table 2's l: it sets the pipe impedance, not the dynamics
+        1: {"string.length": 500.0, "string.stiffness": 1892.0, "string.damping": 10.0, "bit.inertia": 482.3},
+        2: {"string.length": 2000.0, "string.stiffness": 473.0, "string.damping": 42.0, "bit.inertia": 529.0},
     }[phase]
     return {
         **_TOP_DRIVE,
@@ -83,6 +83,8 @@ def _parts(params: dict) -> tuple[TopDrive, Bit, FrictionLaw]:
 
 def _build_two_dof(name: str, params: dict) -> LumpedPlant:
     top_drive, bit, friction = _parts(params)
+    if "string.length" in params:
+        require_positive("string.length", params["string.length"])
     stiffness = require_positive("string.stiffness", params["string.stiffness"])
     damping = require_nonnegative("string.damping", params["string.damping"])
     chain = Chain(inertias=(), stiffness=(stiffness,), damping=(damping,))

@@ -59,6 +59,26 @@ class LumpedPlant:
     def bit_radius(self) -> float:
         return self.bit.radius
 
+    @property
+    def impedance(self) -> float | None:
+        """Characteristic torsional impedance Z of the pipe below the top drive [N·m·s/rad].
+
+        From the top pipe section (I_p·sqrt(G·ρ)); for a chain, sqrt(k·J) of its series
+        stiffness and inner inertia (exact for a uniform pipe); for a one-spring model
+        with a known pipe length (the paper's 2-DOF, Table 2), k·l/c with the steel wave
+        speed; otherwise None.
+        """
+        if self.sections:
+            return self.sections[0].impedance
+        if self.chain.inertias:
+            return float(np.sqrt(self.chain.static_stiffness * np.sum(self.chain.inertias)))
+        length = dict(self.parameters).get("string.length")
+        if length is not None:
+            from plants.sections import STEEL_WAVE_SPEED
+
+            return self.chain.static_stiffness * float(length) / STEEL_WAVE_SPEED
+        return None
+
     def config(self) -> dict:
         """The fully resolved description as plain data (for metrics.json)."""
         return {

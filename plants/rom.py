@@ -118,6 +118,10 @@ class RomPlant:
     def sections(self) -> tuple:
         return self.full.sections
 
+    @property
+    def impedance(self) -> float | None:
+        return self.full.impedance
+
     def linear_part(self) -> control.StateSpace:
         return _reduced(self.full, self.order)
 

@@ -16,7 +16,10 @@ from dataclasses import dataclass
 from plants.chain import Chain
 from plants.validation import ConfigError, require_nonnegative, require_positive
 
-__all__ = ["PipeSection", "chain_from_sections", "tube_polar_moment"]
+__all__ = ["PipeSection", "chain_from_sections", "tube_polar_moment", "STEEL_WAVE_SPEED"]
+
+#: Torsional wave speed of the paper's steel, sqrt(G/ρ) with G = 79.6 GPa, ρ = 7850 kg/m³ [m/s].
+STEEL_WAVE_SPEED = math.sqrt(79.6e9 / 7850.0)
 
 
 def tube_polar_moment(outer_diameter: float, inner_diameter: float, field: str = "string.sections") -> float:

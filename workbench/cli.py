@@ -49,7 +49,7 @@ def _cmd_simulate(args) -> int:
         raise ConfigError(f"--controller {args.controller!r}: unknown; expected one of {', '.join(CONTROLLERS)}")
     runs = simulate_and_write(
         _names(args.plant), args.scenario, parse_assignments(args.set), Path(args.out),
-        plant_files=args.plant_file or [], scenario_file=args.scenario_file,
+        plant_files=args.plant_file or [], scenario_file=args.scenario_file, controller=args.controller,
         dt=args.dt, record_interval=args.record_interval, duration=args.duration, plots=not args.no_plots,
     )
     for name, (_, metrics) in runs.items():
@@ -127,6 +127,44 @@ def _cmd_reduce(args) -> int:
     return 0
 
 
+def _cmd_stability(args) -> int:
+    import json
+
+    from controllers import build_controller
+    from workbench.runs import resolve, split_controller_settings
+    from workbench.stability import stability_report
+
+    names, files = _names(args.plant), args.plant_file or []
+    if len(names) + len(files) != 1:
+        raise ConfigError("expected exactly one plant: --plant NAME or --plant-file FILE")
+    if args.scenario is None and args.scenario_file is None:
+        raise ConfigError("expected --scenario NAME or --scenario-file FILE (the operating point)")
+    if args.controller == "open-loop":
+        raise ConfigError("--controller open-loop: the open loop has no feedback; see `workbench linear` for its equilibria")
+    settings, overrides = split_controller_settings(parse_assignments(args.set))
+    scenario, built = resolve(names, args.scenario, overrides, files, args.scenario_file)
+    plant = next(iter(built.values()))
+    report = stability_report(plant, scenario, build_controller(args.controller, plant, scenario, settings))
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    gains = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in report["controller"].items()
+                      if k != "name")
+    print(f"{args.controller} on {report['plant']} at {scenario.name} (omega_D = {scenario.omega_d:g} rad/s, "
+          f"friction slope {report['friction_slope']:.4g} N·m·s/rad)")
+    print(f"  gains: {gains}")
+    verdict = "STABLE" if report["stable"] else "UNSTABLE"
+    print(f"  {verdict}: spectral radius {report['spectral_radius']:.6f} (sample period {report['controller']['dt']} s)")
+    if report["least_damping_ratio"] is not None:
+        print(f"  least damped mode: {report['least_damped_mode_hz']:.4g} Hz, damping ratio {report['least_damping_ratio']:.4g}")
+    print("  torsional modes (Hz, damping ratio), least damped first: " + ", ".join(
+        f"{m['frequency_hz']:.3g} ({m['damping_ratio']:.3g})" for m in report["torsional_modes"][:8]))
+    gm, pm = report["gain_margin"], report["phase_margin"]
+    print(f"  speed loop (broken at the torque command): gain margin {'inf' if gm is None else f'{gm:.3g}'}, "
+          f"phase margin {'none (|L| < 1)' if pm is None else f'{pm:.3g} deg'}")
+    return 0
+
+
 def _plant_arguments(parser, many: bool) -> None:
     parser.add_argument("--plant", help="plant name" + (", or several separated by commas" if many else "")
                         + " (rom: a reduced model, --set rom.order=R)")
@@ -155,6 +193,11 @@ def _parser() -> argparse.ArgumentParser:
     lin.add_argument("--modes", type=int, default=5, help="how many natural frequencies (default 5)")
     lin.add_argument("--json", action="store_true", help="one JSON object on standard output")
     lin.set_defaults(func=_cmd_linear)
+    stab = sub.add_parser("stability", help="closed-loop poles, damping and margins at a steady sliding state")
+    _plant_arguments(stab, many=False)
+    stab.add_argument("--controller", required=True)
+    stab.add_argument("--json", action="store_true", help="one JSON object on standard output")
+    stab.set_defaults(func=_cmd_stability)
     red = sub.add_parser("reduce", help="balanced truncation of a plant's linear part")
     _plant_arguments(red, many=False)
     red.add_argument("--order", type=int)

@@ -18,11 +18,11 @@ from plants.validation import ConfigError
 __all__ = ["natural_frequencies", "Equilibrium", "equilibria", "open_loop_command", "linear_report"]
 
 
-def natural_frequencies(plant, modes: int = 5) -> np.ndarray:
+def natural_frequencies(plant, modes: int = 5, fixed_top: bool | None = None) -> np.ndarray:
     """The first ``modes`` undamped torsional frequencies [Hz], ascending, rigid-body mode excluded.
 
     A lumped plant: K·v = ω²·M·v of the chain, the top end fixed for a ``speed``
-    top drive and carrying the top-drive inertia otherwise. A plant without a
+    top drive (or when ``fixed_top``) and carrying the top-drive inertia otherwise. A plant without a
     chain (a reduced model): |λ| of the oscillatory poles of its linear part.
     """
     if int(modes) != modes or modes < 1:
@@ -34,10 +34,11 @@ def natural_frequencies(plant, modes: int = 5) -> np.ndarray:
         for i, ki in enumerate(k):
             K[i : i + 2, i : i + 2] += ki * np.array([[1.0, -1.0], [-1.0, 1.0]])
         M = np.diag(inertia)
-        if plant.top_drive.kind == "speed":
+        fixed = plant.top_drive.kind == "speed" if fixed_top is None else fixed_top
+        if fixed:
             K, M = K[1:, 1:], M[1:, 1:]
         omega = np.sqrt(np.clip(np.sort(eigh(K, M, eigvals_only=True)), 0.0, None))
-        if plant.top_drive.kind != "speed":
+        if not fixed:
             omega = omega[1:]  # the free chain's rigid-body mode (ω = 0)
     else:
         lam = np.linalg.eigvals(plant.linear_part().A)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from controllers import build_controller
 from plants.validation import ConfigError
 from workbench.metrics import SSI_DEFINITION, all_metrics
 from workbench.plotting import paper_figures
@@ -11,12 +12,19 @@ from workbench.scenarios import apply_scenario_overrides, get_scenario, load_sce
 from workbench.simulate import simulate
 from workbench.sources import plant_sources, route_overrides
 
-__all__ = ["resolve", "simulate_and_write"]
+__all__ = ["resolve", "split_controller_settings", "simulate_and_write"]
+
+
+def split_controller_settings(overrides: dict) -> tuple[dict, dict]:
+    """(the ``controller.KEY`` settings without their prefix, the other overrides)."""
+    settings = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("controller.")}
+    return settings, {k: v for k, v in overrides.items() if not k.startswith("controller.")}
 
 
 def resolve(plant_names: list[str], scenario_name: str | None, overrides: dict,
             plant_files: list[str] = (), scenario_file: str | None = None):
-    """The scenario (by name or file) and the plants, with ``--set`` overrides applied.
+    """The scenario (by name or file) and the plants, with ``--set`` overrides applied
+    (``controller.*`` keys are not for this: see :func:`split_controller_settings`).
 
     Returns (scenario, {label: plant}).
     """
@@ -43,6 +51,7 @@ def simulate_and_write(
     *,
     plant_files: list[str] = (),
     scenario_file: str | None = None,
+    controller: str = "open-loop",
     dt: float = 1e-3,
     record_interval: float = 0.01,
     duration: float | None = None,
@@ -53,11 +62,14 @@ def simulate_and_write(
 
     Returns {plant name: (SimResult, metrics dict)}.
     """
+    settings, overrides = split_controller_settings(overrides)
     scenario, plants = resolve(plant_names, scenario_name, overrides, plant_files, scenario_file)
+    controllers = {name: build_controller(controller, plant, scenario, settings) for name, plant in plants.items()}
     out_dir = Path(out_dir)
     runs = {}
     for name, plant in plants.items():
-        result = simulate(plant, scenario, dt=dt, record_interval=record_interval, duration=duration)
+        result = simulate(plant, scenario, controllers[name], dt=dt, record_interval=record_interval,
+                          duration=duration)
         metrics = all_metrics(result)
         target = out_dir / name
         target.mkdir(parents=True, exist_ok=True)

@@ -9,7 +9,7 @@ open-loop drive) runs the whole duration in one call.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -17,6 +17,8 @@ import numpy as np
 from plants.friction import STRIBECK_SPEED
 from plants.validation import ConfigError, require_positive
 from workbench import kernel
+from workbench.drive import Drive, DriveLimits
+from workbench.measurements import MeasurementSpec, Measurements
 from workbench.modal import ModalPair, modal_pair, phi_coefficients
 from workbench.result import SimResult
 
@@ -107,6 +109,8 @@ def simulate(
     duration: float | None = None,
     record_states: bool = False,
     initial_state: np.ndarray | None = None,
+    drive_limits: DriveLimits | None = None,
+    measurement: MeasurementSpec | None = None,
 ) -> SimResult:
     """Simulate ``plant`` from rest with the bit stuck, under ``scenario``.
 
@@ -116,6 +120,11 @@ def simulate(
     linear part is kept too (``result.states``, one row per sample; costly for large N).
     ``initial_state`` (in the linear part's state coordinates, with the bit
     slipping: |ω_b| > D_v) replaces the start from rest with the bit stuck.
+
+    A controller with ``commands_torque`` runs at its ``dt`` through the drive
+    (:mod:`workbench.drive`; its torque limit is the controller's, the other
+    limits ``drive_limits``) and sees the rig's measurements (``measurement``:
+    noise, MWD bit speed); its command is held between samples.
     """
     from controllers.open_loop import OpenLoop
 
@@ -142,12 +151,16 @@ def simulate(
     disc = discretize(plant, dt)
     n_steps = round(duration / dt)
     n_records = n_steps // rec_every + 1
+    loop = None
+    if getattr(controller, "commands_torque", False):
+        limits = replace(drive_limits or DriveLimits(), torque_limit=controller.torque_limit)
+        loop = (Drive(plant, controller.dt, limits), Measurements(measurement or MeasurementSpec(), controller.dt))
     return _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, record_states,
-                initial_state)
+                initial_state, loop)
 
 
 def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, record_states,
-         initial_state) -> SimResult:
+         initial_state, loop) -> SimResult:
     pair, names, dt = disc.pair, disc.output_names, disc.dt
     slip, stick = pair.slip, pair.stick
     fr, wob = plant.friction, scenario.wob
@@ -187,16 +200,27 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
     y_now = np.zeros(len(d_out))
 
     controller.reset()
+    if loop is not None:
+        drive, measure = loop
+        drive.reset()
+        measure.reset()
     t = 0.0
     y = dict(zip(names, y_now))
+    if initial_state is not None:
+        y = dict(zip(names, np.real(out_s @ zs)[: len(names)]))
     y["torque_friction"] = 0.0
     first = True
     chunk = n_steps if ctrl_every is None else ctrl_every
     done = 0
+    k = 0
     while done < n_steps:
-        u, info = controller.step(t, y, scenario.omega_d)
-        if not math.isfinite(u):
-            raise SimulationError(f"controller {controller.name!r} returned a non-finite command {u!r} at t = {t:.6g} s")
+        seen = y if loop is None else measure(k, y)
+        command, info = controller.step(t, seen, scenario.omega_d)
+        if not math.isfinite(command):
+            raise SimulationError(
+                f"controller {controller.name!r} returned a non-finite command {command!r} at t = {t:.6g} s")
+        u = command if loop is None else drive.input(drive.torque(command), seen)
+        k += 1
         if first:  # the t = 0 sample sees the command just applied (feedthrough)
             if initial_state is None:
                 Y[0] = d_out * u

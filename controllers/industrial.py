@@ -1,0 +1,169 @@
+"""The top-drive controllers the industry uses (REFERENCES.md §3), with tuning rules from the plant.
+
+Every one is a PI on a speed error, e = ω_ref − ω_td − c, plus a torque term f:
+T* = K_p·e + K_i·∫e dt + f, where a small linear filter on the measurements
+gives the speed correction c [rad/s] and f [N·m]:
+
+- ``pi``: stiff speed control, c = f = 0; K_p = 50·Z, K_i = 5·J_td (the open simulator's "stiff"),
+  K_p capped at J_td·π/(4·dt) where 50·Z would put the loop's crossover beyond a quarter of Nyquist.
+- ``soft-speed``: the tuned PI, K_p = k·Z (k = 4), K_i = (2π·f_t)²·J_td with f_t the first
+  torsional frequency; optional inertia compensation f = J_comp·dω_td/dt.
+- ``soft-torque``: c = HPF(torque_surface)/Z_st, the surface torque from a torque sub,
+  high-pass filtered (corner f_1/10) so the mean drilling torque passes; stiff inner PI (capped as ``pi``).
+- ``z-torque``: c = α·HPF(τ̂_pipe)/Z with τ̂_pipe = τ_motor − J_td·dω_td/dt, low-pass filtered
+  (0.1 s) and high-pass filtered (20 s), α = 0.25 as in the open implementation; stiff inner PI.
+
+Units: gains K_p [N·m·s/rad], K_i [N·m/rad], Z [N·m·s/rad], frequencies [Hz], time constants [s].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controllers.linear import LinearController
+from plants.validation import ConfigError, require_nonnegative, require_positive
+
+__all__ = ["CONTROLLER_KEYS", "build_pi", "build_soft_speed", "build_soft_torque", "build_z_torque"]
+
+_ERROR = np.array([1.0, -1.0, 0.0, 0.0])  # ω_ref − ω_td as a row on (ω_ref, ω_td, torque_surface, torque_td)
+
+
+def _impedance(plant, given):
+    if given is not None:
+        return require_positive("controller.impedance", given)
+    z = plant.impedance
+    if z is None:
+        raise ConfigError(
+            f"plant {plant.name!r} has no pipe to take the impedance Z from: set controller.impedance [N·m·s/rad]"
+        )
+    return z
+
+
+def _stiff_kp(plant, dt, z) -> tuple[float, str]:
+    """K_p = 50·Z, capped at J_td·π/(4·dt) so that the speed loop's crossover K_p/J_td stays
+    below a quarter of the Nyquist frequency (the paper's 25 kg·m² top drive with 50·Z would
+    put it at 940 rad/s, beyond what a 10 ms loop and a current loop can follow)."""
+    stiff, cap = 50.0 * z, plant.top_drive.inertia * math.pi / (4.0 * dt)
+    return (stiff, "50·Z") if stiff <= cap else (cap, "J_td·π/(4·dt) (50·Z exceeds the sampled loop's reach)")
+
+
+def _first_frequency(plant) -> float:
+    """The string's first torsional frequency with the top end held [Hz] (how a drilling string
+    rings under a speed-controlled top drive; a reduced model: its first oscillatory pole)."""
+    from workbench.linear import natural_frequencies
+
+    return float(natural_frequencies(plant, 1, fixed_top=True)[0])
+
+
+def _assemble(name, dt, kp, ki, torque_limit, gains, Ac=None, Bc=None, Cc=None, Dc=None, Cf=None, Df=None):
+    """The PI on e = ω_ref − ω_td − c plus the torque term f, c and f from filter states s."""
+    n = 0 if Ac is None else Ac.shape[0]
+    Ac = np.zeros((0, 0)) if Ac is None else Ac
+    Bc = np.zeros((0, 4)) if Bc is None else Bc
+    Cc = np.zeros(n) if Cc is None else Cc
+    Dc = np.zeros(4) if Dc is None else Dc
+    Cf = np.zeros(n) if Cf is None else Cf
+    Df = np.zeros(4) if Df is None else Df
+    A = np.zeros((n + 1, n + 1))
+    B = np.zeros((n + 1, 4))
+    A[0, 0] = 1.0
+    A[0, 1:] = -dt * Cc
+    B[0] = dt * (_ERROR - Dc)
+    A[1:, 1:] = Ac
+    B[1:] = Bc
+    C = np.concatenate([[ki], -kp * Cc + Cf])
+    D = kp * (_ERROR - Dc) + Df
+    return LinearController(name, dt, A, B, C, D, torque_limit, gains)
+
+
+def _check(dt, torque_limit, **gains):
+    require_positive("controller.dt", dt)
+    require_positive("controller.torque_limit", torque_limit)
+    for key, value in gains.items():
+        require_nonnegative(f"controller.{key}", value)
+
+
+def build_pi(plant, dt=0.01, kp=None, ki=None, torque_limit=60e3, impedance=None) -> LinearController:
+    """Stiff PI speed control: K_p = 50·Z (capped, see :func:`_stiff_kp`), K_i = 5·J_td unless given."""
+    require_positive("controller.dt", dt)
+    kp, rule = _stiff_kp(plant, dt, _impedance(plant, impedance)) if kp is None else (kp, "given")
+    ki = 5.0 * plant.top_drive.inertia if ki is None else ki
+    _check(dt, torque_limit, kp=kp, ki=ki)
+    return _assemble("pi", dt, kp, ki, torque_limit, {"kp": kp, "ki": ki, "kp_rule": rule})
+
+
+def build_soft_speed(plant, dt=0.01, k=4.0, f_t=None, kp=None, ki=None, j_comp=0.0, torque_limit=60e3,
+                     impedance=None) -> LinearController:
+    """Tuned PI: K_p = k·Z, K_i = (2π·f_t)²·J_td, f_t the first torsional frequency; inertia compensation J_comp."""
+    _check(dt, torque_limit, k=k, j_comp=j_comp)
+    f_t = _first_frequency(plant) if f_t is None else require_positive("controller.f_t", f_t)
+    kp = k * _impedance(plant, impedance) if kp is None else kp
+    ki = (2 * math.pi * f_t) ** 2 * plant.top_drive.inertia if ki is None else ki
+    _check(dt, torque_limit, kp=kp, ki=ki)
+    # f = J_comp·(ω_td − ω_prev)/dt, state ω_prev.
+    Ac, Bc = np.zeros((1, 1)), np.array([[0.0, 1.0, 0.0, 0.0]])
+    Cf, Df = np.array([-j_comp / dt]), np.array([0.0, j_comp / dt, 0.0, 0.0])
+    return _assemble("soft-speed", dt, kp, ki, torque_limit,
+                     {"kp": kp, "ki": ki, "k": k, "f_t": f_t, "j_comp": j_comp}, Ac, Bc, None, None, Cf, Df)
+
+
+def _high_pass(dt, tau):
+    """y = a·(y_prev + x − x_prev), a = τ/(τ + dt)."""
+    return tau / (tau + dt)
+
+
+def build_soft_torque(plant, dt=0.01, z_st=None, tau_hp=None, kp=None, ki=None, torque_limit=60e3,
+                      impedance=None) -> LinearController:
+    """Surface-torque feedback: c = HPF(torque_surface)/Z_st (Z_st = Z), corner f_1/10; stiff inner PI."""
+    require_positive("controller.dt", dt)
+    z = _impedance(plant, impedance)
+    z_st = z if z_st is None else require_positive("controller.z_st", z_st)
+    tau_hp = 10.0 / (2 * math.pi * _first_frequency(plant)) if tau_hp is None else require_positive("controller.tau_hp", tau_hp)
+    kp, rule = _stiff_kp(plant, dt, z) if kp is None else (kp, "given")
+    ki = 5.0 * plant.top_drive.inertia if ki is None else ki
+    _check(dt, torque_limit, kp=kp, ki=ki)
+    a, g = _high_pass(dt, tau_hp), 1.0 / z_st
+    # states (y_prev, Ts_prev): y = a·y_prev − a·Ts_prev + a·Ts; c = g·y.
+    Ac = np.array([[a, -a], [0.0, 0.0]])
+    Bc = np.array([[0.0, 0.0, a, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    Cc, Dc = g * np.array([a, -a]), g * np.array([0.0, 0.0, a, 0.0])
+    return _assemble("soft-torque", dt, kp, ki, torque_limit,
+                     {"kp": kp, "ki": ki, "kp_rule": rule, "z_st": z_st, "tau_hp": tau_hp}, Ac, Bc, Cc, Dc)
+
+
+def build_z_torque(plant, dt=0.01, alpha=0.25, tau_hp=20.0, tau_lp=0.1, kp=None, ki=None, torque_limit=60e3,
+                   impedance=None) -> LinearController:
+    """Impedance matching: c = α·HPF(LPF(τ_motor − J_td·dω_td/dt))/Z; stiff inner PI.
+
+    The pipe-torque estimate differentiates the measured speed, so it is low-pass
+    filtered (τ_lp) before the high-pass (τ_hp) that removes the mean torque.
+    """
+    require_positive("controller.dt", dt)
+    z = _impedance(plant, impedance)
+    require_positive("controller.tau_hp", tau_hp)
+    require_positive("controller.tau_lp", tau_lp)
+    kp, rule = _stiff_kp(plant, dt, z) if kp is None else (kp, "given")
+    ki = 5.0 * plant.top_drive.inertia if ki is None else ki
+    _check(dt, torque_limit, kp=kp, ki=ki, alpha=alpha)
+    j, g = plant.top_drive.inertia, alpha / z
+    b, beta = math.exp(-dt / tau_lp), dt / tau_hp
+    # states s = (ω_prev, τ̂_f, m): τ̂_raw = τ_motor − J·(ω − ω_prev)/dt; τ̂_f⁺ = b·τ̂_f + (1 − b)·τ̂_raw;
+    # m⁺ = m + β·(τ̂_f − m) (the slow mean); c = g·(τ̂_f − m).
+    Ac = np.array([[0.0, 0.0, 0.0], [(1 - b) * j / dt, b, 0.0], [0.0, beta, 1.0 - beta]])
+    Bc = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, -(1 - b) * j / dt, 0.0, 1 - b], [0.0, 0.0, 0.0, 0.0]])
+    Cc = g * np.array([0.0, 1.0, -1.0])
+    return _assemble("z-torque", dt, kp, ki, torque_limit,
+                     {"kp": kp, "ki": ki, "kp_rule": rule, "alpha": alpha, "tau_hp": tau_hp, "tau_lp": tau_lp,
+                      "impedance": z},
+                     Ac, Bc, Cc, np.zeros(4))
+
+
+#: Settable keys of each controller (``--set controller.KEY=VALUE``).
+CONTROLLER_KEYS = {
+    "pi": ("dt", "kp", "ki", "torque_limit", "impedance"),
+    "soft-speed": ("dt", "k", "f_t", "kp", "ki", "j_comp", "torque_limit", "impedance"),
+    "soft-torque": ("dt", "z_st", "tau_hp", "kp", "ki", "torque_limit", "impedance"),
+    "z-torque": ("dt", "alpha", "tau_hp", "tau_lp", "kp", "ki", "torque_limit", "impedance"),
+}

@@ -1,0 +1,63 @@
+"""Linear discrete-time top-drive controllers with anti-windup.
+
+A :class:`LinearController` is x⁺ = A·x + B·v, T* = C·x + D·v at sample
+period ``dt`` [s], with v = (ω_ref, ω_td, torque_surface, torque_td): the
+desired speed [rad/s] and what a rig measures (top-drive speed, surface torque
+from a torque sub, motor torque). Its output is the top-drive torque command
+[N·m]. State 0 is the speed-error integrator; while the command is saturated
+at ±torque_limit it is not integrated further in the saturating direction
+(conditional integration). The same matrices give the linear analysis.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+
+__all__ = ["LinearController", "CONTROLLER_INPUTS"]
+
+CONTROLLER_INPUTS = ("omega_ref", "omega_td", "torque_surface", "torque_td")
+
+
+@dataclass
+class LinearController:
+    """name, dt [s], (A, B, C, D), torque_limit [N·m], gains: the resolved tuning (SI units)."""
+
+    name: str
+    dt: float
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    torque_limit: float
+    gains: dict
+    x: np.ndarray = field(init=False)
+    commands_torque: bool = field(default=True, init=False)
+
+    def __post_init__(self) -> None:
+        self.x = np.zeros(self.A.shape[0])
+
+    def reset(self) -> None:
+        self.x = np.zeros(self.A.shape[0])
+
+    def step(self, t: float, y: dict, r: float) -> tuple[float, dict]:
+        v = np.array([r, y["omega_td"], y["torque_surface"], y["torque_td"]])
+        command = float(self.C @ self.x + self.D @ v)
+        limited = min(max(command, -self.torque_limit), self.torque_limit)
+        x_next = self.A @ self.x + self.B @ v
+        saturated = limited != command
+        if saturated and (x_next[0] - self.x[0]) * math.copysign(1.0, command) * self.C[0] > 0.0:
+            x_next[0] = self.x[0]  # anti-windup: hold the integrator while it would push further into the limit
+        self.x = x_next
+        return limited, {"success": True, "saturated": saturated, "integrator": float(self.x[0])}
+
+    def linear(self) -> control.StateSpace:
+        """The controller without its limit, as a discrete StateSpace (inputs CONTROLLER_INPUTS)."""
+        return control.ss(self.A, self.B, self.C[None, :], self.D[None, :], self.dt,
+                          inputs=list(CONTROLLER_INPUTS), outputs=["torque_cmd"], name=self.name)
+
+    def config(self) -> dict:
+        return {"name": self.name, "dt": self.dt, "torque_limit": self.torque_limit, **self.gains}

@@ -1,0 +1,76 @@
+"""What the controller sees: the rig's measurements at its sample instants.
+
+Top-drive speed ``omega_td``, motor torque ``torque_td`` (and ``current`` for a
+dc-motor), surface torque ``torque_surface`` from a torque sub, each with
+optional seeded Gaussian noise (standard deviation in the channel's SI unit);
+optionally ``omega_bit_mwd``, the downhole bit speed from an MWD tool sampled
+every ``mwd_period`` [s] and available ``mwd_delay`` [s] later (held between
+updates; 0 until the first one arrives).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from plants.validation import ConfigError, require_nonnegative, require_positive
+
+__all__ = ["MeasurementSpec", "Measurements"]
+
+NOISY_CHANNELS = ("omega_td", "torque_td", "torque_surface", "current", "omega_bit_mwd")
+
+
+@dataclass(frozen=True)
+class MeasurementSpec:
+    """noise: {channel: std}; seed; mwd_period and mwd_delay [s] (None: no MWD channel)."""
+
+    noise: dict = field(default_factory=dict)
+    seed: int = 0
+    mwd_period: float | None = None
+    mwd_delay: float = 0.0
+
+    def __post_init__(self) -> None:
+        for channel, std in self.noise.items():
+            if channel not in NOISY_CHANNELS:
+                raise ConfigError(f"measurement.noise.{channel}: unknown channel; valid: {', '.join(NOISY_CHANNELS)}")
+            require_nonnegative(f"measurement.noise.{channel}", std)
+        if self.mwd_period is not None:
+            require_positive("measurement.mwd_period", self.mwd_period)
+        require_nonnegative("measurement.mwd_delay", self.mwd_delay)
+
+
+class Measurements:
+    """Turns the plant's outputs at a sample into the controller's measurements."""
+
+    def __init__(self, spec: MeasurementSpec, dt: float):
+        self.spec, self.dt = spec, dt
+        if spec.mwd_period is not None:
+            for name, value in (("mwd_period", spec.mwd_period), ("mwd_delay", spec.mwd_delay)):
+                if abs(round(value / dt) * dt - value) > 1e-9 * max(value, dt):
+                    raise ConfigError(f"measurement.{name} = {value!r}: expected a multiple of the controller dt = {dt!r} s")
+        self.reset()
+
+    def reset(self) -> None:
+        self.rng = np.random.default_rng(self.spec.seed)
+        self.history: dict[int, float] = {}
+        self.mwd_value = 0.0
+
+    def __call__(self, k: int, outputs: dict) -> dict:
+        """Measurements at sample k (time k·dt) from the plant's outputs there."""
+        y = dict(outputs)
+        spec = self.spec
+        if spec.mwd_period is not None:
+            self.history[k] = outputs["omega_bit"]
+            period, delay = round(spec.mwd_period / self.dt), round(spec.mwd_delay / self.dt)
+            newest = (k - delay) // period * period  # the latest MWD sample that has arrived
+            if k - delay >= 0 and newest in self.history:
+                self.mwd_value = self.history[newest]
+            y["omega_bit_mwd"] = self.mwd_value
+            for old in [i for i in self.history if i < newest]:
+                del self.history[old]
+        for channel, std in spec.noise.items():
+            if std > 0.0 and channel in y:
+                y[channel] = y[channel] + std * float(self.rng.standard_normal())
+        return y

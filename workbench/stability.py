@@ -1,0 +1,140 @@
+"""Linear closed-loop analysis of plant + drive + controller at a steady sliding state.
+
+The plant is linearised at ω_bit = ω_D (integral action makes that the steady
+state) with the friction slope dT_c/dω there, discretised exactly (ZOH) at the
+controller's period, and closed through the drive's linear gains and the
+controller's matrices. A measurement taken at a sample sees the command held
+since the previous one, so the loop carries that command as a state. Poles are
+reported in the z-plane and as continuous equivalents s = ln(z)/dt [1/s];
+margins are those of the loop broken at the torque command.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+from scipy.linalg import expm
+
+from controllers.linear import CONTROLLER_INPUTS
+from workbench.drive import Drive, DriveLimits
+
+__all__ = ["closed_loop", "stability_report"]
+
+
+def _zoh(A, B, dt):
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+def closed_loop(plant, scenario, controller, limits: DriveLimits = DriveLimits()):
+    """(closed-loop discrete StateSpace from ω_ref to the outputs, open loop broken at the torque
+    command as a discrete StateSpace, the linearised continuous plant)."""
+    sys = plant.linear_part()
+    names = list(sys.output_labels)
+    fr = plant.friction
+    slope = fr.sliding_slope(scenario.omega_d, plant.bit_radius, scenario.wob) if scenario.omega_d != 0 else 0.0
+    cb = sys.C[names.index("omega_bit")]
+    A = sys.A + np.outer(sys.B[:, 1], cb) * slope
+    dt = controller.dt
+    Phi, Gam = _zoh(A, sys.B[:, [0]], dt)
+    gains = Drive(plant, dt, limits).linear_gains()
+    channels = list(CONTROLLER_INPUTS[1:]) + (["current"] if "current" in names else [])
+    Cm = np.array([sys.C[names.index(c)] for c in channels])
+    Dm = np.array([sys.D[names.index(c), 0] for c in channels])
+    n, nc = A.shape[0], controller.A.shape[0]
+    N = n + nc + 1
+    My = np.hstack([Cm, np.zeros((len(channels), nc)), Dm[:, None]])  # measurements from X = (x, xc, u_prev)
+    Dc_y, Bc_y = controller.D[1:], controller.B[:, 1:]
+    MT = Dc_y @ My[:3] + np.concatenate([np.zeros(n), controller.C, [0.0]])  # torque command from X
+    drive_y = gains["omega_td"] * My[0] + (gains["current"] * My[3] if "current" in channels else 0.0)
+
+    def loop(torque_row, torque_in):
+        """State matrix with torque = torque_row·X + torque_in·T_in, and the T_in column."""
+        Mu = gains["torque"] * torque_row + drive_y
+        F = np.zeros((N, N))
+        F[:n, :n] = Phi
+        F[n:n + nc, n:n + nc] = controller.A
+        F[:n] += Gam @ Mu[None, :]
+        F[n:n + nc] += Bc_y @ My[:3]
+        F[-1] = Mu
+        G = np.zeros((N, 1))
+        G[:n, 0] = Gam[:, 0] * gains["torque"] * torque_in
+        G[-1, 0] = gains["torque"] * torque_in
+        return F, G
+
+    F, _ = loop(MT, 0.0)
+    # The reference enters the controller (B column 0, D entry 0) and through it the torque.
+    G = np.zeros((N, 1))
+    G[n:n + nc, 0] = controller.B[:, 0]
+    ref_torque = controller.D[0]
+    G[:n, 0] += Gam[:, 0] * gains["torque"] * ref_torque
+    G[-1, 0] += gains["torque"] * ref_torque
+    Cx = np.hstack([sys.C, np.zeros((len(names), nc)), sys.D[:, [0]]])
+    closed = control.ss(F, G, Cx, np.zeros((len(names), 1)), dt, inputs=["omega_ref"], outputs=names)
+    Fo, Go = loop(np.zeros(N), 1.0)
+    opened = control.ss(Fo, Go, MT[None, :], np.zeros((1, 1)), dt, inputs=["torque_in"], outputs=["torque_cmd"])
+    return closed, opened, control.ss(A, sys.B, sys.C, sys.D)
+
+
+def _margins(opened, dt) -> tuple[float | None, float | None]:
+    """Gain margin (factor) and phase margin [deg] of L = −opened (negative-feedback convention),
+    from its frequency response on a dense grid up to the Nyquist frequency; None where the
+    loop gain never crosses 1 (phase margin) or the phase never crosses −180° (gain margin)."""
+    omega = np.geomspace(1e-4, math.pi / dt * 0.999, 6000)
+    # Frequency response through the modal form: O(n) per frequency instead of a solve.
+    lam, V = np.linalg.eig(opened.A)
+    left = opened.C @ V
+    right = np.linalg.solve(V, opened.B)[:, 0]
+    zs = np.exp(1j * omega * dt)
+    L = -((left[0] * right)[None, :] / (zs[:, None] - lam[None, :])).sum(axis=1) - opened.D[0, 0]
+    mag, phase = np.abs(L), np.unwrap(np.angle(L))
+    gm = pm = None
+    cross = np.flatnonzero(np.diff(np.sign(mag - 1.0)) != 0)
+    if cross.size:
+        pm_all = [180.0 + math.degrees(phase[i]) % 360.0 - (360.0 if math.degrees(phase[i]) % 360.0 > 180 else 0.0)
+                  for i in cross]
+        pm = float(min(pm_all, key=abs))
+    wrapped = (np.degrees(phase) + 180.0) % 360.0 - 180.0  # phase in (−180°, 180°]
+    flips = np.flatnonzero((np.abs(np.diff(wrapped)) > 180.0) & (np.abs(wrapped[:-1]) > 90.0))
+    if flips.size:
+        gm = float(min(1.0 / mag[i] for i in flips))
+    return gm, pm
+
+
+def stability_report(plant, scenario, controller, limits: DriveLimits = DriveLimits()) -> dict:
+    """Closed-loop poles, modal damping, speed-loop margins and the verdict, as plain data."""
+    closed, opened, _ = closed_loop(plant, scenario, controller, limits)
+    dt = controller.dt
+    z = np.linalg.eigvals(closed.A)
+    z = z[np.argsort(-np.abs(z))]
+    finite = np.abs(z) > 1e-12  # z = 0: the loop's one-sample delays, infinitely fast
+    s = np.log(z[finite].astype(complex)) / dt
+    s = s[np.lexsort((-s.imag, -s.real))]
+    zeta = -s.real / np.abs(s)
+    upper = s.imag > 1e-9
+    modes = sorted(({"frequency_hz": float(si.imag / (2 * math.pi)), "damping_ratio": float(zi)}
+                    for si, zi in zip(s[upper], zeta[upper])), key=lambda m: m["damping_ratio"])
+    gm, pm = _margins(opened, dt)
+    stable = bool(np.max(np.abs(z)) < 1.0)
+    least = modes[0] if modes else None
+    return {
+        "plant": plant.name,
+        "controller": controller.config(),
+        "scenario": scenario.name,
+        "omega_d": scenario.omega_d,
+        "friction_slope": plant.friction.sliding_slope(scenario.omega_d, plant.bit_radius, scenario.wob),
+        "poles": [[float(v.real), float(v.imag)] for v in s],
+        "poles_z": [[float(v.real), float(v.imag)] for v in z],
+        "stable": stable,
+        "spectral_radius": float(np.max(np.abs(z))),
+        "least_damping_ratio": least["damping_ratio"] if least else None,
+        "least_damped_mode_hz": least["frequency_hz"] if least else None,
+        "torsional_modes": modes,
+        "gain_margin": gm,
+        "phase_margin": pm,
+    }
