@@ -8,10 +8,13 @@ gives the speed correction c [rad/s] and f [N·m]:
   K_p capped at J_td·π/(4·dt) where 50·Z would put the loop's crossover beyond a quarter of Nyquist.
 - ``soft-speed``: the tuned PI, K_p = k·Z (k = 4), K_i = (2π·f_t)²·J_td with f_t the first
   torsional frequency; optional inertia compensation f = J_comp·dω_td/dt.
-- ``soft-torque``: c = HPF(torque_surface)/Z_st, the surface torque from a torque sub,
+- ``soft-torque``: c = HPF(torque_surface)/Z_st (Z_st = 4·Z), the surface torque from a torque sub,
   high-pass filtered (corner f_1/10) so the mean drilling torque passes; stiff inner PI (capped as ``pi``).
 - ``z-torque``: c = α·HPF(τ̂_pipe)/Z with τ̂_pipe = τ_motor − J_td·dω_td/dt, low-pass filtered
   (0.1 s) and high-pass filtered (20 s), α = 0.25 as in the open implementation; stiff inner PI.
+
+soft-torque and z-torque limit their speed correction to ±50 % of ω_ref
+(``correction_limit``), as field systems bound the speed modulation.
 
 Units: gains K_p [N·m·s/rad], K_i [N·m/rad], Z [N·m·s/rad], frequencies [Hz], time constants [s].
 """
@@ -57,7 +60,8 @@ def _first_frequency(plant) -> float:
     return float(natural_frequencies(plant, 1, fixed_top=True)[0])
 
 
-def _assemble(name, dt, kp, ki, torque_limit, gains, Ac=None, Bc=None, Cc=None, Dc=None, Cf=None, Df=None):
+def _assemble(name, dt, kp, ki, torque_limit, gains, Ac=None, Bc=None, Cc=None, Dc=None, Cf=None, Df=None,
+              correction_limit=None):
     """The PI on e = ω_ref − ω_td − c plus the torque term f, c and f from filter states s."""
     n = 0 if Ac is None else Ac.shape[0]
     Ac = np.zeros((0, 0)) if Ac is None else Ac
@@ -75,7 +79,10 @@ def _assemble(name, dt, kp, ki, torque_limit, gains, Ac=None, Bc=None, Cc=None, 
     B[1:] = Bc
     C = np.concatenate([[ki], -kp * Cc + Cf])
     D = kp * (_ERROR - Dc) + Df
-    return LinearController(name, dt, A, B, C, D, torque_limit, gains)
+    if correction_limit is None:
+        return LinearController(name, dt, A, B, C, D, torque_limit, gains)
+    return LinearController(name, dt, A, B, C, D, torque_limit, {**gains, "correction_limit": correction_limit},
+                            np.concatenate([[0.0], Cc]), Dc, correction_limit)
 
 
 def _check(dt, torque_limit, **gains):
@@ -115,26 +122,32 @@ def _high_pass(dt, tau):
 
 
 def build_soft_torque(plant, dt=0.01, z_st=None, tau_hp=None, kp=None, ki=None, torque_limit=60e3,
-                      impedance=None) -> LinearController:
-    """Surface-torque feedback: c = HPF(torque_surface)/Z_st (Z_st = Z), corner f_1/10; stiff inner PI."""
+                      impedance=None, correction_limit=0.5) -> LinearController:
+    """Surface-torque feedback: c = HPF(torque_surface)/Z_st, Z_st = 4·Z, corner f_1/10; stiff inner PI.
+
+    The matched value Z_st = Z over-corrects with a heavy top drive (the speed modulation hits its
+    limit and the loop falls into a limit cycle): over the paper's plants and scenarios, 2·Z fails
+    one case of twelve and 4·Z none (README, "Controllers").
+    """
     require_positive("controller.dt", dt)
     z = _impedance(plant, impedance)
-    z_st = z if z_st is None else require_positive("controller.z_st", z_st)
+    z_st = 4.0 * z if z_st is None else require_positive("controller.z_st", z_st)
     tau_hp = 10.0 / (2 * math.pi * _first_frequency(plant)) if tau_hp is None else require_positive("controller.tau_hp", tau_hp)
     kp, rule = _stiff_kp(plant, dt, z) if kp is None else (kp, "given")
     ki = 5.0 * plant.top_drive.inertia if ki is None else ki
-    _check(dt, torque_limit, kp=kp, ki=ki)
+    _check(dt, torque_limit, kp=kp, ki=ki, correction_limit=correction_limit)
     a, g = _high_pass(dt, tau_hp), 1.0 / z_st
     # states (y_prev, Ts_prev): y = a·y_prev − a·Ts_prev + a·Ts; c = g·y.
     Ac = np.array([[a, -a], [0.0, 0.0]])
     Bc = np.array([[0.0, 0.0, a, 0.0], [0.0, 0.0, 1.0, 0.0]])
     Cc, Dc = g * np.array([a, -a]), g * np.array([0.0, 0.0, a, 0.0])
     return _assemble("soft-torque", dt, kp, ki, torque_limit,
-                     {"kp": kp, "ki": ki, "kp_rule": rule, "z_st": z_st, "tau_hp": tau_hp}, Ac, Bc, Cc, Dc)
+                     {"kp": kp, "ki": ki, "kp_rule": rule, "z_st": z_st, "tau_hp": tau_hp}, Ac, Bc, Cc, Dc,
+                     correction_limit=correction_limit)
 
 
 def build_z_torque(plant, dt=0.01, alpha=0.25, tau_hp=20.0, tau_lp=0.1, kp=None, ki=None, torque_limit=60e3,
-                   impedance=None) -> LinearController:
+                   impedance=None, correction_limit=0.5) -> LinearController:
     """Impedance matching: c = α·HPF(LPF(τ_motor − J_td·dω_td/dt))/Z; stiff inner PI.
 
     The pipe-torque estimate differentiates the measured speed, so it is low-pass
@@ -146,7 +159,7 @@ def build_z_torque(plant, dt=0.01, alpha=0.25, tau_hp=20.0, tau_lp=0.1, kp=None,
     require_positive("controller.tau_lp", tau_lp)
     kp, rule = _stiff_kp(plant, dt, z) if kp is None else (kp, "given")
     ki = 5.0 * plant.top_drive.inertia if ki is None else ki
-    _check(dt, torque_limit, kp=kp, ki=ki, alpha=alpha)
+    _check(dt, torque_limit, kp=kp, ki=ki, alpha=alpha, correction_limit=correction_limit)
     j, g = plant.top_drive.inertia, alpha / z
     b, beta = math.exp(-dt / tau_lp), dt / tau_hp
     # states s = (ω_prev, τ̂_f, m): τ̂_raw = τ_motor − J·(ω − ω_prev)/dt; τ̂_f⁺ = b·τ̂_f + (1 − b)·τ̂_raw;
@@ -157,13 +170,13 @@ def build_z_torque(plant, dt=0.01, alpha=0.25, tau_hp=20.0, tau_lp=0.1, kp=None,
     return _assemble("z-torque", dt, kp, ki, torque_limit,
                      {"kp": kp, "ki": ki, "kp_rule": rule, "alpha": alpha, "tau_hp": tau_hp, "tau_lp": tau_lp,
                       "impedance": z},
-                     Ac, Bc, Cc, np.zeros(4))
+                     Ac, Bc, Cc, np.zeros(4), correction_limit=correction_limit)
 
 
 #: Settable keys of each controller (``--set controller.KEY=VALUE``).
 CONTROLLER_KEYS = {
     "pi": ("dt", "kp", "ki", "torque_limit", "impedance"),
     "soft-speed": ("dt", "k", "f_t", "kp", "ki", "j_comp", "torque_limit", "impedance"),
-    "soft-torque": ("dt", "z_st", "tau_hp", "kp", "ki", "torque_limit", "impedance"),
-    "z-torque": ("dt", "alpha", "tau_hp", "tau_lp", "kp", "ki", "torque_limit", "impedance"),
+    "soft-torque": ("dt", "z_st", "tau_hp", "kp", "ki", "torque_limit", "impedance", "correction_limit"),
+    "z-torque": ("dt", "alpha", "tau_hp", "tau_lp", "kp", "ki", "torque_limit", "impedance", "correction_limit"),
 }

@@ -6,7 +6,10 @@ desired speed [rad/s] and what a rig measures (top-drive speed, surface torque
 from a torque sub, motor torque). Its output is the top-drive torque command
 [N·m]. State 0 is the speed-error integrator; while the command is saturated
 at ±torque_limit it is not integrated further in the saturating direction
-(conditional integration). The same matrices give the linear analysis.
+(conditional integration). Controllers that correct the speed error by
+c = correction_row·x + correction_feed·v (soft-torque, z-torque) limit it to
+±correction_limit·|ω_ref|, as field systems bound their speed modulation. The
+same matrices, without the limits, give the linear analysis.
 """
 
 from __future__ import annotations
@@ -34,6 +37,9 @@ class LinearController:
     D: np.ndarray
     torque_limit: float
     gains: dict
+    correction_row: np.ndarray | None = None
+    correction_feed: np.ndarray | None = None
+    correction_limit: float = math.inf
     x: np.ndarray = field(init=False)
     commands_torque: bool = field(default=True, init=False)
 
@@ -46,8 +52,14 @@ class LinearController:
     def step(self, t: float, y: dict, r: float) -> tuple[float, dict]:
         v = np.array([r, y["omega_td"], y["torque_surface"], y["torque_td"]])
         command = float(self.C @ self.x + self.D @ v)
-        limited = min(max(command, -self.torque_limit), self.torque_limit)
         x_next = self.A @ self.x + self.B @ v
+        if self.correction_row is not None:  # the speed correction c, limited to ±correction_limit·|ω_ref|
+            c = float(self.correction_row @ self.x + self.correction_feed @ v)
+            bound = self.correction_limit * abs(r)
+            excess = c - min(max(c, -bound), bound)
+            command += self.gains["kp"] * excess
+            x_next[0] += self.dt * excess
+        limited = min(max(command, -self.torque_limit), self.torque_limit)
         saturated = limited != command
         if saturated and (x_next[0] - self.x[0]) * math.copysign(1.0, command) * self.C[0] > 0.0:
             x_next[0] = self.x[0]  # anti-windup: hold the integrator while it would push further into the limit

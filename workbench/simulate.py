@@ -111,6 +111,7 @@ def simulate(
     initial_state: np.ndarray | None = None,
     drive_limits: DriveLimits | None = None,
     measurement: MeasurementSpec | None = None,
+    reference=None,
 ) -> SimResult:
     """Simulate ``plant`` from rest with the bit stuck, under ``scenario``.
 
@@ -124,7 +125,9 @@ def simulate(
     A controller with ``commands_torque`` runs at its ``dt`` through the drive
     (:mod:`workbench.drive`; its torque limit is the controller's, the other
     limits ``drive_limits``) and sees the rig's measurements (``measurement``:
-    noise, MWD bit speed); its command is held between samples.
+    noise, MWD bit speed); its command is held between samples. ``reference``
+    (a function of time [s] → rad/s) replaces the scenario's constant ω_D as the
+    controller's speed reference.
     """
     from controllers.open_loop import OpenLoop
 
@@ -156,11 +159,11 @@ def simulate(
         limits = replace(drive_limits or DriveLimits(), torque_limit=controller.torque_limit)
         loop = (Drive(plant, controller.dt, limits), Measurements(measurement or MeasurementSpec(), controller.dt))
     return _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, record_states,
-                initial_state, loop)
+                initial_state, loop, reference or (lambda t: scenario.omega_d))
 
 
 def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, record_states,
-         initial_state, loop) -> SimResult:
+         initial_state, loop, reference) -> SimResult:
     pair, names, dt = disc.pair, disc.output_names, disc.dt
     slip, stick = pair.slip, pair.stick
     fr, wob = plant.friction, scenario.wob
@@ -215,7 +218,7 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
     k = 0
     while done < n_steps:
         seen = y if loop is None else measure(k, y)
-        command, info = controller.step(t, seen, scenario.omega_d)
+        command, info = controller.step(t, seen, reference(t))
         if not math.isfinite(command):
             raise SimulationError(
                 f"controller {controller.name!r} returned a non-finite command {command!r} at t = {t:.6g} s")

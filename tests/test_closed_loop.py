@@ -1,0 +1,174 @@
+"""The sampled-data loop, the controllers' linear analysis and their closed-loop behaviour."""
+
+from dataclasses import replace
+
+import control
+import numpy as np
+import pytest
+
+import plants
+from controllers import build_controller
+from controllers.industrial import build_pi
+from plants.rom import reduce_plant
+from workbench import metrics
+from workbench.drive import DriveLimits
+from workbench.measurements import MeasurementSpec, Measurements
+from workbench.scenarios import PAPER_SCENARIOS, get_scenario
+from workbench.simulate import simulate
+from workbench.stability import closed_loop, stability_report
+
+CLOSED_LOOP = ("pi", "soft-torque", "soft-speed", "z-torque")
+WIDE_OPEN = DriveLimits(torque_rate_limit=1e12)
+
+
+def _constant_friction_plant():
+    """Torque-driven 2-DOF with γ_b = 0: while the bit slips the friction is the constant T_s,
+    so plant + controller is a linear (affine) sampled-data loop."""
+    return plants.build_plant("two-dof", 2, {"top_drive.kind": "torque", "friction.stribeck_decay": 0.0})
+
+
+def _slipping_start(plant, scenario, omega):
+    """The steady state at bit speed ω of a torque-driven plant (twists carrying the torque)."""
+    sys = plant.linear_part()
+    friction = plant.friction.static_torque(plant.bit_radius, scenario.wob)
+    torque = (plant.top_drive.damping + plant.bit.damping) * omega + friction
+    return -np.linalg.solve(sys.A, sys.B @ np.array([torque, friction]))
+
+
+def test_loop_matches_python_control_discrete_simulation():
+    """Workbench loop vs python-control: ZOH-discretised plant (c2d) interconnected with the
+    same discrete PI; agreement to 1e-6 relative (measured ~1e-12: both are exact)."""
+    plant = _constant_friction_plant()
+    scenario = replace(get_scenario("phase2-smooth"), duration=20.0)
+    pi = build_pi(plant, dt=0.01)
+    x0 = _slipping_start(plant, scenario, 12.0)
+    ours = simulate(plant, scenario, pi, record_interval=0.01, initial_state=x0, drive_limits=WIDE_OPEN)
+    assert ours["stuck"].max() == 0.0 and np.abs(ours["torque_td"]).max() < pi.torque_limit
+
+    plant_d = control.c2d(plant.linear_part(), 0.01, "zoh")
+    loop = control.interconnect(
+        [plant_d, pi.linear()],
+        connections=[[f"{plant_d.name}.torque_td", "pi.torque_cmd"], ["pi.omega_td", f"{plant_d.name}.omega_td"],
+                     ["pi.torque_surface", f"{plant_d.name}.torque_surface"]],  # pi ignores torque_td
+        inplist=["pi.omega_ref", "torque_friction"], outlist=["omega_td", "omega_bit"], dt=0.01,
+    )
+    t = np.arange(2001) * 0.01
+    friction = plant.friction.static_torque(plant.bit_radius, scenario.wob)
+    u = np.vstack([np.full_like(t, scenario.omega_d), np.full_like(t, friction)])
+    ref = control.forced_response(loop, t, u, X0=np.concatenate([x0, np.zeros(1)]))
+    for i, name in enumerate(("omega_td", "omega_bit")):
+        scale = np.abs(ref.outputs[i]).max()
+        assert np.abs(ours[name] - ref.outputs[i]).max() <= 1e-6 * scale
+
+
+def test_commands_change_only_at_sample_instants():
+    plant = plants.build_plant("two-dof", 2, {"top_drive.kind": "torque"})
+    scenario = replace(get_scenario("phase2-stick-slip"), duration=10.0)
+    r = simulate(plant, scenario, build_controller("soft-speed", plant, scenario), record_interval=0.001)
+    # A sample at t = j ms shows the command held over the step ending there: a command issued
+    # at a controller instant 10·i ms first appears at sample 10·i + 1, and never changes in between.
+    changes = np.flatnonzero(np.diff(r["torque_td"]) != 0.0) + 1
+    assert changes.size > 100
+    assert np.all(changes % 10 == 1)
+
+
+def test_mwd_measurement_rate_and_delay():
+    spec = MeasurementSpec(mwd_period=0.5, mwd_delay=1.0)
+    m = Measurements(spec, 0.01)
+    seen = [m(k, {"omega_bit": float(k)})["omega_bit_mwd"] for k in range(400)]
+    # At sample k the newest MWD value is the bit speed of sample floor((k − 100)/50)·50.
+    expected = [0.0 if k < 100 else float((k - 100) // 50 * 50) for k in range(400)]
+    assert seen == expected
+    noisy = Measurements(MeasurementSpec(noise={"omega_td": 0.1}, seed=3), 0.01)
+    a = [noisy(k, {"omega_td": 1.0})["omega_td"] for k in range(2000)]
+    noisy.reset()
+    assert a == [noisy(k, {"omega_td": 1.0})["omega_td"] for k in range(2000)]  # seeded: reproducible
+    assert np.std(a) == pytest.approx(0.1, rel=0.1)  # 2000 samples: std of the std estimate ~1.6 %
+
+
+def _plant(name, phase):
+    if name == "rom":
+        return reduce_plant(plants.build_plant("multi-dof", phase), 16)
+    return plants.build_plant(name, phase)
+
+
+@pytest.mark.parametrize("plant_name", ["two-dof", "multi-dof", "rom"])
+@pytest.mark.parametrize("scenario_name", PAPER_SCENARIOS)
+def test_linearised_closed_loop_is_stable(plant_name, scenario_name):
+    scenario = get_scenario(scenario_name)
+    plant = _plant(plant_name, scenario.phase)
+    for name in CLOSED_LOOP:
+        report = stability_report(plant, scenario, build_controller(name, plant, scenario))
+        assert report["stable"], (name, report["spectral_radius"])
+        assert report["least_damping_ratio"] > 0.0
+
+
+@pytest.mark.parametrize("plant_name", ["two-dof", "multi-dof"])
+@pytest.mark.parametrize("name", CLOSED_LOOP)
+def test_poles_agree_with_the_simulated_step_response(plant_name, name):
+    """A 0.1 rad/s reference step after 150 s of smooth drilling: the nonlinear simulation's
+    bit-speed response (with the same run without the step subtracted, so that what is left of
+    the start-up does not count) equals the linearised closed loop's, whose poles are the
+    report's, to within 10 % RMS of the response over the 60 s after the step."""
+    scenario = replace(get_scenario("phase2-smooth"), duration=210.0)
+    plant = plants.build_plant(plant_name, scenario.phase)
+    step_at, step = 150.0, 0.1
+    runs = [simulate(plant, scenario, build_controller(name, plant, scenario),
+                     reference=lambda t, s=s: scenario.omega_d + (s if t >= step_at - 1e-9 else 0.0))
+            for s in (0.0, step)]
+    after = runs[0].t >= step_at - 1e-9
+    assert max(r["stuck"][after].max() for r in runs) == 0.0
+    response = runs[1]["omega_bit"][after] - runs[0]["omega_bit"][after]
+    closed, _, _ = closed_loop(plant, scenario, build_controller(name, plant, scenario))
+    n = after.sum()
+    linear = control.forced_response(closed, np.arange(n) * 0.01, np.full(n, step))
+    predicted = np.asarray(linear.outputs[list(closed.output_labels).index("omega_bit")])
+    err = np.sqrt(np.mean((response - predicted) ** 2)) / np.sqrt(np.mean(predicted**2))
+    assert err < 0.10, err
+
+
+@pytest.mark.parametrize("name", CLOSED_LOOP)
+@pytest.mark.parametrize("scenario_name", ["phase1-smooth", "phase2-smooth"])
+def test_zero_steady_state_tracking_error(name, scenario_name):
+    """Integral action: after 390 s the top drive runs at ω_D to 0.1 % (the slowest closed-loop
+    pole, soft-speed on the paper's 25 kg·m² top drive, has a 52 s time constant; measured
+    errors at 300 s are at most 1.2e-3, mostly below 1e-5)."""
+    scenario = replace(get_scenario(scenario_name), duration=400.0)
+    for plant_name, overrides in (("two-dof", {}), ("multi-dof", {}), ("multi-dof", {"top_drive.inertia": 2122.3})):
+        plant = plants.build_plant(plant_name, scenario.phase, overrides)
+        r = simulate(plant, scenario, build_controller(name, plant, scenario))
+        late = r.t > 390.0
+        assert abs(np.mean(r["omega_td"][late]) - scenario.omega_d) < 1e-3 * scenario.omega_d, (plant_name, overrides)
+        assert r["stuck"][r.t > 100.0].max() == 0.0
+
+
+def test_anti_windup_holds_the_integrator_at_the_limit():
+    plant = plants.build_plant("two-dof", 2)
+    pi = build_pi(plant, torque_limit=5e3)
+    pi.reset()
+    y = {"omega_td": 0.0, "torque_surface": 0.0, "torque_td": 0.0}
+    held = [pi.step(0.0, y, 13.0) for _ in range(500)]
+    assert all(cmd == 5e3 and info["saturated"] for cmd, info in held)
+    assert pi.x[0] == 0.0  # saturated from the first sample: nothing integrated into the limit
+    over = {"omega_td": 13.1, "torque_surface": 0.0, "torque_td": 0.0}  # just above the reference
+    pi.step(0.0, over, 13.0)
+    assert pi.x[0] == pytest.approx(-0.001, rel=1e-9)  # out of the limit it integrates again
+    # In closed loop a start-up into a 15 kN·m limit settles without integrator wind-up overshoot.
+    scenario = replace(get_scenario("phase2-smooth"), duration=150.0)
+    heavy = plants.build_plant("multi-dof", 2, {"top_drive.inertia": 2122.3})
+    r = simulate(heavy, scenario, build_pi(heavy, torque_limit=15e3))
+    assert np.abs(r["torque_td"]).max() <= 15e3 * (1 + 1e-9)
+    assert np.isclose(np.abs(r["torque_td"]), 15e3).sum() > 10  # the limit was hit at start-up
+    assert r["omega_td"].max() < 1.1 * scenario.omega_d
+
+
+def test_soft_controllers_mitigate_on_the_200_dof():
+    """The issue's target on the 200-DOF, with the paper's and with a realistic top drive:
+    ssi < 0.15 and no sticking, default tuning (measured ssi ≤ 0.051)."""
+    for scenario_name, overrides in [(s, o) for s in ("phase1-stick-slip", "phase2-stick-slip")
+                                     for o in ({}, {"top_drive.inertia": 2122.3})]:
+        scenario = get_scenario(scenario_name)
+        plant = plants.build_plant("multi-dof", scenario.phase, overrides)
+        for name in ("soft-torque", "soft-speed", "z-torque"):
+            r = simulate(plant, scenario, build_controller(name, plant, scenario))
+            assert metrics.ssi(r) < 0.15 and metrics.stick_fraction(r) == 0.0, (scenario_name, overrides, name)
