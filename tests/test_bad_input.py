@@ -36,6 +36,14 @@ CASES = [
     (["--set", "top_drive.kind=steam"], ["top_drive.kind", "steam", "dc-motor"]),
     (["--set", "omega_rpm"], ["omega_rpm", "KEY=VALUE"]),
     (["--record-interval", "0.0015"], ["record_interval", "0.0015", "multiple of dt"]),
+    (["--controller", "pi", "--set", "controller.kp=-1"], ["controller.kp", "-1", ">= 0"]),
+    (["--controller", "soft-speed", "--set", "controller.k=-4"], ["controller.k", "-4", ">= 0"]),
+    (["--controller", "pi", "--set", "controller.dt=0"], ["controller.dt", "0", "> 0"]),
+    (["--controller", "pi", "--set", "controller.dt=0.0015"], ["controller.dt", "0.0015", "multiple"]),
+    (["--controller", "soft-speed", "--set", "controller.gain=3"], ["controller.gain", "valid", "kp"]),
+    (["--controller", "z-torque", "--set", "controller.torque_limit=0"], ["controller.torque_limit", "0", "> 0"]),
+    (["--controller", "open-loop", "--set", "controller.kp=1"], ["controller.kp", "open-loop"]),
+    (["--controller", "pi", "--set", "top_drive.kind=speed"], ["speed", "torque-commanded"]),
     (["--duration", "-1"], ["duration", "-1", "> 0"]),
 ]
 
@@ -80,6 +88,25 @@ def test_non_finite_state_stops_with_the_time():
     plant = plants.build_plant("two-dof", 2)
     with pytest.raises(SimulationError, match=r"non-finite at t = \d"):
         simulate(plant, scenario, controller=OpenLoop(1.7e308), duration=1.0)
+
+
+class _FailsAtOneSecond:
+    name, dt, commands_torque, torque_limit = "broken", 0.01, True, 60e3
+
+    def reset(self):
+        pass
+
+    def step(self, t, y, r):
+        return (float("nan") if t >= 1.0 else 0.0), {"success": True}
+
+    def config(self):
+        return {"name": self.name}
+
+
+def test_non_finite_controller_command_names_the_time_and_controller():
+    scenario = get_scenario("phase2-smooth")
+    with pytest.raises(SimulationError, match=r"controller 'broken' returned a non-finite command nan at t = 1 s"):
+        simulate(plants.build_plant("two-dof", 2), scenario, controller=_FailsAtOneSecond(), duration=5.0)
 
 
 def test_good_run_writes_the_files(tmp_path, capsys):

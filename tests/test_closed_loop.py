@@ -157,8 +157,10 @@ def test_anti_windup_holds_the_integrator_at_the_limit():
     scenario = replace(get_scenario("phase2-smooth"), duration=150.0)
     heavy = plants.build_plant("multi-dof", 2, {"top_drive.inertia": 2122.3})
     r = simulate(heavy, scenario, build_pi(heavy, torque_limit=15e3))
-    assert np.abs(r["torque_td"]).max() <= 15e3 * (1 + 1e-9)
-    assert np.isclose(np.abs(r["torque_td"]), 15e3).sum() > 10  # the limit was hit at start-up
+    # The command is clamped at 15 kN·m; the motor torque n·K_m·I follows it through the sampled
+    # current loop and may overshoot it slightly (measured 0.23 %; 1 % allowed).
+    assert np.abs(r["torque_td"]).max() <= 15e3 * 1.01
+    assert (np.abs(r["torque_td"]) > 0.99 * 15e3).sum() > 10  # the limit was reached at start-up
     assert r["omega_td"].max() < 1.1 * scenario.omega_d
 
 

@@ -80,3 +80,16 @@ def test_bit_never_moves_while_stuck(run, plant_name):
         assert abs(top_rotation - twist_change) < 1e-4
         checked += 1
     assert checked >= 3
+
+
+def test_speed_driven_two_dof_sticks_exactly():
+    # Stuck, its only other state (the twist) just integrates the top-drive speed: the held
+    # dynamics are reduced to the null space of the bit speed, so this is no defective case.
+    from workbench.scenarios import get_scenario
+    from workbench.simulate import simulate
+    import plants
+
+    r = simulate(plants.build_plant("two-dof", 2, {"top_drive.kind": "speed"}), get_scenario("phase2-stick-slip"))
+    stuck = r["stuck"] == 1.0
+    assert r.stick_onsets().size > 5 and np.all(r["omega_bit"][stuck] == 0.0)
+    assert np.all(r["omega_td"] == 13.0)  # an ideal speed source

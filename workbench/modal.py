@@ -3,7 +3,7 @@
 The plant is ẋ = A·x + B_u·u + B_f·T_f. Slipping, the bit is free and T_f is
 an input; sticking, the bit is held (ω_b ≡ 0) and T_f is the constraint torque
 T_e, which gives the projected dynamics ẋ = P·A·x + P·B_u·u with
-P = I − B_f·c_b/(c_b·B_f) (c_b: the bit-speed row). Both are diagonalised once,
+P = I − B_f·c_b/(c_b·B_f) (c_b: the bit-speed row), taken on the null space of c_b. Both are diagonalised once,
 A = V·Λ·V⁻¹, so a step of any length τ is exact and costs O(n): every mode
 advances by exp(λτ) and the inputs enter through the φ-functions. Only one
 mode of each complex-conjugate pair is kept (weight 2), since the state is real.
@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+from scipy.linalg import null_space
 
 from plants.validation import ConfigError
 
@@ -79,8 +80,15 @@ class ModalForm:
         return np.real(self.V @ (self.weight * z))
 
 
-def modal_form(A: np.ndarray, b: np.ndarray, e: np.ndarray, C: np.ndarray, d: np.ndarray, what: str) -> ModalForm:
-    """Diagonalise (A, b, e, C) keeping one mode of each conjugate pair."""
+def modal_form(A: np.ndarray, b: np.ndarray, e: np.ndarray, C: np.ndarray, d: np.ndarray, what: str,
+               basis: np.ndarray | None = None) -> ModalForm:
+    """Diagonalise (A, b, e, C) keeping one mode of each conjugate pair.
+
+    With ``basis`` Q (orthonormal columns), the dynamics are those of ξ in x = Q·ξ:
+    (Qᵀ·A·Q, Qᵀ·b, Qᵀ·e, C·Q), and V, W map to and from x.
+    """
+    if basis is not None:
+        A, b, e, C = basis.T @ A @ basis, basis.T @ b, basis.T @ e, C @ basis
     lam, V = np.linalg.eig(A)
     condition = np.linalg.cond(V)
     if not np.isfinite(condition) or condition > MAX_EIGENVECTOR_CONDITION:
@@ -92,14 +100,17 @@ def modal_form(A: np.ndarray, b: np.ndarray, e: np.ndarray, C: np.ndarray, d: np
     keep = lam.imag >= 0.0
     weight = np.where(lam.imag[keep] > 0.0, 2.0, 1.0)
     V, W, lam = V[:, keep], W[keep, :], lam[keep]
+    b, e, outputs = W @ b, W @ e, (C @ V) * weight
+    if basis is not None:
+        V, W = basis @ V, W @ basis.T
     return ModalForm(
         lam=lam.astype(complex),
         weight=weight,
         V=V,
         W=W,
-        b=W @ b,
-        e=W @ e,
-        outputs=(C @ V) * weight,
+        b=b,
+        e=e,
+        outputs=outputs,
         feedthrough=np.asarray(d, dtype=float),
     )
 
@@ -144,5 +155,7 @@ def modal_pair(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, bit_r
     te_command = float(-(cb @ bu) / cbe)
     P = np.eye(A.shape[0]) - np.outer(bf, cb) / cbe
     slip = modal_form(A, bu, bf, C, D[:, 0], "slipping")
-    stick = modal_form(P @ A, P @ bu, np.zeros_like(bf), C, D[:, 0], "sticking")
+    # Sticking, c_b·x ≡ 0: the dynamics live on the null space of c_b (dropping the held bit
+    # speed also keeps a 2-DOF speed-driven chain, whose twist then just integrates, diagonal).
+    stick = modal_form(P @ A, P @ bu, np.zeros_like(bf), C, D[:, 0], "sticking", null_space(cb[None, :]))
     return ModalPair(slip, stick, cb, bf, te_row, te_command)
