@@ -44,6 +44,8 @@ CASES = [
     (["--controller", "z-torque", "--set", "controller.torque_limit=0"], ["controller.torque_limit", "0", "> 0"]),
     (["--controller", "open-loop", "--set", "controller.kp=1"], ["controller.kp", "open-loop"]),
     (["--controller", "pi", "--set", "top_drive.kind=speed"], ["speed", "torque-commanded"]),
+    (["--controller", "pi", "--set", "drive.voltage_limit=-5"], ["drive.voltage_limit", "-5", "> 0"]),
+    (["--controller", "pi", "--set", "drive.slew=5"], ["drive.slew", "drive.torque_rate_limit"]),
     (["--duration", "-1"], ["duration", "-1", "> 0"]),
 ]
 

@@ -51,6 +51,7 @@ def test_loop_matches_python_control_discrete_simulation():
         connections=[[f"{plant_d.name}.torque_td", "pi.torque_cmd"], ["pi.omega_td", f"{plant_d.name}.omega_td"],
                      ["pi.torque_surface", f"{plant_d.name}.torque_surface"]],  # pi ignores torque_td
         inplist=["pi.omega_ref", "torque_friction"], outlist=["omega_td", "omega_bit"], dt=0.01,
+        check_unused=False,  # pi.torque_td and some plant outputs are deliberately left open
     )
     t = np.arange(2001) * 0.01
     friction = plant.friction.static_torque(plant.bit_radius, scenario.wob)
@@ -103,14 +104,16 @@ def test_linearised_closed_loop_is_stable(plant_name, scenario_name):
         assert report["least_damping_ratio"] > 0.0
 
 
+@pytest.mark.parametrize("scenario_name", ["phase1-smooth", "phase2-smooth"])
 @pytest.mark.parametrize("plant_name", ["two-dof", "multi-dof"])
 @pytest.mark.parametrize("name", CLOSED_LOOP)
-def test_poles_agree_with_the_simulated_step_response(plant_name, name):
+def test_poles_agree_with_the_simulated_step_response(plant_name, name, scenario_name):
     """A 0.1 rad/s reference step after 150 s of smooth drilling: the nonlinear simulation's
     bit-speed response (with the same run without the step subtracted, so that what is left of
     the start-up does not count) equals the linearised closed loop's, whose poles are the
-    report's, to within 10 % RMS of the response over the 60 s after the step."""
-    scenario = replace(get_scenario("phase2-smooth"), duration=210.0)
+    report's, to within 10 % RMS of the response over the 60 s after the step (measured below
+    1e-4: in slip the friction is nearly flat at these speeds, so the loop is close to linear)."""
+    scenario = replace(get_scenario(scenario_name), duration=210.0)
     plant = plants.build_plant(plant_name, scenario.phase)
     step_at, step = 150.0, 0.1
     runs = [simulate(plant, scenario, build_controller(name, plant, scenario),

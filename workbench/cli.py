@@ -131,7 +131,7 @@ def _cmd_stability(args) -> int:
     import json
 
     from controllers import build_controller
-    from workbench.runs import resolve, split_controller_settings
+    from workbench.runs import resolve, split_controller_settings, split_drive_limits
     from workbench.stability import stability_report
 
     names, files = _names(args.plant), args.plant_file or []
@@ -142,9 +142,10 @@ def _cmd_stability(args) -> int:
     if args.controller == "open-loop":
         raise ConfigError("--controller open-loop: the open loop has no feedback; see `workbench linear` for its equilibria")
     settings, overrides = split_controller_settings(parse_assignments(args.set))
+    limits, overrides = split_drive_limits(overrides)
     scenario, built = resolve(names, args.scenario, overrides, files, args.scenario_file)
     plant = next(iter(built.values()))
-    report = stability_report(plant, scenario, build_controller(args.controller, plant, scenario, settings))
+    report = stability_report(plant, scenario, build_controller(args.controller, plant, scenario, settings), limits)
     if args.json:
         print(json.dumps(report))
         return 0

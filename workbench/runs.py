@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from controllers import build_controller
+from workbench.drive import DRIVE_KEYS, DriveLimits
 from plants.validation import ConfigError
 from workbench.metrics import SSI_DEFINITION, all_metrics
 from workbench.plotting import paper_figures
@@ -12,13 +13,24 @@ from workbench.scenarios import apply_scenario_overrides, get_scenario, load_sce
 from workbench.simulate import simulate
 from workbench.sources import plant_sources, route_overrides
 
-__all__ = ["resolve", "split_controller_settings", "simulate_and_write"]
+__all__ = ["resolve", "split_controller_settings", "split_drive_limits", "simulate_and_write"]
 
 
 def split_controller_settings(overrides: dict) -> tuple[dict, dict]:
     """(the ``controller.KEY`` settings without their prefix, the other overrides)."""
     settings = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("controller.")}
     return settings, {k: v for k, v in overrides.items() if not k.startswith("controller.")}
+
+
+def split_drive_limits(overrides: dict) -> tuple[DriveLimits, dict]:
+    """(the drive limits with the ``drive.KEY`` settings applied, the other overrides)."""
+    settings = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("drive.")}
+    for key in settings:
+        if key not in DRIVE_KEYS:
+            raise ConfigError(f"--set drive.{key}: unknown; valid: {', '.join('drive.' + k for k in DRIVE_KEYS)}")
+    if "torque_limit" in settings:
+        raise ConfigError("--set drive.torque_limit: the torque limit is the controller's: use controller.torque_limit")
+    return DriveLimits(**settings), {k: v for k, v in overrides.items() if not k.startswith("drive.")}
 
 
 def resolve(plant_names: list[str], scenario_name: str | None, overrides: dict,
@@ -63,13 +75,14 @@ def simulate_and_write(
     Returns {plant name: (SimResult, metrics dict)}.
     """
     settings, overrides = split_controller_settings(overrides)
+    limits, overrides = split_drive_limits(overrides)
     scenario, plants = resolve(plant_names, scenario_name, overrides, plant_files, scenario_file)
     controllers = {name: build_controller(controller, plant, scenario, settings) for name, plant in plants.items()}
     out_dir = Path(out_dir)
     runs = {}
     for name, plant in plants.items():
         result = simulate(plant, scenario, controllers[name], dt=dt, record_interval=record_interval,
-                          duration=duration)
+                          duration=duration, drive_limits=limits)
         metrics = all_metrics(result)
         target = out_dir / name
         target.mkdir(parents=True, exist_ok=True)

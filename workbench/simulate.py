@@ -9,7 +9,7 @@ open-loop drive) runs the whole duration in one call.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -266,6 +266,9 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
         "controller": controller.config(),
         "simulation": {"dt": dt, "record_interval": rec_every * dt, "duration": n_steps * dt},
     }
+    if loop is not None:
+        config["drive"] = asdict(loop[0].limits)
+        config["measurement"] = asdict(loop[1].spec)
     result = SimResult(t_axis, signals, events[: n_events[0]].copy(), config, scenario.omega_d)
     if record_states:
         result.states = Y[:, len(names):].copy()
