@@ -8,7 +8,7 @@ from scipy.optimize import brentq
 
 import plants
 from workbench.linear import equilibria
-from workbench.scenarios import Scenario, get_scenario
+from workbench.scenarios import get_scenario
 from workbench.simulate import simulate
 
 PLANT = plants.build_plant("navarro-lopez-2dof", None)

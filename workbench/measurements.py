@@ -10,7 +10,6 @@ updates; 0 until the first one arrives).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
