@@ -7,7 +7,7 @@ gives the speed correction c [rad/s] and f [N·m]:
 - ``pi``: stiff speed control, c = f = 0; K_p = 50·Z, K_i = 5·J_td (the open simulator's "stiff"),
   K_p capped at J_td·π/(4·dt) where 50·Z would put the loop's crossover beyond a quarter of Nyquist.
 - ``soft-speed``: the tuned PI, K_p = k·Z (k = 4), K_i = (2π·f_t)²·J_td with f_t the first
-  torsional frequency; optional inertia compensation f = J_comp·dω_td/dt.
+  torsional frequency with the top end held; optional inertia compensation f = J_comp·dω_td/dt.
 - ``soft-torque``: c = HPF(torque_surface)/Z_st (Z_st = 4·Z), the surface torque from a torque sub,
   high-pass filtered (corner f_1/10) so the mean drilling torque passes; stiff inner PI (capped as ``pi``).
 - ``z-torque``: c = α·HPF(τ̂_pipe)/Z with τ̂_pipe = τ_motor − J_td·dω_td/dt, low-pass filtered
