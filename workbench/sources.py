@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from plants import PLANTS, build_plant, plant_defaults
-from plants.files import apply_table_overrides, flatten_table, plant_from_table, read_plant_table
+from plants.files import flatten_table, load_plant_file, read_plant_table
 from plants.rom import reduce_plant
 from plants.validation import ConfigError
 from workbench.scenarios import SCENARIO_KEYS
@@ -51,11 +51,8 @@ class PlantSource:
         if self.kind == "catalog":
             return build_plant(self.name, phase, overrides)
         if self.kind == "file":
-            table = self._file_table()
-            rom = dict(table.pop("rom", {}))
-            plain = {k: v for k, v in overrides.items() if not k.startswith("rom.")}
-            apply_table_overrides(table, plain, self.name)
-            plant = plant_from_table(table, self.name, self.label)
+            plant = load_plant_file(Path(self.name), {k: v for k, v in overrides.items() if not k.startswith("rom.")})
+            rom = dict(self._file_table().get("rom", {}))
             if not rom and not any(k.startswith("rom.") for k in overrides):
                 return plant
             for key in ("order", "tolerance"):
