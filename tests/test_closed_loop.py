@@ -122,7 +122,7 @@ def test_poles_agree_with_the_simulated_step_response(plant_name, name, scenario
     after = runs[0].t >= step_at - 1e-9
     assert max(r["stuck"][after].max() for r in runs) == 0.0
     response = runs[1]["omega_bit"][after] - runs[0]["omega_bit"][after]
-    closed, _, _ = closed_loop(plant, scenario, build_controller(name, plant, scenario))
+    closed, _ = closed_loop(plant, scenario, build_controller(name, plant, scenario))
     n = after.sum()
     linear = control.forced_response(closed, np.arange(n) * 0.01, np.full(n, step))
     predicted = np.asarray(linear.outputs[list(closed.output_labels).index("omega_bit")])

@@ -76,9 +76,6 @@ class ModalForm:
     outputs: np.ndarray
     feedthrough: np.ndarray
 
-    def to_state(self, z: np.ndarray) -> np.ndarray:
-        return np.real(self.V @ (self.weight * z))
-
 
 def modal_form(A: np.ndarray, b: np.ndarray, e: np.ndarray, C: np.ndarray, d: np.ndarray, what: str,
                basis: np.ndarray | None = None) -> ModalForm:
@@ -129,11 +126,6 @@ class ModalPair:
     friction_column: np.ndarray
     te_row: np.ndarray
     te_command: float
-
-    def project(self, x: np.ndarray) -> np.ndarray:
-        """Remove the bit-speed component along B_f, so that c_b·x = 0 exactly (bit held)."""
-        cbe = self.bit_speed @ self.friction_column
-        return x - self.friction_column * (self.bit_speed @ x) / cbe
 
 
 def modal_pair(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, bit_row: int) -> ModalPair:

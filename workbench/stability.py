@@ -33,7 +33,7 @@ def _zoh(A, B, dt):
 
 def closed_loop(plant, scenario, controller, limits: DriveLimits = DriveLimits()):
     """(closed-loop discrete StateSpace from ω_ref to the outputs, open loop broken at the torque
-    command as a discrete StateSpace, the linearised continuous plant)."""
+    command as a discrete StateSpace)."""
     sys = plant.linear_part()
     names = list(sys.output_labels)
     fr = plant.friction
@@ -78,7 +78,7 @@ def closed_loop(plant, scenario, controller, limits: DriveLimits = DriveLimits()
     closed = control.ss(F, G, Cx, np.zeros((len(names), 1)), dt, inputs=["omega_ref"], outputs=names)
     Fo, Go = loop(np.zeros(N), 1.0)
     opened = control.ss(Fo, Go, MT[None, :], np.zeros((1, 1)), dt, inputs=["torque_in"], outputs=["torque_cmd"])
-    return closed, opened, control.ss(A, sys.B, sys.C, sys.D)
+    return closed, opened
 
 
 def _margins(opened, dt) -> tuple[float | None, float | None]:
@@ -108,7 +108,7 @@ def _margins(opened, dt) -> tuple[float | None, float | None]:
 
 def stability_report(plant, scenario, controller, limits: DriveLimits = DriveLimits()) -> dict:
     """Closed-loop poles, modal damping, speed-loop margins and the verdict, as plain data."""
-    closed, opened, _ = closed_loop(plant, scenario, controller, limits)
+    closed, opened = closed_loop(plant, scenario, controller, limits)
     dt = controller.dt
     z = np.linalg.eigvals(closed.A)
     z = z[np.argsort(-np.abs(z))]
