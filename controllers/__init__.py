@@ -18,6 +18,7 @@ CONTROLLERS = {
     "soft-speed": "tuned PI (K_p = 4·Z, K_i = (2π·f_t)²·J_td, f_t the first torsional frequency)",
     "soft-torque": "surface-torque feedback, high-pass filtered, into a stiff speed loop",
     "z-torque": "impedance matching: speed error corrected by the estimated pipe torque over Z",
+    "nmpc": "nonlinear MPC on CasADi (multiple shooting, smooth friction), true state or EKF, fallback soft-speed",
 }
 
 _BUILDERS = {"pi": build_pi, "soft-speed": build_soft_speed, "soft-torque": build_soft_torque,
@@ -31,6 +32,10 @@ def build_controller(name: str, plant, scenario, settings: dict | None = None):
         if settings:
             raise ConfigError(f"controller.{next(iter(settings))}: the open-loop drive has no settings")
         return OpenLoop.from_plant(plant, scenario)
+    if name == "nmpc":
+        from controllers.nmpc_setup import build_nmpc  # CasADi is loaded only when asked for
+
+        return build_nmpc(plant, scenario, settings)
     if name not in _BUILDERS:
         raise ConfigError(f"controller = {name!r}: unknown; expected one of {', '.join(CONTROLLERS)}")
     for key in settings:

@@ -47,6 +47,18 @@ CASES = [
     (["--controller", "pi", "--set", "drive.voltage_limit=-5"], ["drive.voltage_limit", "-5", "> 0"]),
     (["--controller", "pi", "--set", "drive.slew=5"], ["drive.slew", "drive.torque_rate_limit"]),
     (["--duration", "-1"], ["duration", "-1", "> 0"]),
+    # The NMPC's settings (issue 5): horizon, positivity of weights, infeasible bounds, unknown names.
+    (["--controller", "nmpc", "--set", "controller.horizon=0.01"], ["controller.horizon", "0.01", "shorter than the sample period"]),
+    (["--controller", "nmpc", "--set", "controller.weight_bit=0"], ["controller.weight_bit", "0", "> 0"]),
+    (["--controller", "nmpc", "--set", "controller.weight_rate=-1"], ["controller.weight_rate", "-1", "> 0"]),
+    (["--controller", "nmpc", "--set", "controller.weight_floor=-2"], ["controller.weight_floor", "-2", ">= 0"]),
+    (["--controller", "nmpc", "--set", "controller.torque_min=5000", "--set", "controller.torque_max=1000"],
+     ["controller.torque_min", "5000", "controller.torque_max", "infeasible"]),
+    (["--controller", "nmpc", "--set", "controller.solver=snopt"], ["controller.solver", "snopt", "ipopt"]),
+    (["--controller", "nmpc", "--set", "controller.estimator=ukf"], ["controller.estimator", "ukf", "ekf"]),
+    (["--controller", "nmpc", "--set", "controller.fallback=open-loop"], ["controller.fallback", "open-loop"]),
+    (["--controller", "nmpc", "--set", "controller.model=three-dof"], ["controller.model", "three-dof", "two-dof"]),
+    (["--controller", "nmpc", "--set", "controller.weights=1"], ["controller.weights", "valid", "weight_bit"]),
 ]
 
 

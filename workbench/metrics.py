@@ -23,6 +23,7 @@ __all__ = [
     "tracking_rms",
     "settling_time",
     "energy_in",
+    "solver_metrics",
     "all_metrics",
 ]
 
@@ -96,8 +97,31 @@ def energy_in(result, window: float = DEFAULT_WINDOW) -> float:
     return float(np.trapezoid(power, result.t[mask]))
 
 
+def solver_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
+    """For a model-predictive controller (its log has ``solve_time``): solve time median, p95 and max [s]
+    over the whole run, ``nmpc_failures`` (samples whose solve did not succeed), and, when the
+    controller logs ``omega_bit_est``, ``estimator_rms_omega_bit``: the RMS of the estimate's error
+    against the simulated bit speed over the window [rad/s]. Empty for other controllers."""
+    log = result.log
+    if "solve_time" not in log:
+        return {}
+    times = np.asarray(log["solve_time"], dtype=float)
+    out = {
+        "solve_time_median": float(np.median(times)),
+        "solve_time_p95": float(np.percentile(times, 95)),
+        "solve_time_max": float(np.max(times)),
+        "nmpc_failures": int(np.sum(np.asarray(log["success"]) == 0.0)),
+    }
+    if "omega_bit_est" in log:
+        t = np.asarray(log["t"])
+        mask = t >= result.t[-1] - window - 1e-9
+        truth = np.interp(t[mask], result.t, result["omega_bit"])
+        out["estimator_rms_omega_bit"] = float(np.sqrt(np.mean((np.asarray(log["omega_bit_est"])[mask] - truth) ** 2)))
+    return out
+
+
 def all_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
-    """Every metric of MODEL.md §7 by name."""
+    """Every metric of MODEL.md §7 by name (and :func:`solver_metrics` for an NMPC run)."""
     return {
         "ssi": ssi(result, window),
         "stick_fraction": stick_fraction(result, window),
@@ -107,4 +131,5 @@ def all_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
         "tracking_rms": tracking_rms(result, window),
         "settling_time": settling_time(result),
         "energy_in": energy_in(result, window),
+        **solver_metrics(result, window),
     }

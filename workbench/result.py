@@ -19,7 +19,9 @@ class SimResult:
     ``stuck`` is 1 where the bit is held by static friction. ``events`` is an
     (k, 2) array of (time [s], kind) with kind 1 = stick onset, 2 = break-away,
     located inside the simulation step. ``config`` is the resolved plant,
-    scenario, controller and simulation settings.
+    scenario, controller and simulation settings. ``log`` holds the
+    controller's ``info`` at its sample instants (``log["t"]`` [s]; numbers as
+    arrays, text as lists).
     """
 
     t: np.ndarray
@@ -28,6 +30,7 @@ class SimResult:
     config: dict = field(default_factory=dict)
     omega_d: float = float("nan")
     states: np.ndarray | None = None
+    log: dict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "t":

@@ -124,8 +124,10 @@ def simulate(
 
     A controller with ``commands_torque`` runs at its ``dt`` through the drive
     (:mod:`workbench.drive`; its torque limit is the controller's, the other
-    limits ``drive_limits``) and sees the rig's measurements (``measurement``:
-    noise, MWD bit speed); its command is held between samples. ``reference``
+    limits ``drive_limits``; the drive's current loop runs every
+    ``controller.drive_dt`` if the controller has one, else every ``dt``) and sees the rig's measurements (``measurement``:
+    noise, MWD bit speed; with ``reads_truth`` also ``y["truth"]``, the
+    noise-free outputs and ``torque_friction``); its command is held between samples. ``reference``
     (a function of time [s] → rad/s) replaces the scenario's constant ω_D as the
     controller's speed reference.
     """
@@ -144,25 +146,59 @@ def simulate(
     if rec_every < 1 or abs(rec_every * dt - record_interval) > 1e-9 * record_interval:
         raise ConfigError(f"record_interval = {record_interval!r}: expected a whole multiple of dt = {dt!r} s")
     controller = controller or OpenLoop.from_plant(plant, scenario)
-    ctrl_every = None
+    ctrl_every, drive_every = None, 1
     if controller.dt is not None:
-        ctrl_every = round(controller.dt / dt)
-        if ctrl_every < 1 or abs(ctrl_every * dt - controller.dt) > 1e-9 * controller.dt:
+        # A controller may run its drive (the current loop) faster than itself: every drive_dt [s].
+        drive_dt = getattr(controller, "drive_dt", None) or controller.dt
+        ctrl_every = round(drive_dt / dt)
+        if ctrl_every < 1 or abs(ctrl_every * dt - drive_dt) > 1e-9 * drive_dt:
+            name = "controller.dt" if drive_dt == controller.dt else "controller.drive_dt"
             raise ConfigError(
-                f"controller.dt = {controller.dt!r}: expected a positive whole multiple of the simulation step dt = {dt!r} s"
+                f"{name} = {drive_dt!r}: expected a positive whole multiple of the simulation step dt = {dt!r} s"
             )
+        drive_every = round(controller.dt / drive_dt)
+        if abs(drive_every * drive_dt - controller.dt) > 1e-9 * controller.dt or drive_every < 1:
+            raise ConfigError(f"controller.dt = {controller.dt!r}: expected a whole multiple of "
+                              f"controller.drive_dt = {drive_dt!r} s")
     disc = discretize(plant, dt)
     n_steps = round(duration / dt)
     n_records = n_steps // rec_every + 1
     loop = None
     if getattr(controller, "commands_torque", False):
         limits = replace(drive_limits or DriveLimits(), torque_limit=controller.torque_limit)
-        loop = (Drive(plant, controller.dt, limits), Measurements(measurement or MeasurementSpec(), controller.dt))
-    return _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, record_states,
-                initial_state, loop, reference or (lambda t: scenario.omega_d))
+        loop = (Drive(plant, ctrl_every * dt, limits), Measurements(measurement or MeasurementSpec(), controller.dt))
+    return _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, drive_every,
+                record_states, initial_state, loop, reference or (lambda t: scenario.omega_d))
 
 
-def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, record_states,
+class _Log:
+    """The controller's ``info`` at each sample: numbers (and flags) as arrays, text as lists."""
+
+    def __init__(self):
+        self.t: list[float] = []
+        self.entries: dict[str, list] = {}
+
+    def add(self, t: float, info: dict) -> None:
+        n = len(self.t)
+        self.t.append(t)
+        for key, value in info.items():
+            column = self.entries.setdefault(key, [None] * n)
+            column.append(value)
+        for column in self.entries.values():
+            if len(column) < n + 1:
+                column.append(None)
+
+    def arrays(self) -> dict:
+        out = {"t": np.array(self.t)}
+        for key, column in self.entries.items():
+            if all(isinstance(v, (bool, int, float, np.floating, np.integer)) or v is None for v in column):
+                out[key] = np.array([np.nan if v is None else float(v) for v in column])
+            else:
+                out[key] = list(column)
+        return out
+
+
+def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_every, drive_every, record_states,
          initial_state, loop, reference) -> SimResult:
     pair, names, dt = disc.pair, disc.output_names, disc.dt
     slip, stick = pair.slip, pair.stick
@@ -216,14 +252,24 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
     chunk = n_steps if ctrl_every is None else ctrl_every
     done = 0
     k = 0
+    tick = 0
+    truth = getattr(controller, "reads_truth", False)
+    log = _Log()
     while done < n_steps:
-        seen = y if loop is None else measure(k, y)
-        command, info = controller.step(t, seen, reference(t))
-        if not math.isfinite(command):
-            raise SimulationError(
-                f"controller {controller.name!r} returned a non-finite command {command!r} at t = {t:.6g} s")
-        u = command if loop is None else drive.input(drive.torque(command), seen)
-        k += 1
+        if tick % drive_every == 0:
+            seen = y if loop is None else measure(k, y)
+            if truth:
+                seen = {**seen, "truth": y}
+            command, info = controller.step(t, seen, reference(t))
+            if not math.isfinite(command):
+                raise SimulationError(
+                    f"controller {controller.name!r} returned a non-finite command {command!r} at t = {t:.6g} s")
+            log.add(t, info)
+            k += 1
+            u = command if loop is None else drive.input(drive.torque(command), seen)
+        else:  # a drive tick between controller samples: the current loop reads its own sensors
+            u = drive.input(drive.torque(command), y)
+        tick += 1
         if first:  # the t = 0 sample sees the command just applied (feedthrough)
             if initial_state is None:
                 Y[0] = d_out * u
@@ -269,7 +315,7 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
     if loop is not None:
         config["drive"] = asdict(loop[0].limits)
         config["measurement"] = asdict(loop[1].spec)
-    result = SimResult(t_axis, signals, events[: n_events[0]].copy(), config, scenario.omega_d)
+    result = SimResult(t_axis, signals, events[: n_events[0]].copy(), config, scenario.omega_d, log=log.arrays())
     if record_states:
         result.states = Y[:, len(names):].copy()
     return result

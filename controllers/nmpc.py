@@ -1,0 +1,254 @@
+"""Nonlinear MPC of the top-drive torque on CasADi, with a state estimator and a fallback.
+
+Every ``dt`` [s] the controller estimates the prediction model's state
+(:mod:`controllers.estimators`) and solves, by multiple shooting over
+N = horizon/dt intervals (:mod:`controllers.prediction`: exact linear part, implicit friction hold),
+
+    min  Σ_{k=1..N} w_bit·((ω_b,k − r)/s)² + w_td·((ω_td,k − r)/s)²
+              + w_rate·((T*_k−1 − T*_k−2)/T_n)² + w_floor·(σ_k/s)²
+    s.t. x_0 = x̂, x_k+1 = F(x_k, T*_k) (implicit), T_min <= T*_k <= T_max, |ΔT*_k| <= Ṫ_max·dt,
+         |V_k| <= V_max (dc-motor), ω_b,k >= floor·r − σ_k, σ_k >= 0,
+
+with F the prediction model carrying the estimated bit-torque disturbance d
+(offset-free: :class:`~controllers.estimators.ExtendedKalman`),
+s = max(|r|, 1 rad/s), T_n = T_s (the model's static friction torque), T*_−1 the
+torque applied last. The soft floor (``speed_floor``, a fraction of r)
+discourages the bit from stalling. The NLP is built once (SX, expanded) and
+solved warm-started from the shifted previous solution.
+
+It never raises in the loop. When a solve fails (solver status not a
+success, non-finite measurements or estimate, or — with ``deadline`` [s] —
+a solve slower than the deadline), it applies the next move of the last good
+plan; when that plan is used up, the ``fallback`` controller's command (it
+runs on the same measurements every sample so its state is current); with no
+usable measurements, the last command is held. ``info`` reports success,
+solver status, iterations, solve time [s], and the estimate of ω_bit.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from controllers.estimators import ESTIMATORS, ExtendedKalman, TrueState
+from controllers.prediction import PredictionModel
+from plants.validation import ConfigError, require_nonnegative, require_positive
+
+__all__ = ["Nmpc", "NMPC_DEFAULTS", "SOLVERS"]
+
+#: Solver options offered: name → (CasADi plugin, its options).
+SOLVERS = {
+    "ipopt": ("ipopt", {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                        "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3, "ipopt.tol": 1e-6,
+                        "ipopt.acceptable_tol": 1e-4}),
+    "sqp": ("sqpmethod", {"print_time": False, "print_header": False, "print_iteration": False,
+                          "print_status": False, "qpsol": "qrqp", "tol_pr": 1e-6, "tol_du": 1e-6,
+                          "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False}}),
+}
+_ITERATIONS = {"ipopt": "ipopt.max_iter", "sqp": "max_iter"}
+
+#: Settings and defaults (units: :func:`controllers.nmpc_setup.build_nmpc`); None = derived.
+NMPC_DEFAULTS = {
+    "model": None, "model_order": 16, "model_of": "multi-dof", "model_wob": None,
+    "model_mu_static": None, "model_mu_coulomb": None, "model_stribeck_decay": None,
+    "torque_min": None, "torque_max": None,
+    "dt": 0.05, "horizon": 2.0, "drive_dt": 0.01,
+    "weight_bit": 1.0, "weight_td": 0.1, "weight_rate": 0.1, "weight_floor": 100.0, "speed_floor": 0.3,
+    "friction_smoothing": 0.1, "torque_limit": 60e3, "torque_rate_limit": 200e3, "voltage_limit": 2000.0,
+    "current_time_constant": 0.02, "solver": "ipopt", "max_iter": 50, "deadline": None,
+    "estimator": "true", "fallback": "soft-speed",
+    "ekf_sigma_speed": 0.1, "ekf_sigma_torque": 1000.0, "ekf_sigma_current": 50.0, "ekf_sigma_mwd": 0.2,
+    "ekf_sigma_bit": 2000.0, "ekf_sigma_td": 500.0, "ekf_sigma_disturbance": 500.0,
+}
+
+
+class Nmpc:
+    """The NMPC controller (interface of :mod:`controllers.base`); built by ``build_nmpc``."""
+
+    commands_torque = True
+    reads_truth = True
+
+    def __init__(self, model: PredictionModel, settings: dict, fallback, description: dict):
+        s = settings
+        self.name, self.model, self.settings = "nmpc", model, s
+        self.dt, self.drive_dt, self.torque_limit = s["dt"], s["drive_dt"], s["torque_limit"]
+        self.fallback, self.description = fallback, description
+        self.n = round(s["horizon"] / s["dt"])
+        self.torque_scale = max(model.t_static, 1.0)
+        self._build_nlp()
+        if s["estimator"] == "true":
+            self.estimator = TrueState(model)
+        else:
+            self.estimator = ExtendedKalman(
+                model, sigma_speed=s["ekf_sigma_speed"], sigma_torque=s["ekf_sigma_torque"],
+                sigma_current=s["ekf_sigma_current"], sigma_mwd=s["ekf_sigma_mwd"],
+                sigma_bit=s["ekf_sigma_bit"], sigma_td=s["ekf_sigma_td"],
+                sigma_disturbance=s["ekf_sigma_disturbance"])
+        self.reset()
+
+    # -- the NLP ------------------------------------------------------------------------------
+    def _build_nlp(self) -> None:
+        m, s, n = self.model, self.settings, self.n
+        x0, r, u_last, dist = ca.SX.sym("x0", m.nx), ca.SX.sym("r"), ca.SX.sym("u_last"), ca.SX.sym("d")
+        scale = ca.fmax(ca.fabs(r), 1.0)
+        X = [ca.SX.sym(f"x{k}", m.nx) for k in range(n + 1)]
+        U = [ca.SX.sym(f"u{k}") for k in range(n)]
+        S = [ca.SX.sym(f"s{k}") for k in range(n)]
+        w, g, lbg, ubg, cost = [], [], [], [], 0
+        rate = s["torque_rate_limit"] * s["dt"]
+        lbw, ubw = [], []
+        for k in range(n + 1):
+            w.append(X[k])
+            lbw += [-np.inf] * m.nx
+            ubw += [np.inf] * m.nx
+            if k == 0:
+                g.append(X[0] - x0)
+                lbg += [0.0] * m.nx
+                ubg += [0.0] * m.nx
+            if k == n:
+                break
+            w += [U[k], S[k]]
+            lbw += [s["torque_min"], 0.0]
+            ubw += [s["torque_max"], np.inf]
+            previous = u_last if k == 0 else U[k - 1]
+            g.append(U[k] - previous)
+            lbg.append(-rate)
+            ubg.append(rate)
+            if m.voltage is not None:
+                row, d = m.voltage
+                g.append(ca.dot(ca.DM(row), X[k]) + d * U[k])
+                lbg.append(-s["voltage_limit"])
+                ubg.append(s["voltage_limit"])
+            g.append(m.output("omega_bit", X[k + 1], U[k]) - s["speed_floor"] * r + S[k])
+            lbg.append(0.0)
+            ubg.append(np.inf)
+            g.append(m.residual(X[k], X[k + 1], U[k], dist))
+            lbg += [0.0] * m.nx
+            ubg += [0.0] * m.nx
+            e_bit = (m.output("omega_bit", X[k + 1], U[k]) - r) / scale
+            e_td = (m.output("omega_td", X[k + 1], U[k]) - r) / scale
+            du = (U[k] - previous) / self.torque_scale
+            cost += s["weight_bit"] * e_bit**2 + s["weight_td"] * e_td**2 + s["weight_rate"] * du**2 \
+                + s["weight_floor"] * (S[k] / scale) ** 2
+        self.layout = (m.nx, n)
+        self.lbw, self.ubw = np.array(lbw), np.array(ubw)
+        self.lbg, self.ubg = np.array(lbg), np.array(ubg)
+        nlp = {"x": ca.vertcat(*w), "f": cost, "g": ca.vertcat(*g), "p": ca.vertcat(x0, r, u_last, dist)}
+        plugin, options = SOLVERS[s["solver"]]
+        options = {**options, "expand": True, _ITERATIONS[s["solver"]]: int(s["max_iter"])}
+        self.solver = ca.nlpsol("nmpc", plugin, nlp, options)
+
+    def _unpack(self, wv: np.ndarray):
+        nx, n = self.layout
+        stride = nx + 2
+        X = np.array([wv[k * stride: k * stride + nx] for k in range(n + 1)])
+        U = np.array([wv[k * stride + nx] for k in range(n)])
+        return X, U
+
+    def _rollout(self, x_hat: np.ndarray) -> np.ndarray:
+        """A cold start: the model run from x̂ with the last command held, no slack."""
+        nx, n = self.layout
+        parts, x = [], x_hat
+        for _ in range(n):
+            parts += [x, [self.applied, 0.0]]
+            x = self.model.step(x, self.applied, self.estimator.disturbance)[0]
+        parts.append(x)
+        return np.concatenate(parts)
+
+    def _shifted(self, wv: np.ndarray) -> np.ndarray:
+        """The solution moved one interval forward, its last interval repeated from x_N."""
+        nx, n = self.layout
+        stride = nx + 2
+        last_x, last_us = wv[n * stride:], wv[(n - 1) * stride + nx: n * stride]
+        return np.concatenate([wv[stride: n * stride], last_x, last_us, last_x])
+
+    # -- the controller interface ------------------------------------------------------------
+    def reset(self) -> None:
+        self.estimator.reset()
+        if self.fallback is not None:
+            self.fallback.reset()
+        self.w0 = np.zeros(len(self.lbw))
+        self.lam_x0 = np.zeros(len(self.lbw))
+        self.lam_g0 = np.zeros(len(self.lbg))
+        self.plan: np.ndarray | None = None
+        self.solution: np.ndarray | None = None
+        self.plan_index = 0
+        self.applied = 0.0
+
+    def step(self, t: float, y: dict, r: float) -> tuple[float, dict]:
+        x_hat, measured = self.estimator.update(y, self.applied)
+        fallback_u = None
+        finite = all(math.isfinite(float(v)) for k, v in y.items() if k != "truth")
+        if self.fallback is not None and finite:
+            fallback_u, _ = self.fallback.step(t, y, r)
+        info = {"success": False, "status": "", "iterations": 0, "solve_time": 0.0,
+                "omega_bit_est": float(self.model.output("omega_bit", x_hat, self.applied)),
+                "disturbance_est": float(self.estimator.disturbance), "source": "nmpc"}
+        if measured and finite and np.all(np.isfinite(x_hat)):
+            command, ok = self._solve(x_hat, r, info)
+        else:
+            info["status"] = "measurement not finite"
+            command, ok = None, False
+        if not ok:
+            command = self._recover(fallback_u, info)
+        rate = self.settings["torque_rate_limit"] * self.dt
+        command = min(max(command, self.applied - rate), self.applied + rate)
+        command = min(max(command, self.settings["torque_min"]), self.settings["torque_max"])
+        self.applied = command
+        return command, info
+
+    def _solve(self, x_hat, r, info) -> tuple[float | None, bool]:
+        p = np.concatenate([x_hat, [r, self.applied, self.estimator.disturbance]])
+        w0 = self.w0.copy() if self.solution is not None else self._rollout(x_hat)
+        nx = self.layout[0]
+        w0[:nx] = x_hat
+        start = time.perf_counter()
+        try:
+            sol = self.solver(x0=w0, p=p, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg,
+                              lam_x0=self.lam_x0, lam_g0=self.lam_g0)
+            stats = self.solver.stats()
+        except RuntimeError as error:  # CasADi raises on evaluation errors; the loop must go on
+            info.update(status=f"error: {error}".splitlines()[0][:120], solve_time=time.perf_counter() - start)
+            return None, False
+        elapsed = time.perf_counter() - start
+        wv = np.array(sol["x"]).ravel()
+        ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(wv)))
+        deadline = self.settings["deadline"]
+        late = deadline is not None and elapsed > deadline
+        info.update(status=str(stats.get("return_status", "")), iterations=int(stats.get("iter_count", 0)),
+                    solve_time=elapsed, late=late)
+        if late:
+            info["status"] += " (late)"
+        if not ok or late:
+            return None, False
+        self.solution = wv
+        self.w0 = self._shifted(wv)
+        self.lam_x0 = np.array(sol["lam_x"]).ravel()
+        self.lam_g0 = np.array(sol["lam_g"]).ravel()
+        _, U = self._unpack(wv)
+        self.plan, self.plan_index = U, 1
+        info["success"] = True
+        return float(U[0]), True
+
+    def _recover(self, fallback_u, info) -> float:
+        if self.plan is not None and self.plan_index < len(self.plan):
+            info["source"] = "shifted plan"
+            command = float(self.plan[self.plan_index])
+            self.plan_index += 1
+            return command
+        if fallback_u is not None:
+            info["source"] = f"fallback {self.fallback.name}"
+            return float(fallback_u)
+        info["source"] = "hold"
+        return self.applied
+
+    def predicted(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The last successful solution: (states x_0..x_N, torque commands T*_0..T*_N−1 [N·m]), or None."""
+        return None if self.solution is None else self._unpack(self.solution)
+
+    def config(self) -> dict:
+        return {"name": self.name, **self.settings, **self.description,
+                "intervals": self.n}

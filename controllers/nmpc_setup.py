@@ -1,0 +1,145 @@
+"""Building the ``nmpc`` controller from settings: the prediction model, validation, the fallback.
+
+Settings (``--set controller.KEY=VALUE``; SI units):
+
+- ``model``: the prediction model — the run's plant (default), a catalog name
+  (``two-dof``, ...), ``rom`` (balanced truncation of ``model_of``, default
+  ``multi-dof``, to ``model_order`` states, default 16, reduced with its drive
+  closed — torque in — since that is the system the NMPC predicts) or a plant file (.toml);
+  built for the scenario's drilling phase. ``model_wob`` [N] and
+  ``model_mu_static``, ``model_mu_coulomb``, ``model_stribeck_decay`` [s/rad]
+  set its friction apart from the truth plant's (default: the scenario's WOB,
+  the model plant's law); ``friction_smoothing`` ε [rad/s] the surrogate's width.
+- ``dt`` [s] the sample period, ``horizon`` [s] (a multiple of dt, >= dt),
+  ``drive_dt`` [s] the drive's current-loop period (divides dt).
+- weights ``weight_bit`` (> 0), ``weight_rate`` (> 0), ``weight_td``, ``weight_floor`` (>= 0);
+  ``speed_floor`` the soft lower bound on ω_b as a fraction of ω_ref, in [0, 1).
+- limits ``torque_limit`` [N·m] (the drive's), ``torque_min`` <= ``torque_max``
+  [N·m] (default ∓torque_limit), ``torque_rate_limit`` [N·m/s], ``voltage_limit``
+  [V], ``current_time_constant`` [s] (should match ``drive.*``).
+- ``solver`` (ipopt | fatrop | sqp), ``max_iter`` (>= 0), ``deadline`` [s] or
+  none (a slower solve counts as failed: real-time emulation, not deterministic).
+- ``estimator`` (true | ekf) and the EKF's ``ekf_sigma_*`` (speed [rad/s],
+  torque [N·m], current [A], mwd [rad/s], bit and td process torques [N·m], disturbance
+  drift [N·m/√s]).
+- ``fallback``: a controller name (default soft-speed, tuned on the model) or ``none``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from controllers.estimators import ESTIMATORS
+from controllers.nmpc import NMPC_DEFAULTS, SOLVERS, Nmpc
+from controllers.prediction import PredictionModel
+from plants.friction import FrictionLaw
+from plants.validation import ConfigError, require_nonnegative, require_positive
+
+__all__ = ["build_nmpc", "NMPC_KEYS"]
+
+NMPC_KEYS = tuple(NMPC_DEFAULTS)
+_POSITIVE = ("dt", "horizon", "drive_dt", "weight_bit", "weight_rate", "friction_smoothing", "torque_limit",
+             "torque_rate_limit", "voltage_limit", "current_time_constant", "ekf_sigma_speed",
+             "ekf_sigma_torque", "ekf_sigma_current", "ekf_sigma_mwd")
+_NONNEGATIVE = ("weight_td", "weight_floor", "speed_floor", "ekf_sigma_bit", "ekf_sigma_td", "ekf_sigma_disturbance")
+
+
+def _validated(settings: dict) -> dict:
+    for key in settings:
+        if key not in NMPC_DEFAULTS:
+            raise ConfigError(f"controller.{key}: not a setting of 'nmpc'; valid: {', '.join(NMPC_KEYS)}")
+    s = {**NMPC_DEFAULTS, **settings}
+    for key in _POSITIVE:
+        s[key] = require_positive(f"controller.{key}", s[key])
+    for key in _NONNEGATIVE:
+        s[key] = require_nonnegative(f"controller.{key}", s[key])
+    if s["speed_floor"] >= 1.0:
+        raise ConfigError(f"controller.speed_floor = {s['speed_floor']!r}: expected a fraction of the reference in [0, 1)")
+    if s["horizon"] < s["dt"] * (1 - 1e-9):
+        raise ConfigError(f"controller.horizon = {s['horizon']!r} s: shorter than the sample period "
+                          f"controller.dt = {s['dt']!r} s; expected horizon >= dt")
+    n = round(s["horizon"] / s["dt"])
+    if abs(n * s["dt"] - s["horizon"]) > 1e-9 * s["horizon"]:
+        raise ConfigError(f"controller.horizon = {s['horizon']!r} s: expected a whole multiple of controller.dt = {s['dt']!r} s")
+    if s["drive_dt"] > s["dt"]:
+        raise ConfigError(f"controller.drive_dt = {s['drive_dt']!r} s: expected <= controller.dt = {s['dt']!r} s")
+    s["torque_min"] = -s["torque_limit"] if s["torque_min"] is None else float(s["torque_min"])
+    s["torque_max"] = s["torque_limit"] if s["torque_max"] is None else float(s["torque_max"])
+    lo, hi = s["torque_min"], s["torque_max"]
+    if not lo < hi:
+        raise ConfigError(f"controller.torque_min = {lo!r} is not below controller.torque_max = {hi!r}: "
+                          "the torque bounds are infeasible")
+    if lo < -s["torque_limit"] or hi > s["torque_limit"]:
+        raise ConfigError(f"controller.torque_min/torque_max = {lo!r}/{hi!r}: expected within "
+                          f"±controller.torque_limit = {s['torque_limit']!r} N·m")
+    if s["solver"] not in SOLVERS:
+        raise ConfigError(f"controller.solver = {s['solver']!r}: unknown; expected one of {', '.join(SOLVERS)}")
+    if s["estimator"] not in ESTIMATORS:
+        raise ConfigError(f"controller.estimator = {s['estimator']!r}: unknown; expected one of {', '.join(ESTIMATORS)}")
+    if isinstance(s["max_iter"], bool) or not isinstance(s["max_iter"], int) or s["max_iter"] < 0:
+        raise ConfigError(f"controller.max_iter = {s['max_iter']!r}: expected an integer >= 0")
+    if s["deadline"] is not None and s["deadline"] != "none":
+        s["deadline"] = require_positive("controller.deadline", s["deadline"])
+    else:
+        s["deadline"] = None
+    return s
+
+
+def _model_plant(plant, scenario, s: dict):
+    from workbench.sources import PlantSource
+
+    name = s["model"]
+    if name is None or name == "plant":
+        return plant
+    if name == "rom":  # reduced below, with the drive closed
+        from workbench.sources import _of_source
+
+        return _of_source(s["model_of"]).build(scenario.phase, {})
+    if str(name).endswith(".toml"):
+        if not Path(name).is_file():
+            raise ConfigError(f"controller.model = {name!r}: no such plant file")
+        return PlantSource("file", str(name)).build(scenario.phase, {})
+    from plants import PLANTS
+
+    if name not in PLANTS:
+        raise ConfigError(f"controller.model = {name!r}: expected 'plant', 'rom', a plant name "
+                          f"({', '.join(PLANTS)}) or a plant file (.toml)")
+    return PlantSource("catalog", name).build(scenario.phase, {})
+
+
+def _model_friction(model_plant, s: dict):
+    fr = model_plant.friction
+    changes = {k: s[f"model_{k}"] for k in ("mu_static", "mu_coulomb", "stribeck_decay") if s[f"model_{k}"] is not None}
+    if not changes:
+        return fr
+    try:
+        return FrictionLaw(**{"mu_static": fr.mu_static, "mu_coulomb": fr.mu_coulomb,
+                              "stribeck_decay": fr.stribeck_decay, "velocity_threshold": fr.velocity_threshold,
+                              **changes})
+    except ConfigError as error:
+        raise ConfigError(f"controller.model_{str(error).removeprefix('friction.')}") from None
+
+
+def build_nmpc(plant, scenario, settings: dict | None = None) -> Nmpc:
+    """The NMPC for running ``plant`` under ``scenario``, with its prediction model from ``settings``."""
+    from controllers import build_controller
+
+    s = _validated(dict(settings or {}))
+    model_plant = _model_plant(plant, scenario, s)
+    wob = scenario.wob if s["model_wob"] is None else require_positive("controller.model_wob", s["model_wob"])
+    order = None
+    if s["model"] == "rom":
+        order = s["model_order"]
+        if isinstance(order, bool) or not isinstance(order, int):
+            raise ConfigError(f"controller.model_order = {order!r}: expected an integer")
+    model = PredictionModel.from_plant(model_plant, wob, s["dt"], s["friction_smoothing"],
+                                       s["current_time_constant"], _model_friction(model_plant, s), order)
+    fallback = None
+    if s["fallback"] != "none":
+        if s["fallback"] in ("nmpc", "open-loop"):
+            raise ConfigError(f"controller.fallback = {s['fallback']!r}: expected a feedback controller "
+                              "(pi, soft-speed, soft-torque, z-torque) or none")
+        fallback = build_controller(s["fallback"], model_plant, scenario,
+                                    {"dt": s["dt"], "torque_limit": s["torque_limit"]})
+    description = {"model_used": model.name, "model_states": model.nx, "model_wob_used": wob}
+    return Nmpc(model, s, fallback, description)

@@ -1,0 +1,181 @@
+"""The NMPC (issue 5): its prediction model, closed loops on the 2-DOF, estimator, fallback path."""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+import plants
+from controllers import build_controller
+from controllers.prediction import PredictionModel, surrogate_friction
+from workbench.metrics import all_metrics
+from workbench.scenarios import get_scenario
+from workbench.simulate import simulate
+
+#: After this the closed loop has left its start-up (the bit breaks away within ~7 s in every case) [s].
+START_UP = 10.0
+
+
+@lru_cache(maxsize=None)
+def nmpc_run(scenario_name: str, estimator: str, duration: float = 60.0):
+    scenario = get_scenario(scenario_name)
+    plant = plants.build_plant("two-dof", scenario.phase)
+    controller = build_controller("nmpc", plant, scenario, {"estimator": estimator})
+    return simulate(plant, scenario, controller, duration=duration)
+
+
+def test_surrogate_friction_converges_to_the_exact_law():
+    """T̃_f is odd, bounded by T_s, and tends to T_c(ω)·sgn ω for |ω| >= 0.05 rad/s as ε → 0."""
+    law = plants.FrictionLaw()
+    t_s, t_c = law.static_torque(0.2, 1e5), law.coulomb_torque(0.2, 1e5)
+    omega = np.concatenate([-np.geomspace(0.05, 30, 200), np.geomspace(0.05, 30, 200)])
+    exact = law.sliding_torque(omega, 0.2, 1e5) * np.sign(omega)
+    errors = []
+    for eps in (0.1, 0.01, 0.001):
+        smooth = surrogate_friction(omega, t_s, t_c, law.stribeck_decay, eps)
+        assert np.allclose(smooth[:200], -smooth[200:], rtol=0, atol=1e-9 * t_s)  # odd
+        assert np.all(np.abs(smooth) <= t_s * (1 + 1e-12))
+        errors.append(np.max(np.abs(smooth - exact)) / t_s)
+    assert errors[0] > errors[1] > errors[2]
+    assert errors[2] < 1e-3  # at ε = 1 mrad/s: within 0.1 % of T_s everywhere beyond 50 ε
+
+
+@lru_cache(maxsize=None)
+def _slipping_reference():
+    """The torque-driven Navarro-López model from rest at a fine step, states every 0.1 s
+    (the bit slips from ~1 s on, between 2.3 and 3.5 rad/s over 10–12 s)."""
+    scenario = get_scenario("navarro-lopez-smooth")
+    plant = plants.build_plant("navarro-lopez-2dof", None)
+    result = simulate(plant, scenario, duration=14.0, dt=2.5e-4, record_states=True, record_interval=0.1)
+    return plant, scenario, result
+
+
+def test_prediction_interval_is_second_order_accurate():
+    """From the simulated state at 10 s, 2 s of prediction (constant torque, ε = 1e-4 rad/s) follow the
+    exact simulator: the largest bit-speed error at the 0.1 s samples falls by more than 3 per halving of
+    the interval (4 for a second-order friction hold; measured 4.9 and 7.6) and is below 1e-4 rad/s at
+    25 ms (measured 1.9e-5, about 4e-6·ω_D)."""
+    plant, scenario, result = _slipping_reference()
+    i0 = 100
+    assert np.all(result["omega_bit"][i0:i0 + 21] > 1.0)  # slipping throughout
+    errors = []
+    for dt in (0.1, 0.05, 0.025):
+        model = PredictionModel.from_plant(plant, scenario.wob, dt, 1e-4, 0.02)
+        x, per, worst = result.states[i0], round(0.1 / dt), 0.0
+        for k in range(round(2.0 / dt)):
+            x = model.step(x, scenario.torque)[0]
+            if (k + 1) % per == 0:
+                worst = max(worst, abs(model.output("omega_bit", x) - result["omega_bit"][i0 + (k + 1) // per]))
+        errors.append(worst)
+    assert errors[-1] < 1e-4
+    assert errors[0] / errors[1] > 3.0 and errors[1] / errors[2] > 3.0, errors
+
+
+def test_prediction_jacobian_matches_finite_differences():
+    plant, scenario, result = _slipping_reference()
+    model = PredictionModel.from_plant(plant, scenario.wob, 0.05, 0.1, 0.02)
+    x = result.states[100]
+    _, jac, jac_d = model.step(x, scenario.torque, 100.0)
+    h = 1e-6 * (1 + np.abs(x))
+    numeric = np.column_stack([
+        (model.step(x + h[i] * e, scenario.torque, 100.0)[0] - model.step(x - h[i] * e, scenario.torque, 100.0)[0])
+        / (2 * h[i]) for i, e in enumerate(np.eye(len(x)))])
+    assert np.allclose(jac, numeric, rtol=1e-5, atol=1e-8)
+    numeric_d = (model.step(x, scenario.torque, 101.0)[0] - model.step(x, scenario.torque, 99.0)[0]) / 2.0
+    assert np.allclose(jac_d, numeric_d, rtol=1e-5, atol=1e-12)
+
+
+def _stuck_after(result, t0):
+    return result.stick_onsets()[result.stick_onsets() > t0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario_name", ["phase2-stick-slip", "phase1-stick-slip"])
+def test_nmpc_with_true_state_removes_stick_slip_on_the_2dof(scenario_name):
+    """Open loop these scenarios stick–slip (ssi > 1, tests/test_paper_results.py); the NMPC on its own model does not."""
+    result = nmpc_run(scenario_name, "true")
+    metrics = all_metrics(result)
+    assert metrics["ssi"] < 0.1
+    assert metrics["stick_fraction"] == 0.0
+    assert len(_stuck_after(result, START_UP)) == 0
+    assert not np.any(result["stuck"][result.t > START_UP])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario_name", ["phase2-stick-slip", "phase1-stick-slip"])
+def test_nmpc_with_ekf_converges_and_still_mitigates(scenario_name):
+    result = nmpc_run(scenario_name, "ekf")
+    omega_d = get_scenario(scenario_name).omega_d
+    t = result.log["t"]
+    late = t >= 20.0
+    truth = np.interp(t[late], result.t, result["omega_bit"])
+    rms = math.sqrt(np.mean((result.log["omega_bit_est"][late] - truth) ** 2))
+    assert rms < 0.05 * omega_d
+    metrics = all_metrics(result)
+    assert metrics["ssi"] < 0.15
+    assert metrics["estimator_rms_omega_bit"] < 0.05 * omega_d
+    assert len(_stuck_after(result, START_UP)) == 0
+
+
+def test_solver_metrics_are_reported():
+    result = nmpc_run("phase2-stick-slip", "true")
+    metrics = all_metrics(result)
+    times = result.log["solve_time"]
+    assert metrics["solve_time_median"] == pytest.approx(np.median(times))
+    assert metrics["solve_time_max"] >= metrics["solve_time_p95"] >= metrics["solve_time_median"] > 0.0
+    assert metrics["nmpc_failures"] == int(np.sum(result.log["success"] == 0.0))
+    assert len(times) == round(60.0 / 0.05)  # one solve per sample
+
+
+def test_iteration_limit_zero_runs_on_the_fallback():
+    """Every solve fails: the run completes on soft-speed, every sample is counted, nothing raises."""
+    scenario = get_scenario("phase2-stick-slip")
+    plant = plants.build_plant("two-dof", 2)
+    controller = build_controller("nmpc", plant, scenario, {"max_iter": 0})
+    result = simulate(plant, scenario, controller, duration=5.0)
+    n = round(5.0 / 0.05)
+    assert len(result.log["t"]) == n
+    assert all_metrics(result)["nmpc_failures"] == n
+    assert set(result.log["source"]) == {"fallback soft-speed"}
+    assert np.all(np.isfinite(result["omega_td"]))
+
+
+class _NaNMeasurements:
+    """Wraps a controller; replaces the measured top-drive speed by NaN for samples in [t0, t1)."""
+
+    def __init__(self, inner, t0, t1):
+        self.inner, self.t0, self.t1 = inner, t0, t1
+        for name in ("name", "dt", "drive_dt", "torque_limit", "commands_torque", "reads_truth"):
+            setattr(self, name, getattr(inner, name))
+
+    def reset(self):
+        self.inner.reset()
+
+    def step(self, t, y, r):
+        if self.t0 <= t < self.t1:
+            y = {**y, "omega_td": float("nan")}
+        return self.inner.step(t, y, r)
+
+    def config(self):
+        return self.inner.config()
+
+
+@pytest.mark.parametrize("estimator", ["true", "ekf"])
+def test_nan_measurements_use_the_shifted_plan_and_are_counted(estimator):
+    scenario = get_scenario("phase2-stick-slip")
+    plant = plants.build_plant("two-dof", 2)
+    nmpc = build_controller("nmpc", plant, scenario, {"estimator": estimator})
+    result = simulate(plant, scenario, _NaNMeasurements(nmpc, 15.0, 15.5), duration=20.0)
+    log = result.log
+    bad = (log["t"] >= 15.0) & (log["t"] < 15.5)
+    assert bad.sum() == 10
+    assert all(log["status"][i] == "measurement not finite" for i in np.flatnonzero(bad))
+    assert all(log["source"][i] == "shifted plan" for i in np.flatnonzero(bad))  # a 40-move plan covers 10 samples
+    assert np.all(log["success"][bad] == 0.0)
+    assert all_metrics(result)["nmpc_failures"] == int(np.sum(log["success"] == 0.0))
+    after = log["t"] >= 16.0
+    assert np.all(log["success"][after] == 1.0)  # it recovers
+    assert not np.any(result["stuck"][result.t > START_UP])
