@@ -33,9 +33,8 @@ import time
 import casadi as ca
 import numpy as np
 
-from controllers.estimators import ESTIMATORS, ExtendedKalman, TrueState
+from controllers.estimators import ExtendedKalman, TrueState
 from controllers.prediction import PredictionModel
-from plants.validation import ConfigError, require_nonnegative, require_positive
 
 __all__ = ["Nmpc", "NMPC_DEFAULTS", "SOLVERS"]
 
@@ -150,9 +149,8 @@ class Nmpc:
 
     def _rollout(self, x_hat: np.ndarray) -> np.ndarray:
         """A cold start: the model run from x̂ with the last command held, no slack."""
-        nx, n = self.layout
         parts, x = [], x_hat
-        for _ in range(n):
+        for _ in range(self.n):
             parts += [x, [self.applied, 0.0]]
             x = self.model.step(x, self.applied, self.estimator.disturbance)[0]
         parts.append(x)
