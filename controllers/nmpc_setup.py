@@ -4,8 +4,9 @@ Settings (``--set controller.KEY=VALUE``; SI units):
 
 - ``model``: the prediction model — the run's plant (default), a catalog name
   (``two-dof``, ...), ``rom`` (balanced truncation of ``model_of``, default
-  ``multi-dof``, to ``model_order`` states, default 16, reduced with its drive
-  closed — torque in — since that is the system the NMPC predicts) or a plant file (.toml);
+  ``multi-dof``, to ``model_order`` states, default 16, balanced with its drive
+  closed — ``rom.channels = torque`` — since that is the system the NMPC predicts)
+  or a plant file (.toml);
   built for the scenario's drilling phase. ``model_wob`` [N] and
   ``model_mu_static``, ``model_mu_coulomb``, ``model_stribeck_decay`` [s/rad]
   set its friction apart from the truth plant's (default: the scenario's WOB,
@@ -91,10 +92,12 @@ def _model_plant(plant, scenario, s: dict):
     name = s["model"]
     if name is None or name == "plant":
         return plant
-    if name == "rom":  # reduced below, with the drive closed
-        from workbench.sources import _of_source
-
-        return _of_source(s["model_of"]).build(scenario.phase, {})
+    if name == "rom":  # balanced with the drive closed: the system the NMPC predicts
+        order = s["model_order"]
+        if isinstance(order, bool) or not isinstance(order, int):
+            raise ConfigError(f"controller.model_order = {order!r}: expected an integer")
+        return PlantSource("rom", "rom").build(scenario.phase, {"rom.order": order, "rom.of": s["model_of"],
+                                                                "rom.channels": "torque"})
     if str(name).endswith(".toml"):
         if not Path(name).is_file():
             raise ConfigError(f"controller.model = {name!r}: no such plant file")
@@ -127,13 +130,8 @@ def build_nmpc(plant, scenario, settings: dict | None = None) -> Nmpc:
     s = _validated(dict(settings or {}))
     model_plant = _model_plant(plant, scenario, s)
     wob = scenario.wob if s["model_wob"] is None else require_positive("controller.model_wob", s["model_wob"])
-    order = None
-    if s["model"] == "rom":
-        order = s["model_order"]
-        if isinstance(order, bool) or not isinstance(order, int):
-            raise ConfigError(f"controller.model_order = {order!r}: expected an integer")
     model = PredictionModel.from_plant(model_plant, wob, s["dt"], s["friction_smoothing"],
-                                       s["current_time_constant"], _model_friction(model_plant, s), order)
+                                       s["current_time_constant"], _model_friction(model_plant, s))
     fallback = None
     if s["fallback"] != "none":
         if s["fallback"] in ("nmpc", "open-loop"):
@@ -142,4 +140,7 @@ def build_nmpc(plant, scenario, settings: dict | None = None) -> Nmpc:
         fallback = build_controller(s["fallback"], model_plant, scenario,
                                     {"dt": s["dt"], "torque_limit": s["torque_limit"]})
     description = {"model_used": model.name, "model_states": model.nx, "model_wob_used": wob}
+    if hasattr(model_plant, "order"):
+        description["model_rom"] = {"of": model_plant.full.name, "order": model_plant.order,
+                                    "channels": model_plant.channels}
     return Nmpc(model, s, fallback, description)

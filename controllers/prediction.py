@@ -37,7 +37,6 @@ import math
 from dataclasses import dataclass
 
 import casadi as ca
-import control
 import numpy as np
 from scipy.linalg import expm
 
@@ -106,30 +105,6 @@ def _drive_closed(plant, current_time_constant: float):
     return A + np.outer(bu, k_x), bu * g_t, bf, outputs, friction_feed
 
 
-def _reduced(plant, A, b_t, b_f, outputs, order: int):
-    """Balanced truncation of the drive-closed system (inputs T*, T_f) in per-unit channels."""
-    from plants.rom import NOMINAL_TORQUE, channel_scales
-
-    names = list(outputs)
-    C = np.array([outputs[n][0] for n in names])
-    D = np.column_stack([[outputs[n][1] for n in names], np.zeros(len(names))])
-    sys = control.ss(A, np.column_stack([b_t, b_f]), C, D, outputs=names)
-    if not 1 <= order < A.shape[0]:
-        raise ConfigError(f"controller.model_order = {order!r}: expected an integer from 1 to {A.shape[0] - 1}")
-    worst = float(np.max(np.linalg.eigvals(A).real))
-    if worst >= 0.0:
-        raise ConfigError(f"controller.model: the drive-closed linear part of {plant.name!r} has a pole at "
-                          f"Re = {worst:.3g} >= 0; balanced truncation needs it stable")
-    _, out_scale = channel_scales(plant, sys)
-    in_scale = np.array([NOMINAL_TORQUE, NOMINAL_TORQUE])
-    unit = control.ss(A, sys.B * in_scale, C / out_scale[:, None], D * in_scale / out_scale[:, None])
-    red = control.balred(unit, order, method="truncate")
-    Cr = red.C * out_scale[:, None]
-    Br = red.B / in_scale
-    reduced_outputs = {n: (Cr[i], outputs[n][1]) for i, n in enumerate(names)}
-    return np.asarray(red.A), Br[:, 0], Br[:, 1], reduced_outputs
-
-
 @dataclass(frozen=True)
 class PredictionModel:
     """The drive-closed linear part, its one-interval matrices, output rows and friction.
@@ -166,15 +141,11 @@ class PredictionModel:
 
     @classmethod
     def from_plant(cls, plant, wob: float, dt: float, friction_smoothing: float, current_time_constant: float,
-                   friction=None, order: int | None = None) -> "PredictionModel":
-        """The model of ``plant`` at weight on bit ``wob`` [N]; ``friction`` (a FrictionLaw) overrides the
-        plant's; with ``order``, the drive-closed linear part is reduced by balanced truncation
-        (per-unit channels, :mod:`plants.rom`) to that many states."""
+                   friction=None) -> "PredictionModel":
+        """The model of ``plant`` at weight on bit ``wob`` [N]; ``friction`` (a FrictionLaw) overrides the plant's."""
         require_positive("controller.friction_smoothing", friction_smoothing)
         require_positive("controller.model_wob", wob)
         A_d, b_t, b_f, outputs, friction_feed = _drive_closed(plant, current_time_constant)
-        if order is not None:
-            A_d, b_t, b_f, outputs = _reduced(plant, A_d, b_t, b_f, outputs, order)
         fr = friction or plant.friction
         t_s = fr.static_torque(plant.bit_radius, wob)
         t_c = fr.coulomb_torque(plant.bit_radius, wob)
@@ -190,8 +161,7 @@ class PredictionModel:
                 f"controller.dt = {dt!r} s: too long for the implicit friction step of {plant.name!r} "
                 f"(coupling {coupling:.3g} >= {MAX_FRICTION_COUPLING}); shorten dt")
         voltage = outputs.get("voltage") if plant.top_drive.kind == "dc-motor" else None
-        name = getattr(plant, "name", "model") if order is None else f"rom{order} of {plant.name}"
-        return cls(name, A_d, b_t, b_f, outputs, friction_feed, voltage,
+        return cls(plant.name, A_d, b_t, b_f, outputs, friction_feed, voltage,
                    t_s, t_c, gamma, friction_smoothing, dt, phi, g_torque, g_start, g_end)
 
     def friction(self, omega):

@@ -9,7 +9,7 @@
     or [chain]    inertias, stiffness, damping (one more entry than inertias), ground_damping
     [bit]         inertia [kg·m²], damping [N·m·s/rad], radius [m]
     [friction]    mu_static, mu_coulomb, stribeck_decay [s/rad], velocity_threshold [rad/s]
-    [rom]         optional: order or tolerance, to reduce the plant described above
+    [rom]         optional: order or tolerance (and channels), to reduce the plant described above
 
 Errors name the file, the key and what is allowed.
 """
@@ -34,7 +34,7 @@ _SCHEMA = {
     "bit": (("inertia", "damping", "radius"), ()),
     "friction": (("mu_static", "mu_coulomb", "stribeck_decay"), ("velocity_threshold",)),
     "chain": (("inertias", "stiffness", "damping"), ("ground_damping",)),
-    "rom": ((), ("order", "tolerance", "of")),
+    "rom": ((), ("order", "tolerance", "channels", "of")),
 }
 _SECTION_KEYS = (("length", "shear_modulus", "density", "elements"),
                  ("polar_moment", "outer_diameter", "inner_diameter", "damping", "ground_damping"))

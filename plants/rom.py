@@ -6,6 +6,17 @@ and what they imply for voltage, current and twist), so that one Hankel
 singular value compares rad/s with N·m fairly and a tolerance is
 dimensionless. The reduced model keeps every input and output of the full
 one, and the exact friction law at the bit.
+
+``channels`` says which system is balanced: ``command`` (default) the linear
+part as it is, driven by its own command (armature voltage for a dc-motor);
+``torque`` the linear part with the drive's current loop closed
+(:mod:`workbench.drive`, τ_c = :data:`DRIVE_TIME_CONSTANT`), driven by the
+torque command — the system every closed-loop controller drives. A voltage-
+driven motor is so stiff (back-EMF damping (n·K_m)²/R) that the static gain
+from torque to speed is tiny there and its relative error, unimportant in
+per-unit voltage channels, becomes large once the current loop makes the top
+drive a torque source. The ``torque`` reduction is then reopened (the current
+loop taken out again, exactly), so the ROM is a plant like any other.
 """
 
 from __future__ import annotations
@@ -20,12 +31,15 @@ from plants.validation import ConfigError, require_positive
 
 __all__ = [
     "NOMINAL_SPEED", "NOMINAL_TORQUE", "channel_scales", "per_unit", "hankel_singular_values",
-    "order_for_tolerance", "RomPlant", "reduce_plant",
+    "order_for_tolerance", "RomPlant", "reduce_plant", "CHANNELS", "DRIVE_TIME_CONSTANT",
 ]
 
 NOMINAL_SPEED = 10.0  # rad/s
 NOMINAL_TORQUE = 1e4  # N·m
 NOMINAL_TWIST = 1.0  # rad
+#: The drive's current-loop time constant used for ``channels = "torque"`` [s] (the drive's default).
+DRIVE_TIME_CONSTANT = 0.02
+CHANNELS = ("command", "torque")
 
 
 def channel_scales(plant, sys: control.StateSpace) -> tuple[np.ndarray, np.ndarray]:
@@ -57,17 +71,50 @@ def _stable_linear_part(plant) -> control.StateSpace:
     return sys
 
 
-@lru_cache(maxsize=8)
-def _balanced(plant):
+def _drive_loop(plant, sys: control.StateSpace) -> tuple[float, np.ndarray]:
+    """(g_T, κ): the current loop sets the command u = g_T·T* + κ·y (y the outputs, κ nonzero on
+    omega_td and current), as :class:`workbench.drive.Drive` does without limits."""
+    td = plant.top_drive
+    kappa = np.zeros(len(sys.output_labels))
+    if td.kind != "dc-motor":
+        return 1.0, kappa
+    gain = td.gear_ratio * td.motor_constant
+    names = list(sys.output_labels)
+    kappa[names.index("omega_td")] = gain
+    kappa[names.index("current")] = -td.inductance / DRIVE_TIME_CONSTANT
+    return (td.resistance + td.inductance / DRIVE_TIME_CONSTANT) / gain, kappa
+
+
+def _in_channels(plant, channels: str):
+    """(the system to balance, its channel scales, (g_T, κ) or None)."""
+    if channels not in CHANNELS:
+        raise ConfigError(f"rom.channels = {channels!r}: expected one of {', '.join(CHANNELS)}")
     sys = _stable_linear_part(plant)
     scales = channel_scales(plant, sys)
+    if channels == "command":
+        return sys, scales, None
+    g_t, kappa = _drive_loop(plant, sys)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    k_x = kappa @ C
+    closed = control.ss(A + np.outer(B[:, 0], k_x), np.column_stack([B[:, 0] * g_t, B[:, 1]]),
+                        C + np.outer(D[:, 0], k_x), np.column_stack([D[:, 0] * g_t, D[:, 1]]))
+    worst = float(np.max(np.linalg.eigvals(closed.A).real))
+    if worst >= 0.0:
+        raise ConfigError(f"plant {plant.name!r}: with the drive closed the linear part has a pole at "
+                          f"Re = {worst:.3g} >= 0; balanced truncation needs it stable")
+    return closed, (np.array([NOMINAL_TORQUE, NOMINAL_TORQUE]), scales[1]), (g_t, kappa)
+
+
+@lru_cache(maxsize=8)
+def _balanced(plant, channels: str = "command"):
+    sys, scales, loop = _in_channels(plant, channels)
     unit = per_unit(sys, *scales)
-    return sys, scales, unit, np.real(control.hsvd(unit)), float(control.norm(unit, p="inf"))
+    return sys, scales, unit, np.real(control.hsvd(unit)), float(control.norm(unit, p="inf")), loop
 
 
-def hankel_singular_values(plant) -> np.ndarray:
-    """Hankel singular values of the per-unit linear part (twist coordinates), descending."""
-    return _balanced(plant)[3].copy()
+def hankel_singular_values(plant, channels: str = "command") -> np.ndarray:
+    """Hankel singular values of the per-unit linear part (twist coordinates; ``channels`` as above), descending."""
+    return _balanced(plant, channels)[3].copy()
 
 
 def order_for_tolerance(hsv: np.ndarray, norm: float, tolerance: float) -> int:
@@ -77,11 +124,19 @@ def order_for_tolerance(hsv: np.ndarray, norm: float, tolerance: float) -> int:
 
 
 @lru_cache(maxsize=16)
-def _reduced(plant, order: int) -> control.StateSpace:
-    sys, scales, unit, _, _ = _balanced(plant)
+def _reduced(plant, order: int, channels: str = "command") -> control.StateSpace:
+    _, scales, unit, _, _, loop = _balanced(plant, channels)
+    sys = plant.linear_part()
     rom = per_unit(control.balred(unit, order, method="truncate"), *scales, inverse=True)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (rom.A, rom.B, rom.C, rom.D))
+    if loop is not None:  # reopen: take the current loop out again (exact in the reduced coordinates)
+        g_t, kappa = loop
+        D = np.asarray(sys.D, dtype=float)
+        b_u = B[:, 0] / g_t
+        k_x = kappa @ C
+        A, B, C = A - np.outer(b_u, k_x), np.column_stack([b_u, B[:, 1]]), C - np.outer(D[:, 0], k_x)
     return control.ss(
-        rom.A, rom.B, rom.C, rom.D,
+        A, B, C, D,
         states=[f"x[{i + 1}]" for i in range(order)],
         inputs=sys.input_labels, outputs=sys.output_labels, name=f"rom{order}",
     )
@@ -93,6 +148,7 @@ class RomPlant:
 
     full: object
     order: int
+    channels: str = "command"
 
     @property
     def name(self) -> str:
@@ -123,29 +179,32 @@ class RomPlant:
         return self.full.impedance
 
     def linear_part(self) -> control.StateSpace:
-        return _reduced(self.full, self.order)
+        return _reduced(self.full, self.order, self.channels)
 
     def error_bound(self) -> float:
-        """The a-priori bound 2·Σ_{i>r} σ_i of the per-unit H∞ error."""
-        return float(2.0 * np.sum(hankel_singular_values(self.full)[self.order:]))
+        """The a-priori bound 2·Σ_{i>r} σ_i of the per-unit H∞ error (in its ``channels``)."""
+        return float(2.0 * np.sum(hankel_singular_values(self.full, self.channels)[self.order:]))
 
     def config(self) -> dict:
         full = self.full.config()
-        return {**full, "name": "rom", "rom": {"of": self.full.name, "order": self.order,
+        return {**full, "name": "rom", "rom": {"of": self.full.name, "order": self.order, "channels": self.channels,
                                                 "error_bound_per_unit": self.error_bound()}}
 
 
-def reduce_plant(full, order: int | None = None, tolerance: float | None = None) -> RomPlant:
+def reduce_plant(full, order: int | None = None, tolerance: float | None = None,
+                 channels: str = "command") -> RomPlant:
     """Balanced truncation of ``full`` to ``order`` states, or to the smallest order whose
-    bound meets ``tolerance`` (relative to ‖G‖∞ of the per-unit system)."""
+    bound meets ``tolerance`` (relative to ‖G‖∞ of the per-unit system), in ``channels``."""
     if (order is None) == (tolerance is None):
         raise ConfigError("rom: give exactly one of rom.order or rom.tolerance")
     sys = _stable_linear_part(full)
     n = sys.nstates
     if tolerance is not None:
         require_positive("rom.tolerance", tolerance)
-        _, _, _, hsv, norm = _balanced(full)
+        _, _, _, hsv, norm, _ = _balanced(full, channels)
         order = order_for_tolerance(hsv, norm, tolerance)
     if isinstance(order, bool) or int(order) != order or not 1 <= order < n:
         raise ConfigError(f"rom.order = {order!r}: expected an integer from 1 to {n - 1} (the full model has {n} states)")
-    return RomPlant(full, int(order))
+    if channels not in CHANNELS:
+        raise ConfigError(f"rom.channels = {channels!r}: expected one of {', '.join(CHANNELS)}")
+    return RomPlant(full, int(order), channels)

@@ -99,3 +99,57 @@ def test_reduce_command_writes_the_report(tmp_path, capsys):
         assert c["relative"] == pytest.approx(c["hinf_error"] / c["hinf_norm"])
     assert (tmp_path / "bode.png").stat().st_size > 10_000
     assert (tmp_path / "hankel_singular_values.png").stat().st_size > 10_000
+
+
+def _drive_closed_static_gain(plant, reference_plant):
+    """Static gain from (torque command, friction) to (ω_td, ω_bit) with the current loop closed."""
+    from plants.rom import _drive_loop
+
+    s = plant.linear_part()
+    g_t, kappa = _drive_loop(reference_plant, s)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (s.A, s.B, s.C, s.D))
+    k = kappa @ C
+    gain = (C + np.outer(D[:, 0], k)) @ np.linalg.solve(-(A + np.outer(B[:, 0], k)),
+                                                        np.column_stack([B[:, 0] * g_t, B[:, 1]]))
+    names = list(s.output_labels)
+    return gain[[names.index("omega_td"), names.index("omega_bit")]]
+
+
+def test_torque_channel_rom_keeps_the_drive_closed_static_gain():
+    """The current loop turns the dc-motor into a torque source: balanced in its voltage channel,
+    ROM 20 of the 200-DOF misses the torque → speed static gain by 20 % (measured); balanced with the
+    drive closed, within 1 % (measured 0.47 %). Both reopen to plants with the full model's inputs."""
+    full = plants.build_plant("multi-dof", 2)
+    exact = _drive_closed_static_gain(full, full)
+    errors = {}
+    for channels in ("command", "torque"):
+        rom = reduce_plant(full, 20, channels=channels)
+        errors[channels] = float(np.max(np.abs(_drive_closed_static_gain(rom, full) - exact) / np.abs(exact)))
+        assert rom.linear_part().input_labels == full.linear_part().input_labels
+        assert np.max(np.linalg.eigvals(rom.linear_part().A).real) < 0
+    assert errors["torque"] < 0.01
+    assert errors["command"] > 0.1
+
+
+def test_torque_channel_hankel_bound_holds():
+    """The a-priori bound in the torque channels: ‖G_d − G_d,r‖∞ <= 2·Σ_{i>r} σ_i, G_d the drive-closed system."""
+    from plants.rom import _balanced
+
+    for order in (4, 12):
+        rom = reduce_plant(SMALL, order, channels="torque")
+        _, scales, unit, hsv, _, loop = _balanced(SMALL, "torque")
+        reduced_closed = _closed_again(rom, loop)
+        error = hinf_error(unit, per_unit(reduced_closed, *scales))
+        assert hsv[order] * (1 - 1e-6) <= error <= 2 * hsv[order:].sum() * (1 + 1e-6)
+
+
+def _closed_again(rom, loop):
+    """The reduced plant with its current loop closed again (what was balanced)."""
+    import control
+
+    g_t, kappa = loop
+    s = rom.linear_part()
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (s.A, s.B, s.C, s.D))
+    k = kappa @ C
+    return control.ss(A + np.outer(B[:, 0], k), np.column_stack([B[:, 0] * g_t, B[:, 1]]),
+                      C + np.outer(D[:, 0], k), np.column_stack([D[:, 0] * g_t, D[:, 1]]))

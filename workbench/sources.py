@@ -3,7 +3,8 @@
 A :class:`PlantSource` knows which ``--set`` keys it accepts and builds its
 plant for a scenario's phase. ``rom`` reduces ``rom.of`` (a catalog name or a
 plant file; default ``multi-dof``) to ``rom.order`` states or to the smallest
-order meeting ``rom.tolerance``; the other keys go to the plant being reduced.
+order meeting ``rom.tolerance``, balanced in ``rom.channels`` (``command`` or
+``torque``: :mod:`plants.rom`); the other keys go to the plant being reduced.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from workbench.scenarios import SCENARIO_KEYS
 
 __all__ = ["PlantSource", "ROM_KEYS", "plant_sources", "route_overrides"]
 
-ROM_KEYS = ("rom.order", "rom.tolerance", "rom.of")
+ROM_KEYS = ("rom.order", "rom.tolerance", "rom.channels", "rom.of")
 DEFAULT_ROM_OF = "multi-dof"
 
 
@@ -44,7 +45,7 @@ class PlantSource:
         if self.kind == "file":
             table = self._file_table()
             return {k for k in flatten_table(table) if "." in k and not k.startswith("rom.")} | (
-                set(ROM_KEYS[:2]) if "rom" in table else set())
+                set(ROM_KEYS[:3]) if "rom" in table else set())
         return set(ROM_KEYS) | _of_source(rom_of).keys(phase)
 
     def build(self, phase, overrides: dict):
@@ -57,15 +58,16 @@ class PlantSource:
                 return plant
             for key in ("order", "tolerance"):
                 if f"rom.{key}" in overrides:
-                    rom = {key: overrides[f"rom.{key}"]}
-            return reduce_plant(plant, rom.get("order"), rom.get("tolerance"))
+                    rom = {"channels": rom.get("channels", "command"), key: overrides[f"rom.{key}"]}
+            channels = overrides.get("rom.channels", rom.get("channels", "command"))
+            return reduce_plant(plant, rom.get("order"), rom.get("tolerance"), channels)
         of = overrides.get("rom.of", DEFAULT_ROM_OF)
         inner = {k: v for k, v in overrides.items() if k not in ROM_KEYS}
         full = _of_source(of).build(phase, inner)
         order, tolerance = overrides.get("rom.order"), overrides.get("rom.tolerance")
         if order is None and tolerance is None:
             raise ConfigError("plant 'rom' needs --set rom.order=R or --set rom.tolerance=TOL")
-        return reduce_plant(full, order, tolerance)
+        return reduce_plant(full, order, tolerance, overrides.get("rom.channels", "command"))
 
 
 def _of_source(of: str | None) -> PlantSource:
