@@ -41,7 +41,7 @@ def test_simulate_plant_file_rom_and_scenario_file(tmp_path, capsys):
                    "--set", "rom.order=12", "--set", "n_dof=100", "--duration", "10", "--out", str(tmp_path), "--no-plots"])
     assert status == 0
     rom = json.loads((tmp_path / "rom" / "metrics.json").read_text())["config"]["plant"]
-    assert rom["rom"] == {"of": "multi-dof", "order": 12, "error_bound_per_unit": pytest.approx(rom["rom"]["error_bound_per_unit"])}
+    assert rom["rom"] == {"of": "multi-dof", "order": 12, "channels": "command", "error_bound_per_unit": pytest.approx(rom["rom"]["error_bound_per_unit"])}
     assert rom["n_disks"] == 100  # n_dof went to the plant being reduced
     from_file = json.loads((tmp_path / "paper-phase2-200dof" / "metrics.json").read_text())["config"]
     assert from_file["plant"]["n_disks"] == 200 and from_file["scenario"]["wob"] == 120e3
