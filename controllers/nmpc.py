@@ -45,7 +45,8 @@ SOLVERS = {
                         "ipopt.acceptable_tol": 1e-4}),
     "sqp": ("sqpmethod", {"print_time": False, "print_header": False, "print_iteration": False,
                           "print_status": False, "qpsol": "qrqp", "tol_pr": 1e-6, "tol_du": 1e-6,
-                          "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False}}),
+                          "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False,
+                                            "max_iter": 200}}),
 }
 _ITERATIONS = {"ipopt": "ipopt.max_iter", "sqp": "max_iter"}
 
@@ -57,7 +58,7 @@ NMPC_DEFAULTS = {
     "dt": 0.05, "horizon": 2.0, "drive_dt": 0.01,
     "weight_bit": 1.0, "weight_td": 0.1, "weight_rate": 0.1, "weight_floor": 100.0, "speed_floor": 0.3,
     "friction_smoothing": 0.1, "torque_limit": 60e3, "torque_rate_limit": 200e3, "voltage_limit": 2000.0,
-    "current_time_constant": 0.02, "solver": "ipopt", "max_iter": 50, "deadline": None,
+    "current_time_constant": 0.02, "solver": "ipopt", "max_iter": 25, "deadline": None,
     "estimator": "true", "fallback": "soft-speed",
     "ekf_sigma_speed": 0.1, "ekf_sigma_torque": 1000.0, "ekf_sigma_current": 50.0, "ekf_sigma_mwd": 0.2,
     "ekf_sigma_bit": 2000.0, "ekf_sigma_td": 500.0, "ekf_sigma_disturbance": 500.0,
