@@ -123,12 +123,15 @@ def _model_friction(model_plant, s: dict):
         raise ConfigError(f"controller.model_{str(error).removeprefix('friction.')}") from None
 
 
-def build_nmpc(plant, scenario, settings: dict | None = None) -> Nmpc:
-    """The NMPC for running ``plant`` under ``scenario``, with its prediction model from ``settings``."""
+def build_nmpc(plant, scenario, settings: dict | None = None, model_plant=None) -> Nmpc:
+    """The NMPC for running ``plant`` under ``scenario``, predicting with ``model_plant`` if given,
+    else with the model ``settings["model"]`` names."""
     from controllers import build_controller
 
     s = _validated(dict(settings or {}))
-    model_plant = _model_plant(plant, scenario, s)
+    if model_plant is not None and s["model"] is not None:
+        raise ConfigError("controller.model: the prediction model is given twice (the study's design plant and model)")
+    model_plant = model_plant or _model_plant(plant, scenario, s)
     wob = scenario.wob if s["model_wob"] is None else require_positive("controller.model_wob", s["model_wob"])
     model = PredictionModel.from_plant(model_plant, wob, s["dt"], s["friction_smoothing"],
                                        s["current_time_constant"], _model_friction(model_plant, s))

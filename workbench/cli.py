@@ -175,6 +175,28 @@ def _plant_arguments(parser, many: bool) -> None:
     parser.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario or plant parameter")
 
 
+def _cmd_study_run(args) -> int:
+    from workbench import study
+
+    if args.jobs is not None and args.jobs < 1:
+        raise ConfigError(f"--jobs {args.jobs}: expected a number of processes >= 1")
+    spec = study.load(args.file)
+    counts = study.run(spec, args.out, jobs=args.jobs, scheduler=args.scheduler, force=args.force,
+                       command="workbench study run " + " ".join(args.raw))
+    print(f"{counts['planned']} cases: {counts['ok']} run, {counts['failed']} failed, {counts['skipped']} already done")
+    print(f"report: {counts['report']}")
+    return 0
+
+
+def _cmd_study_report(args) -> int:
+    from workbench import study
+
+    if not (Path(args.dir) / "run.json").is_file():
+        raise ConfigError(f"{args.dir}: not a study output directory (no run.json)")
+    print(f"report: {study.report(args.dir)}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="workbench", description="Stick-slip control-design workbench")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -199,6 +221,18 @@ def _parser() -> argparse.ArgumentParser:
     stab.add_argument("--controller", required=True)
     stab.add_argument("--json", action="store_true", help="one JSON object on standard output")
     stab.set_defaults(func=_cmd_stability)
+    st = sub.add_parser("study", help="run a study file (cases in parallel) and write its report")
+    st_sub = st.add_subparsers(dest="study_command", required=True, parser_class=_Parser)
+    st_run = st_sub.add_parser("run", help="run the study's missing cases into --out, then write the report")
+    st_run.add_argument("file", help="study file (TOML)")
+    st_run.add_argument("--out", required=True, help="output directory")
+    st_run.add_argument("--jobs", type=int, default=None, help="local processes (default: the number of cores)")
+    st_run.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
+    st_run.add_argument("--force", action="store_true", help="recompute cases already done")
+    st_run.set_defaults(func=_cmd_study_run)
+    st_rep = st_sub.add_parser("report", help="(re)write the report of a study directory from its results")
+    st_rep.add_argument("dir")
+    st_rep.set_defaults(func=_cmd_study_report)
     red = sub.add_parser("reduce", help="balanced truncation of a plant's linear part")
     _plant_arguments(red, many=False)
     red.add_argument("--order", type=int)
@@ -209,7 +243,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = _parser().parse_args(argv)
+    args.raw = argv[2:] if argv[:2] == ["study", "run"] else argv
     try:
         return args.func(args)
     except ConfigError as exc:

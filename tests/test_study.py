@@ -1,0 +1,160 @@
+"""The study runner (issue 6): the case product and its hashes, resuming a killed run, identical results
+serially, on local processes and on a Dask cluster, failed cases recorded, validation errors."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from workbench import study
+from workbench.cli import main
+
+STUDY = """
+name = "tiny"
+description = "two plants, two controllers, a 2 x 2 grid"
+duration = {duration}
+window = 5.0
+scenarios = ["phase2-stick-slip"]
+
+[[plants]]
+name = "two-dof"
+
+[[plants]]
+name = "multi-dof"
+set = {{ n_dof = {n_dof} }}
+
+[[controllers]]
+name = "open-loop"
+
+[[controllers]]
+name = "soft-speed"
+
+[grid]
+wob_kN = [60, 100]
+omega_rpm = [80, 120]
+"""
+
+
+def _write(tmp_path: Path, duration=10.0, n_dof=10, name="tiny.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(STUDY.format(duration=duration, n_dof=n_dof))
+    return path
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted serial run: (study file, its cases.csv text)."""
+    root = tmp_path_factory.mktemp("study")
+    path = _write(root)
+    study.run(study.load(path), root / "serial", jobs=1, progress=False)
+    return path, (root / "serial" / "cases.csv").read_text()
+
+
+def test_cases_are_the_product_with_stable_hashes(tmp_path):
+    spec = study.load(_write(tmp_path))
+    cases = study.plan(spec)
+    expected = set(itertools.product(["two-dof", "multi-dof"], ["open-loop", "soft-speed"], [60, 100], [80, 120]))
+    got = {(c.plant, c.controller, dict(c.grid)["wob_kN"], dict(c.grid)["omega_rpm"]) for c in cases}
+    assert len(cases) == 16 and got == expected
+    assert [c.id for c in study.plan(study.load(_write(tmp_path)))] == [c.id for c in cases]  # stable
+    assert len({c.id for c in cases}) == 16
+    longer = study.plan(study.load(_write(tmp_path, duration=11.0, name="longer.toml")))
+    assert not {c.id for c in longer} & {c.id for c in cases}  # anything that changes a result changes the id
+    wob = {dict(c.grid)["wob_kN"]: c.config["scenario"]["wob"] for c in cases}
+    assert wob == {60: 60e3, 100: 100e3}  # grid values resolved into SI
+
+
+def test_jobs_and_dask_give_the_same_cases_csv(reference, tmp_path):
+    from distributed import LocalCluster
+
+    path, serial = reference
+    study.run(study.load(path), tmp_path / "jobs2", jobs=2, progress=False)
+    assert (tmp_path / "jobs2" / "cases.csv").read_text() == serial
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        study.run(study.load(path), tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False)
+    assert (tmp_path / "dask" / "cases.csv").read_text() == serial
+
+
+def test_killed_run_resumes_with_only_the_missing_cases(tmp_path):
+    path = _write(tmp_path, duration=60.0, n_dof=200)  # ~0.3 s per case: time to kill it mid-way
+    out = tmp_path / "killed"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "workbench", "study", "run", str(path), "--out", str(out),
+                             "--jobs", "1"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "cases").glob("*.json"))) < 2:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = {p.name for p in (out / "cases").glob("*.json")}
+    assert 2 <= len(done) < 16, done
+    counts = study.run(study.load(path), out, jobs=1, progress=False)
+    assert counts["skipped"] == len(done) and counts["ok"] == 16 - len(done)
+    assert not list((out / "cases").glob("*.tmp*"))
+    full = tmp_path / "full"
+    study.run(study.load(path), full, jobs=2, progress=False)
+    assert (out / "cases.csv").read_text() == (full / "cases.csv").read_text()
+
+
+def test_a_failing_case_is_recorded_and_the_rest_complete(tmp_path):
+    path = tmp_path / "fails.toml"
+    path.write_text("""
+name = "fails"
+duration = 5.0
+window = 2.0
+scenarios = ["phase2-stick-slip"]
+[[plants]]
+name = "two-dof"
+[[plants]]
+name = "two-dof"
+label = "speed-driven"
+set = { "top_drive.kind" = "speed" }
+[[controllers]]
+name = "soft-speed"
+""")
+    counts = study.run(study.load(path), tmp_path / "out", jobs=1, progress=False)
+    assert counts == {**counts, "planned": 2, "ok": 1, "failed": 1}
+    frame = study.collect(tmp_path / "out")
+    failed = frame[frame.status == "failed"].iloc[0]
+    assert failed.plant == "speed-driven" and "torque-commanded" in failed.error
+    assert frame[frame.status == "ok"].iloc[0].ssi >= 0.0
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "Failed cases" in report and "speed-driven" in report
+
+
+BAD = [
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\nspeed = 3\n',
+     ["speed", "unknown key", "allowed"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof", colour = 1}]\ncontrollers = [{name = "pi"}]\n',
+     ["plants[0]", "colour", "allowed"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pid"}]\n',
+     ["controllers[0].name", "pid", "soft-speed"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi", design = "rig"}]\n',
+     ["controllers[0].design", "rig", "two-dof"]),
+    ('name = "x"\nscenarios = ["nowhere"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n',
+     ["scenarios[0]", "nowhere"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
+     '[grid]\nbogus = [1, 2]\n', ["grid.bogus", "scenario key"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
+     'duration = 10.0\nwindow = 20.0\n', ["window", "20", "duration"]),
+]
+
+
+@pytest.mark.parametrize("text, words", BAD, ids=[w[0] for _, w in BAD])
+def test_validation_errors_name_the_key_and_the_file(text, words, tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    status = main(["study", "run", str(path), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1, err
+    assert str(path) in err[0]
+    for word in words:
+        assert word in err[0], (word, err[0])
+    assert not (tmp_path / "out" / "cases").exists()

@@ -1,0 +1,122 @@
+"""A study's cases: the product of plants × controllers × scenarios × grid, each fully resolved.
+
+A case's identity is a hash of its resolved configuration (the plant's and the
+design plant's parameters, the controller and its settings, the scenario after
+grid overrides, duration and window), so it is stable across runs and
+machines and changes whenever anything that affects the result does.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass
+from functools import lru_cache
+
+from plants.validation import ConfigError
+from workbench.scenarios import SCENARIO_KEYS, apply_scenario_overrides, get_scenario, load_scenario_file
+from workbench.sources import PlantSource
+from workbench.study_spec import StudySpec
+
+__all__ = ["Case", "plan", "scenario_of", "plant_of", "reference_label"]
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run of a study. ``recipe`` holds what a worker needs (plain, picklable data)."""
+
+    id: str
+    plant: str
+    controller: str
+    design: str
+    scenario: str
+    grid: tuple  # ((key, value), ...)
+    recipe: dict
+    config: dict
+
+
+def scenario_of(name: str, overrides: dict):
+    """The scenario ``name`` (catalog or .toml file) with scenario-key ``overrides``."""
+    base = load_scenario_file(name) if name.endswith(".toml") else get_scenario(name)
+    return apply_scenario_overrides(base, overrides)
+
+
+@lru_cache(maxsize=256)
+def _built(kind: str, name: str, phase, overrides: tuple):
+    return PlantSource(kind, name).build(phase, dict(overrides))
+
+
+def plant_of(entry: dict, phase, overrides: dict):
+    """The plant of a recipe entry ({kind, name, overrides}) for ``phase``, with grid ``overrides`` it accepts."""
+    source = PlantSource(entry["kind"], entry["name"])
+    accepted = source.keys(phase, dict(entry["overrides"]).get("rom.of"))
+    extra = {k: v for k, v in overrides.items() if k in accepted}
+    return _built(entry["kind"], entry["name"], phase, tuple(sorted({**dict(entry["overrides"]), **extra}.items())))
+
+
+def _entry(p) -> dict:
+    return {"label": p.label, "kind": p.kind, "name": p.name, "overrides": list(p.overrides)}
+
+
+def _digest(config: dict) -> str:
+    text = json.dumps(config, sort_keys=True, default=str, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def reference_label(spec: StudySpec) -> str:
+    """The study's reference plant: as given, else the plant with the most states (the highest fidelity)."""
+    if spec.reference:
+        return spec.reference
+    first = spec.scenarios[0]
+    phase = scenario_of(first, {}).phase
+    sizes = {p.label: plant_of(_entry(p), phase, {}).linear_part().nstates for p in spec.plants}
+    return max(sizes, key=sizes.get)
+
+
+def plan(spec: StudySpec) -> list[Case]:
+    """Every case of ``spec``, in a fixed order (plants, controllers, scenarios, grid)."""
+    keys = [k for k, _ in spec.grid]
+    points = list(itertools.product(*[values for _, values in spec.grid])) or [()]
+    by_label = {p.label: p for p in spec.plants}
+    cases = []
+    for plant, controller, scenario_name, point in itertools.product(spec.plants, spec.controllers, spec.scenarios, points):
+        grid = tuple(zip(keys, point))
+        scenario_over = {k: v for k, v in grid if k in SCENARIO_KEYS}
+        plant_over = {k: v for k, v in grid if k not in SCENARIO_KEYS}
+        try:
+            scenario = scenario_of(scenario_name, scenario_over)
+        except ConfigError as exc:
+            raise ConfigError(f"{spec.path}: scenarios: {exc}") from None
+        entry = _entry(plant)
+        design = by_label[controller.design] if controller.design else None
+        for key in plant_over:
+            if not any(key in PlantSource(q.kind, q.name).keys(scenario.phase, dict(q.overrides).get("rom.of"))
+                       for q in spec.plants):
+                raise ConfigError(f"{spec.path}: grid.{key}: not a scenario key ({', '.join(SCENARIO_KEYS)}) "
+                                  "nor a parameter of any plant of the study")
+        try:
+            built = plant_of(entry, scenario.phase, plant_over)
+            design_built = plant_of(_entry(design), scenario.phase, plant_over) if design else None
+        except ConfigError as exc:
+            raise ConfigError(f"{spec.path}: plants ({plant.label}): {exc}") from None
+        config = {
+            "plant": built.config(),
+            "design_plant": design_built.config() if design_built is not None else None,
+            "controller": {"name": controller.name, "settings": dict(controller.settings)},
+            "scenario": scenario.config(),
+            "duration": spec.duration,
+            "window": spec.window,
+        }
+        recipe = {
+            "plant": entry, "design": _entry(design) if design else None,
+            "controller": controller.name, "settings": dict(controller.settings),
+            "scenario": scenario_name, "scenario_overrides": scenario_over, "plant_overrides": plant_over,
+            "duration": spec.duration, "window": spec.window,
+        }
+        cases.append(Case(_digest(config), plant.label, controller.label, controller.design or "",
+                          scenario.name, grid, recipe, config))
+    ids = [c.id for c in cases]
+    if len(set(ids)) != len(ids):
+        raise ConfigError(f"{spec.path}: two cases resolve to the same configuration (a repeated plant or controller)")
+    return cases

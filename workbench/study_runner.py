@@ -1,0 +1,126 @@
+"""Running a study's cases: in this process, on local processes, or on a Dask cluster.
+
+Each finished case is written at once to ``OUT/cases/<id>.json`` through a
+temporary file and an atomic rename, so an interrupted run leaves only whole
+results; a rerun skips the cases whose file exists (``force`` recomputes
+them). A case that raises is recorded as failed, with its error, and the
+others go on. Results do not depend on where a case ran.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from workbench.study_plan import Case, plan, plant_of, scenario_of
+from workbench.study_spec import StudySpec
+
+__all__ = ["run_case", "run", "case_path", "SERIES_INTERVAL"]
+
+#: Sampling of the time histories kept for the report's overlays [s].
+SERIES_INTERVAL = 0.1
+_SERIES = ("omega_bit", "omega_td", "torque_surface")
+
+
+def case_path(out: Path, case_id: str) -> Path:
+    return Path(out) / "cases" / f"{case_id}.json"
+
+
+def run_case(recipe: dict) -> dict:
+    """Simulate one case from its recipe; never raises (a failure is returned as a record)."""
+    from controllers import build_controller
+    from workbench.metrics import all_metrics
+    from workbench.simulate import simulate
+
+    start = time.perf_counter()
+    try:
+        scenario = scenario_of(recipe["scenario"], recipe["scenario_overrides"])
+        plant = plant_of(recipe["plant"], scenario.phase, recipe["plant_overrides"])
+        design = plant_of(recipe["design"], scenario.phase, recipe["plant_overrides"]) if recipe["design"] else None
+        if recipe["controller"] == "nmpc":
+            from controllers.nmpc_setup import build_nmpc
+
+            controller = build_nmpc(plant, scenario, recipe["settings"], model_plant=design)
+        else:
+            controller = build_controller(recipe["controller"], design or plant, scenario, recipe["settings"])
+        result = simulate(plant, scenario, controller, duration=recipe["duration"])
+        every = max(1, round(SERIES_INTERVAL / (result.t[1] - result.t[0])))
+        series = {"t": result.t[::every].tolist(), **{k: result[k][::every].tolist() for k in _SERIES}}
+        metrics = all_metrics(result, recipe["window"])
+        return {"status": "ok", "metrics": metrics, "omega_d": scenario.omega_d, "series": series,
+                "wall_time": time.perf_counter() - start}
+    except Exception as error:  # noqa: BLE001 - a failed case is recorded and the study goes on
+        return {"status": "failed", "error": f"{type(error).__name__}: {error}".splitlines()[0],
+                "traceback": traceback.format_exc(), "wall_time": time.perf_counter() - start}
+
+
+def _write(out: Path, case: Case, record: dict) -> None:
+    path = case_path(out, case.id)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    body = {"id": case.id, "plant": case.plant, "controller": case.controller, "design": case.design,
+            "scenario": case.scenario, "grid": dict(case.grid), "config": case.config, **record}
+    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    tmp.write_text(json.dumps(body, default=_jsonable))
+    os.replace(tmp, path)  # atomic: a reader sees the old state or the whole file
+
+
+def _jsonable(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return str(value)
+
+
+def _executor(jobs: int, scheduler: str | None):
+    """(submit(fn, arg) -> future, as_completed(futures), close()) for the chosen back end."""
+    if scheduler:
+        from distributed import Client, as_completed
+
+        client = Client(scheduler)
+        return (lambda fn, arg: client.submit(fn, arg, pure=False)), as_completed, client.close
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    pool = ProcessPoolExecutor(jobs)
+    return pool.submit, as_completed, lambda: pool.shutdown(cancel_futures=True)
+
+
+def run(spec: StudySpec, out, *, jobs: int | None = None, scheduler: str | None = None, force: bool = False,
+        progress: bool = True, cases: list[Case] | None = None) -> dict:
+    """Run the study's cases not yet done into ``out``; returns counts {planned, skipped, ok, failed}."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    cases = plan(spec) if cases is None else cases
+    for stale in (out / "cases").glob("*.tmp*") if (out / "cases").is_dir() else ():
+        stale.unlink()  # a temporary file of a killed run: never a result
+    todo = [c for c in cases if force or not case_path(out, c.id).is_file()]
+    counts = {"planned": len(cases), "skipped": len(cases) - len(todo), "ok": 0, "failed": 0}
+    jobs = jobs or os.cpu_count() or 1
+    bar = tqdm(total=len(todo), desc=spec.name, unit="case", disable=not progress)
+    bar.set_postfix(failed=0, skipped=counts["skipped"])
+
+    def finished(case, record):
+        _write(out, case, record)
+        counts["ok" if record["status"] == "ok" else "failed"] += 1
+        bar.set_postfix(failed=counts["failed"], skipped=counts["skipped"])
+        bar.update()
+
+    try:
+        if jobs == 1 and not scheduler:
+            for case in todo:
+                finished(case, run_case(case.recipe))
+        elif todo:
+            submit, as_completed, close = _executor(jobs, scheduler)
+            try:
+                futures = {submit(run_case, c.recipe): c for c in todo}
+                for future in as_completed(list(futures)):
+                    finished(futures[future], future.result())
+            finally:
+                close()
+    finally:
+        bar.close()
+    return counts

@@ -1,0 +1,187 @@
+"""Study files (TOML): which plants, controllers, scenarios and grid a study runs.
+
+    name = "fidelity"
+    description = "every controller on three fidelities"
+    duration = 100.0            # s, each run
+    window = 40.0               # s, the analysis window at the end of each run
+    reference = "multi-dof"     # label of the plant mismatch is measured against (default: most states)
+    scenarios = ["phase1-stick-slip", "scenario_files/heavy.toml"]
+
+    [[plants]]
+    name = "two-dof"            # a catalog name or "rom"; or file = "plant_files/x.toml"
+    label = "two-dof"           # optional (default: the name or the file's stem)
+    set = { "rom.order" = 16 }  # optional overrides (the keys of --set)
+
+    [[controllers]]
+    name = "soft-speed"
+    label = "soft-speed@two-dof"   # optional
+    design = "two-dof"             # optional: tuned on (nmpc: predicting with) this plant label;
+                                   # default the plant it runs on
+    set = { k = 4.0 }              # optional controller settings
+
+    [grid]                      # optional: every combination is a case
+    wob_kN = [40, 60]
+    omega_rpm = [60, 90]
+
+Paths are relative to the study file. Unknown keys are errors naming the
+file and listing the allowed keys.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from controllers import CONTROLLERS
+from plants.validation import ConfigError, require_positive
+
+__all__ = ["PlantEntry", "ControllerEntry", "StudySpec", "load_study"]
+
+_TOP = ("name", "description", "duration", "window", "reference", "scenarios", "plants", "controllers", "grid")
+_PLANT = ("name", "file", "label", "set")
+_CONTROLLER = ("name", "label", "design", "set")
+
+
+@dataclass(frozen=True)
+class PlantEntry:
+    """A plant of the study: ``kind`` catalog | rom | file, ``name`` (or path), ``overrides``."""
+
+    label: str
+    kind: str
+    name: str
+    overrides: tuple  # ((key, value), ...)
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    label: str
+    name: str
+    design: str | None
+    settings: tuple  # ((key, value), ...)
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A validated study. ``grid``: ((key, (values...)), ...); durations in s."""
+
+    path: str
+    name: str
+    description: str
+    plants: tuple[PlantEntry, ...]
+    controllers: tuple[ControllerEntry, ...]
+    scenarios: tuple[str, ...]
+    grid: tuple
+    duration: float
+    window: float
+    reference: str
+
+
+def _keys(where: str, table: dict, allowed: tuple, required: tuple = ()) -> None:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: expected a table, got {table!r}")
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{where}: unknown key {key!r}; allowed: {', '.join(allowed)}")
+    for key in required:
+        if key not in table:
+            raise ConfigError(f"{where}: missing {key!r}; allowed: {', '.join(allowed)}")
+
+
+def _settings(where: str, value) -> tuple:
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where}.set: expected a table of KEY = VALUE, got {value!r}")
+    return tuple(sorted(value.items()))
+
+
+def _plant(path: Path, i: int, table: dict) -> PlantEntry:
+    where = f"{path}: plants[{i}]"
+    _keys(where, table, _PLANT)
+    if ("name" in table) == ("file" in table):
+        raise ConfigError(f"{where}: give exactly one of 'name' (catalog or 'rom') or 'file'")
+    if "file" in table:
+        file = (path.parent / table["file"]).resolve()
+        if not file.is_file():
+            raise ConfigError(f"{where}.file = {table['file']!r}: no such plant file")
+        kind, name, label = "file", str(file), Path(table["file"]).stem
+    else:
+        from plants import PLANTS
+
+        name = str(table["name"])
+        if name != "rom" and name not in PLANTS:
+            raise ConfigError(f"{where}.name = {name!r}: unknown; expected one of {', '.join([*PLANTS, 'rom'])}")
+        kind, label = ("rom" if name == "rom" else "catalog"), name
+    return PlantEntry(str(table.get("label", label)), kind, name, _settings(where, table.get("set", {})))
+
+
+def _controller(path: Path, i: int, table: dict, labels: set) -> ControllerEntry:
+    where = f"{path}: controllers[{i}]"
+    _keys(where, table, _CONTROLLER, ("name",))
+    name = str(table["name"])
+    if name not in CONTROLLERS:
+        raise ConfigError(f"{where}.name = {name!r}: unknown; expected one of {', '.join(CONTROLLERS)}")
+    design = table.get("design")
+    if design is not None and design not in labels:
+        raise ConfigError(f"{where}.design = {design!r}: not a plant label of the study; expected one of {', '.join(sorted(labels))}")
+    label = str(table.get("label", name if design is None else f"{name}@{design}"))
+    return ControllerEntry(label, name, design, _settings(where, table.get("set", {})))
+
+
+def _scenario(path: Path, i: int, value) -> str:
+    from workbench.scenarios import SCENARIOS
+
+    value = str(value)
+    if value.endswith(".toml"):
+        file = (path.parent / value).resolve()
+        if not file.is_file():
+            raise ConfigError(f"{path}: scenarios[{i}] = {value!r}: no such scenario file")
+        return str(file)
+    if value not in SCENARIOS:
+        raise ConfigError(f"{path}: scenarios[{i}] = {value!r}: unknown; expected one of {', '.join(SCENARIOS)} or a .toml file")
+    return value
+
+
+def _grid(path: Path, table) -> tuple:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path}: grid: expected a table of KEY = [values]")
+    out = []
+    for key, values in table.items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{path}: grid.{key} = {values!r}: expected a non-empty list of values")
+        out.append((key, tuple(values)))
+    return tuple(out)
+
+
+def load_study(path) -> StudySpec:
+    """Read and validate a study file (:class:`ConfigError` naming the file and key on bad input)."""
+    path = Path(path)
+    try:
+        table = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such study file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    _keys(str(path), table, _TOP, ("name", "plants", "controllers", "scenarios"))
+    for key in ("plants", "controllers", "scenarios"):
+        if not isinstance(table[key], list) or not table[key]:
+            raise ConfigError(f"{path}: {key}: expected a non-empty list")
+    plants = tuple(_plant(path, i, p) for i, p in enumerate(table["plants"]))
+    labels = [p.label for p in plants]
+    if len(set(labels)) != len(labels):
+        raise ConfigError(f"{path}: plants: labels must be unique, got {labels}")
+    controllers = tuple(_controller(path, i, c, set(labels)) for i, c in enumerate(table["controllers"]))
+    if len({c.label for c in controllers}) != len(controllers):
+        raise ConfigError(f"{path}: controllers: labels must be unique, got {[c.label for c in controllers]}")
+    scenarios = tuple(_scenario(path, i, s) for i, s in enumerate(table["scenarios"]))
+    try:
+        duration = require_positive("duration", table.get("duration", 100.0))
+        window = require_positive("window", table.get("window", 40.0))
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    if window > duration:
+        raise ConfigError(f"{path}: window = {window!r}: expected <= duration = {duration!r} s")
+    reference = table.get("reference")
+    if reference is not None and reference not in labels:
+        raise ConfigError(f"{path}: reference = {reference!r}: not a plant label; expected one of {', '.join(labels)}")
+    return StudySpec(str(path), str(table["name"]), str(table.get("description", "")), plants, controllers,
+                     scenarios, _grid(path, table.get("grid", {})), duration, window, reference or "")
