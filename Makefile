@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python studies/paper_demo.py --out reports/paper
+	$(BIN)/workbench study run studies/fidelity.toml --out reports/fidelity
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

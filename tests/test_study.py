@@ -89,18 +89,37 @@ def test_killed_run_resumes_with_only_the_missing_cases(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "workbench", "study", "run", str(path), "--out", str(out),
                              "--jobs", "1"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
-    while time.time() < deadline and len(list((out / "cases").glob("*.json"))) < 2:
+    while time.time() < deadline and len(list((out / "cases").glob("*/metrics.json"))) < 2:
         time.sleep(0.01)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    done = {p.name for p in (out / "cases").glob("*.json")}
+    done = {p.parent.name for p in (out / "cases").glob("*/metrics.json")}
     assert 2 <= len(done) < 16, done
     counts = study.run(study.load(path), out, jobs=1, progress=False)
     assert counts["skipped"] == len(done) and counts["ok"] == 16 - len(done)
-    assert not list((out / "cases").glob("*.tmp*"))
+    assert not list((out / "cases").glob("*/*.tmp*"))
     full = tmp_path / "full"
     study.run(study.load(path), full, jobs=2, progress=False)
     assert (out / "cases.csv").read_text() == (full / "cases.csv").read_text()
+
+
+def test_report_numbers_match_the_case_files(reference):
+    """cases.csv and the report's mismatch table carry each case's metrics.json values."""
+    import csv
+    import json
+
+    path, _ = reference
+    out = path.parent / "serial"
+    rows = list(csv.DictReader((out / "cases.csv").open()))
+    report = (out / "report.md").read_text()
+    for row in rows:
+        metrics = json.loads((out / "cases" / row["id"] / "metrics.json").read_text())["metrics"]
+        for name in ("ssi", "stick_fraction", "tracking_rms", "omega_bit_peak_ratio"):
+            assert float(row[name]) == pytest.approx(metrics[name], rel=1e-9, abs=1e-12)
+        grid = f"wob_kN={row['grid.wob_kN']}, omega_rpm={row['grid.omega_rpm']}"
+        line = f"| {row['controller']} | {row['scenario']} | {grid} | {row['plant']} | {metrics['ssi']:.3f} |"
+        assert line in report, line
+    assert (out / "report.html").read_text().count("data:image/png;base64,") >= 2  # maps embedded
 
 
 def test_a_failing_case_is_recorded_and_the_rest_complete(tmp_path):

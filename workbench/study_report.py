@@ -3,7 +3,9 @@
 Verdict: a run is called stick–slip when ``ssi`` >= :data:`STICK_SLIP_SSI`
 over the analysis window (the mitigation criterion the tests use). The
 fidelity-mismatch table compares every plant with the study's reference
-plant, case by case (same controller, scenario and grid point).
+plant, case by case (same controller, scenario and grid point); relative
+differences are shown where the reference value is at least
+:data:`RELATIVE_FLOOR`.
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ import numpy as np
 __all__ = ["collect", "write_report", "STICK_SLIP_SSI", "METRICS"]
 
 STICK_SLIP_SSI = 0.15
+#: A relative difference is shown only where the reference value is at least this (metrics are O(1)).
+RELATIVE_FLOOR = 0.01
 #: Metrics shown in the mismatch table (all metrics are in cases.csv).
 METRICS = ("ssi", "stick_fraction", "omega_bit_peak_ratio", "tracking_rms")
 _ID = ("id", "plant", "controller", "design", "scenario")
@@ -30,7 +34,7 @@ def collect(out):
     import pandas as pd
 
     rows = []
-    for path in sorted((Path(out) / "cases").glob("*.json")):
+    for path in sorted((Path(out) / "cases").glob("*/metrics.json")):
         record = json.loads(path.read_text())
         row = {k: record[k] for k in _ID}
         row.update({f"grid.{k}": v for k, v in record["grid"].items()})
@@ -46,13 +50,17 @@ def collect(out):
 
 
 def _series(out, case_id):
-    return json.loads((Path(out) / "cases" / f"{case_id}.json").read_text()).get("series")
+    return json.loads((Path(out) / "cases" / case_id / "metrics.json").read_text()).get("series")
 
 
 def _fmt(value, digits=3) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "–"
     return f"{value:.{digits}f}" if abs(value) < 1e4 else f"{value:.3g}"
+
+
+def _percent(ratio) -> str:
+    return "–" if math.isnan(ratio) else f"{100 * ratio:.1f} %"
 
 
 def _verdict(ssi) -> str:
@@ -76,7 +84,7 @@ def _mismatch_rows(frame, reference):
                 value, base = float(r[m]), float(ref[m])
                 cells[m] = value
                 cells[f"d_{m}"] = value - base
-                cells[f"r_{m}"] = (value - base) / abs(base) if base != 0 else math.nan
+                cells[f"r_{m}"] = (value - base) / abs(base) if abs(base) >= RELATIVE_FLOOR else math.nan
             rows.append(cells)
     return rows
 
@@ -238,7 +246,7 @@ def write_report(spec, out, reference: str, command: str) -> Path:
     md += ["## Fidelity mismatch (each plant against the reference)", "", header,
            "|" + "---|" * (5 + 3 * len(METRICS))]
     for r in rows:
-        cells = " | ".join(f"{_fmt(r[m])} | {_fmt(r['d_' + m])} | {_fmt(100 * r['r_' + m], 1)} %" for m in METRICS)
+        cells = " | ".join(f"{_fmt(r[m])} | {_fmt(r['d_' + m])} | {_percent(r['r_' + m])}" for m in METRICS)
         mark = " ⚠ differs" if r["differs"] else ""
         md.append(f"| {r['controller']} | {r['scenario']} | {r['grid']} | {r['plant']} | {cells} | {r['verdict']}{mark} |")
     if matrix:

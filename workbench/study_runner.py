@@ -1,6 +1,6 @@
 """Running a study's cases: in this process, on local processes, or on a Dask cluster.
 
-Each finished case is written at once to ``OUT/cases/<id>.json`` through a
+Each finished case is written at once to ``OUT/cases/<id>/metrics.json`` through a
 temporary file and an atomic rename, so an interrupted run leaves only whole
 results; a rerun skips the cases whose file exists (``force`` recomputes
 them). A case that raises is recorded as failed, with its error, and the
@@ -28,7 +28,8 @@ _SERIES = ("omega_bit", "omega_td", "torque_surface")
 
 
 def case_path(out: Path, case_id: str) -> Path:
-    return Path(out) / "cases" / f"{case_id}.json"
+    """Where case ``case_id``'s result is: its metrics, resolved configuration and time histories."""
+    return Path(out) / "cases" / case_id / "metrics.json"
 
 
 def run_case(recipe: dict) -> dict:
@@ -64,7 +65,7 @@ def _write(out: Path, case: Case, record: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     body = {"id": case.id, "plant": case.plant, "controller": case.controller, "design": case.design,
             "scenario": case.scenario, "grid": dict(case.grid), "config": case.config, **record}
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    tmp = path.with_name(f"{path.name}.tmp{os.getpid()}")
     tmp.write_text(json.dumps(body, default=_jsonable))
     os.replace(tmp, path)  # atomic: a reader sees the old state or the whole file
 
@@ -95,7 +96,7 @@ def run(spec: StudySpec, out, *, jobs: int | None = None, scheduler: str | None 
 
     out = Path(out)
     cases = plan(spec) if cases is None else cases
-    for stale in (out / "cases").glob("*.tmp*") if (out / "cases").is_dir() else ():
+    for stale in (out / "cases").glob("*/*.tmp*") if (out / "cases").is_dir() else ():
         stale.unlink()  # a temporary file of a killed run: never a result
     todo = [c for c in cases if force or not case_path(out, c.id).is_file()]
     counts = {"planned": len(cases), "skipped": len(cases) - len(todo), "ok": 0, "failed": 0}

@@ -1,0 +1,56 @@
+"""Study benchmarks: wall time of the shipped studies with --jobs 1 and --jobs 2, per-case cost by plant.
+
+Each study runs into a fresh temporary directory (nothing skipped), through
+the same code as ``workbench study run``. Prints a Markdown table; the
+parallel speed-up is the --jobs 1 wall time over the --jobs 2 one.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+from workbench import study
+
+ROOT = Path(__file__).resolve().parent.parent
+STUDIES = ("fidelity.toml", "stick_slip_map.toml")
+
+
+def _timed(spec, jobs: int) -> tuple[float, Path, dict]:
+    out = Path(tempfile.mkdtemp(prefix="bench_study_"))
+    start = time.perf_counter()
+    counts = study.run(spec, out, jobs=jobs, progress=False, command=f"bench: jobs={jobs}")
+    return time.perf_counter() - start, out, counts
+
+
+def _per_plant(out: Path) -> dict:
+    costs: dict = {}
+    for path in (out / "cases").glob("*.json"):
+        record = json.loads(path.read_text())
+        costs.setdefault(record["plant"], []).append(record["wall_time"])
+    return {plant: (sum(v) / len(v), len(v)) for plant, v in sorted(costs.items())}
+
+
+def main() -> None:
+    print("| study | cases | --jobs 1 [s] | --jobs 2 [s] | speed-up | failed |")
+    print("|---|---:|---:|---:|---:|---:|")
+    per_plant = {}
+    for name in STUDIES:
+        spec = study.load(ROOT / "studies" / name)
+        t1, out1, counts = _timed(spec, 1)
+        t2, _, _ = _timed(spec, 2)
+        per_plant[name] = _per_plant(out1)
+        print(f"| {name} | {counts['planned']} | {t1:.0f} | {t2:.0f} | {t1 / t2:.2f} | {counts['failed']} |", flush=True)
+    print("\nPer-case cost by plant (--jobs 1, wall time of simulate + controller set-up):\n")
+    print("| study | plant | cases | mean per case [s] |")
+    print("|---|---|---:|---:|")
+    for name, plants in per_plant.items():
+        for plant, (mean, n) in plants.items():
+            print(f"| {name} | {plant} | {n} | {mean:.2f} |")
+    print("\nTargets: fidelity.toml <= 600 s and the 12 x 12 map on the 200-DOF <= 300 s with --jobs 2; speed-up >= 1.7.")
+
+
+if __name__ == "__main__":
+    main()
