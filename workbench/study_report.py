@@ -242,21 +242,24 @@ def write_report(spec, out, reference: str, command: str) -> Path:
           f"{len(frame)} cases ({int((frame.status == 'ok').sum()) if len(frame) else 0} ok); reference plant "
           f"**{reference}**; verdict stick–slip when ssi >= {STICK_SLIP_SSI} over the last {spec.window:g} s of "
           f"{spec.duration:g} s.", "", "## Summary", ""] + [f"- {line}" for line in summary] + [""]
-    header = "| controller | scenario | grid | plant | " + " | ".join(f"{m} | Δ | Δ rel" for m in METRICS) + " | verdict |"
-    md += ["## Fidelity mismatch (each plant against the reference)", "", header,
-           "|" + "---|" * (5 + 3 * len(METRICS))]
-    for r in rows:
-        cells = " | ".join(f"{_fmt(r[m])} | {_fmt(r['d_' + m])} | {_percent(r['r_' + m])}" for m in METRICS)
-        mark = " ⚠ differs" if r["differs"] else ""
-        md.append(f"| {r['controller']} | {r['scenario']} | {r['grid']} | {r['plant']} | {cells} | {r['verdict']}{mark} |")
     if matrix:
-        md += ["", "## Design versus evaluation (worst ssi over the study's scenarios)", ""]
+        md += ["## Design versus evaluation (worst ssi over the study's scenarios)", ""]
         for name, (designs, plants, cells) in matrix.items():
             md += [f"**{name}**", "", "| designed on \\ run on | " + " | ".join(plants) + " |",
                    "|---|" + "---|" * len(plants)]
             for d in designs:
                 md.append(f"| {d} | " + " | ".join(_fmt(cells.get((d, p))) for p in plants) + " |")
             md.append("")
+    has_grid = any(r["grid"] for r in rows)
+    header = "| controller | scenario |" + (" grid |" if has_grid else "") + " plant | " \
+        + " | ".join(f"{m} | Δ | Δ rel" for m in METRICS) + " | verdict |"
+    md += ["## Fidelity mismatch (each plant against the reference)", "", header,
+           "|" + "---|" * (4 + has_grid + 3 * len(METRICS))]
+    for r in rows:
+        cells = " | ".join(f"{_fmt(r[m])} | {_fmt(r['d_' + m])} | {_percent(r['r_' + m])}" for m in METRICS)
+        mark = " ⚠ differs" if r["differs"] else ""
+        grid = f" {r['grid']} |" if has_grid else ""
+        md.append(f"| {r['controller']} | {r['scenario']} |{grid} {r['plant']} | {cells} | {r['verdict']}{mark} |")
     md += ["", "## Figures", ""] + [f"### {title}\n\n![{title}](figures/{name})\n" for title, name in figures.items()]
     failed = frame[frame.status != "ok"] if len(frame) else frame
     if len(failed):
