@@ -36,11 +36,12 @@ def _per_plant(out: Path) -> dict:
 def main() -> None:
     print("| study | cases | --jobs 1 [s] | --jobs 2 [s] | speed-up | failed |")
     print("|---|---:|---:|---:|---:|---:|")
-    per_plant = {}
+    per_plant, kept = {}, []
     for name in STUDIES:
         spec = study.load(ROOT / "studies" / name)
         t1, out1, counts = _timed(spec, 1)
-        t2, _, _ = _timed(spec, 2)
+        t2, out2, _ = _timed(spec, 2)
+        kept.append(f"{name}: {out2}")
         per_plant[name] = _per_plant(out1)
         print(f"| {name} | {counts['planned']} | {t1:.0f} | {t2:.0f} | {t1 / t2:.2f} | {counts['failed']} |", flush=True)
     print("\nPer-case cost by plant (--jobs 1, wall time of simulate + controller set-up):\n")
@@ -49,6 +50,7 @@ def main() -> None:
     for name, plants in per_plant.items():
         for plant, (mean, n) in plants.items():
             print(f"| {name} | {plant} | {n} | {mean:.2f} |")
+    print("\nReports of the --jobs 2 runs: " + "; ".join(kept))
     print("\nTargets: fidelity.toml <= 600 s and the 12 x 12 map on the 200-DOF <= 300 s with --jobs 2; speed-up >= 1.7.")
 
 
