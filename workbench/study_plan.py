@@ -14,6 +14,8 @@ import json
 from dataclasses import dataclass
 from functools import lru_cache
 
+from threadpoolctl import threadpool_limits
+
 from plants.validation import ConfigError
 from workbench.scenarios import SCENARIO_KEYS, apply_scenario_overrides, get_scenario, load_scenario_file
 from workbench.sources import PlantSource
@@ -68,6 +70,11 @@ def reference_label(spec: StudySpec) -> str:
     """The study's reference plant: as given, else the plant with the most states (the highest fidelity)."""
     if spec.reference:
         return spec.reference
+    with threadpool_limits(limits=1):  # plants are cached: build them as the runner's cases do
+        return _most_states(spec)
+
+
+def _most_states(spec: StudySpec) -> str:
     first = spec.scenarios[0]
     phase = scenario_of(first, {}).phase
     sizes = {p.label: plant_of(_entry(p), phase, {}).linear_part().nstates for p in spec.plants}
@@ -75,7 +82,15 @@ def reference_label(spec: StudySpec) -> str:
 
 
 def plan(spec: StudySpec) -> list[Case]:
-    """Every case of ``spec``, in a fixed order (plants, controllers, scenarios, grid)."""
+    """Every case of ``spec``, in a fixed order (plants, controllers, scenarios, grid).
+
+    Plants are built (and cached) on one BLAS thread, as :func:`workbench.study_runner.run_case`
+    builds them, so a serial run reuses bit-identical plants."""
+    with threadpool_limits(limits=1):
+        return _plan(spec)
+
+
+def _plan(spec: StudySpec) -> list[Case]:
     keys = [k for k, _ in spec.grid]
     points = list(itertools.product(*[values for _, values in spec.grid])) or [()]
     by_label = {p.label: p for p in spec.plants}

@@ -33,8 +33,22 @@ def case_path(out: Path, case_id: str) -> Path:
 
 
 def run_case(recipe: dict) -> dict:
-    """Simulate one case from its recipe; never raises (a failure is returned as a record)."""
+    """Simulate one case from its recipe; never raises (a failure is returned as a record).
+
+    Linear algebra runs on one thread: multithreaded BLAS may sum in a different order from run
+    to run, and a closed loop near a stick–slip boundary amplifies such last-digit differences
+    (measured: an NMPC case's ssi 0.083, 0.092 or 0.095 by BLAS threading); one thread per
+    case makes every case reproducible wherever it runs, and the parallelism is across cases.
+    """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _run_case(recipe)
+
+
+def _run_case(recipe: dict) -> dict:
     from controllers import build_controller
+    from controllers.nmpc_setup import build_nmpc
     from workbench.metrics import all_metrics
     from workbench.simulate import simulate
 
@@ -44,8 +58,6 @@ def run_case(recipe: dict) -> dict:
         plant = plant_of(recipe["plant"], scenario.phase, recipe["plant_overrides"])
         design = plant_of(recipe["design"], scenario.phase, recipe["plant_overrides"]) if recipe["design"] else None
         if recipe["controller"] == "nmpc":
-            from controllers.nmpc_setup import build_nmpc
-
             controller = build_nmpc(plant, scenario, recipe["settings"], model_plant=design)
         else:
             controller = build_controller(recipe["controller"], design or plant, scenario, recipe["settings"])
