@@ -17,6 +17,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from threadpoolctl import threadpool_limits
+
 from controllers import build_controller
 from workbench.metrics import all_metrics
 from workbench.scenarios import get_scenario
@@ -35,6 +37,11 @@ TRUTH = ("catalog", "multi-dof", {})
 
 
 def run_case(design: str, estimator: str, scenario_name: str, evaluated_on: str, duration: float) -> dict:
+    with threadpool_limits(limits=1):  # reproducible bit for bit (workbench.study_runner.run_case says why)
+        return _run_case(design, estimator, scenario_name, evaluated_on, duration)
+
+
+def _run_case(design: str, estimator: str, scenario_name: str, evaluated_on: str, duration: float) -> dict:
     scenario = get_scenario(scenario_name)
     settings, own = DESIGNS[design]
     kind, name, overrides = own if evaluated_on == "own" else TRUTH

@@ -177,3 +177,29 @@ def test_validation_errors_name_the_key_and_the_file(text, words, tmp_path, caps
     for word in words:
         assert word in err[0], (word, err[0])
     assert not (tmp_path / "out" / "cases").exists()
+
+
+def test_nmpc_cases_are_reproducible_across_processes(tmp_path):
+    """An NMPC case near a stick–slip boundary amplifies last-digit differences (multithreaded BLAS gave
+    ssi 0.083/0.092/0.095 for one case); with one BLAS thread per case serial and --jobs 2 agree exactly."""
+    path = tmp_path / "nmpc.toml"
+    path.write_text("""
+name = "nmpc"
+duration = 8.0
+window = 4.0
+scenarios = ["phase1-smooth", "phase2-stick-slip"]
+[[plants]]
+name = "two-dof"
+[[plants]]
+name = "rom"
+label = "rom8"
+set = { "rom.order" = 8, "rom.channels" = "torque" }
+[[controllers]]
+name = "nmpc"
+design = "two-dof"
+""")
+    study.run(study.load(path), tmp_path / "serial", jobs=1, progress=False)
+    study.run(study.load(path), tmp_path / "jobs2", jobs=2, progress=False)
+    serial = (tmp_path / "serial" / "cases.csv").read_text()
+    assert serial == (tmp_path / "jobs2" / "cases.csv").read_text()
+    assert serial.count(",ok,") == 4

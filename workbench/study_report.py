@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["collect", "write_report", "STICK_SLIP_SSI", "METRICS"]
+__all__ = ["collect", "write_report", "STICK_SLIP_SSI", "METRICS", "TIMINGS"]
 
 STICK_SLIP_SSI = 0.15
 #: A relative difference is shown only where the reference value is at least this (metrics are O(1)).
@@ -27,10 +27,14 @@ RELATIVE_FLOOR = 0.01
 #: Metrics shown in the mismatch table (all metrics are in cases.csv).
 METRICS = ("ssi", "stick_fraction", "omega_bit_peak_ratio", "tracking_rms")
 _ID = ("id", "plant", "controller", "design", "scenario")
+#: Measurements of the machine, not of the case: in timings.csv, not in cases.csv (which is then
+#: identical wherever the cases ran).
+TIMINGS = ("wall_time", "solve_time_median", "solve_time_p95", "solve_time_max")
 
 
-def collect(out):
-    """Every case result in ``out/cases`` as a pandas DataFrame, one row per case, in a fixed order."""
+def collect(out, timings: bool = False):
+    """Every case result in ``out/cases`` as a pandas DataFrame, one row per case, in a fixed order;
+    with ``timings``, also the wall and solve times of :data:`TIMINGS`."""
     import pandas as pd
 
     rows = []
@@ -40,7 +44,9 @@ def collect(out):
         row.update({f"grid.{k}": v for k, v in record["grid"].items()})
         row["status"] = record["status"]
         row["error"] = record.get("error", "")
-        row.update(record.get("metrics", {}))
+        row.update({k: v for k, v in record.get("metrics", {}).items() if timings or k not in TIMINGS})
+        if timings:
+            row["wall_time"] = record.get("wall_time")
         rows.append(row)
     frame = pd.DataFrame(rows)
     if frame.empty:
@@ -229,6 +235,10 @@ def write_report(spec, out, reference: str, command: str) -> Path:
     (out / "figures").mkdir(parents=True, exist_ok=True)
     frame = collect(out)
     frame.to_csv(out / "cases.csv", index=False, float_format="%.10g")
+    timed = collect(out, timings=True)
+    if not timed.empty:
+        columns = ["id", "plant", "controller", "scenario", *[c for c in TIMINGS if c in timed.columns]]
+        timed[columns].to_csv(out / "timings.csv", index=False, float_format="%.6g")
     rows = _mismatch_rows(frame, reference) if not frame.empty else []
     figures: dict = {}
     if not frame.empty:
