@@ -1,5 +1,6 @@
 """Study benchmarks: wall time of the shipped studies with --jobs 1 and --jobs 2, per-case cost by plant.
 
+``python bench/bench_studies.py [STUDY.toml ...]`` runs the named ones only.
 Each study runs into a fresh temporary directory (nothing skipped), through
 the same code as ``workbench study run``. Prints a Markdown table; the
 parallel speed-up is the --jobs 1 wall time over the --jobs 2 one.
@@ -33,11 +34,11 @@ def _per_plant(out: Path) -> dict:
     return {plant: (sum(v) / len(v), len(v)) for plant, v in sorted(costs.items())}
 
 
-def main() -> None:
+def main(names=STUDIES) -> None:
     print("| study | cases | --jobs 1 [s] | --jobs 2 [s] | speed-up | failed |")
     print("|---|---:|---:|---:|---:|---:|")
     per_plant, kept = {}, []
-    for name in STUDIES:
+    for name in names:
         spec = study.load(ROOT / "studies" / name)
         t1, out1, counts = _timed(spec, 1)
         t2, out2, _ = _timed(spec, 2)
@@ -55,4 +56,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(tuple(a for a in sys.argv[1:] if a.endswith(".toml")) or STUDIES)
