@@ -28,7 +28,7 @@ def _timed(spec, jobs: int) -> tuple[float, Path, dict]:
 
 def _per_plant(out: Path) -> dict:
     costs: dict = {}
-    for path in (out / "cases").glob("*.json"):
+    for path in (out / "cases").glob("*/metrics.json"):
         record = json.loads(path.read_text())
         costs.setdefault(record["plant"], []).append(record["wall_time"])
     return {plant: (sum(v) / len(v), len(v)) for plant, v in sorted(costs.items())}
