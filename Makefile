@@ -20,7 +20,7 @@ test: $(STAMP)
 
 notebooks: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e ".[test,notebooks]"
-	$(BIN)/jupyter lab studies/notebooks
+	$(BIN)/jupyter lab $(if $(filter 0,$(shell id -u)),--allow-root) studies/notebooks
 
 bench: $(STAMP)
 	$(BIN)/python bench/run_all.py
