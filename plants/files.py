@@ -16,7 +16,6 @@ Errors name the file, the key and what is allowed.
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 from plants.chain import Chain
@@ -24,7 +23,7 @@ from plants.friction import FrictionLaw
 from plants.plant import Bit, LumpedPlant
 from plants.sections import PipeSection, chain_from_sections, tube_polar_moment
 from plants.topdrive import TopDrive
-from plants.validation import ConfigError
+from plants.validation import ConfigError, check_keys, read_toml
 
 __all__ = ["load_plant_file", "read_plant_table", "plant_from_table", "flatten_table", "apply_table_overrides"]
 
@@ -41,38 +40,20 @@ _SECTION_KEYS = (("length", "shear_modulus", "density", "elements"),
 _TOP_LEVEL = ("name", "top_drive", "string", "chain", "bit", "friction", "rom")
 
 
-def _check_keys(where: str, table: dict, required, optional) -> None:
-    if not isinstance(table, dict):
-        raise ConfigError(f"{where}: expected a table")
-    allowed = tuple(required) + tuple(optional)
-    for key in table:
-        if key not in allowed:
-            raise ConfigError(f"{where}: unknown key {key!r}; allowed: {', '.join(allowed)}")
-    for key in required:
-        if key not in table:
-            raise ConfigError(f"{where}: missing required key {key!r}; allowed: {', '.join(allowed)}")
-
-
 def read_plant_table(path: Path) -> dict:
     """Parse a plant file into a dict (TOML syntax errors name the file)."""
-    path = Path(path)
-    try:
-        return tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such plant file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    return read_toml(path, "plant")
 
 
 def _sections(where: str, string: dict) -> list[PipeSection]:
-    _check_keys(f"{where} [string]", string, ("sections",), ())
+    check_keys(f"{where} [string]", string, ("sections",), ())
     entries = string["sections"]
     if not isinstance(entries, list) or not entries:
         raise ConfigError(f"{where} [string]: 'sections' must be a non-empty array of tables ([[string.sections]])")
     result = []
     for i, entry in enumerate(entries):
         label = f"string.sections[{i}]"
-        _check_keys(f"{where} [[string.sections]] #{i + 1}", entry, *_SECTION_KEYS)
+        check_keys(f"{where} [[string.sections]] #{i + 1}", entry, *_SECTION_KEYS)
         if "polar_moment" in entry:
             if "outer_diameter" in entry or "inner_diameter" in entry:
                 raise ConfigError(f"{where} {label}: give polar_moment or outer_diameter and inner_diameter, not both")
@@ -101,12 +82,12 @@ def flatten_table(table: dict, prefix: str = "") -> dict:
 
 def plant_from_table(table: dict, where: str, default_name: str) -> LumpedPlant:
     """Validate a parsed plant file into a LumpedPlant (``where`` names the file in errors)."""
-    _check_keys(where, table, ("top_drive", "bit", "friction"), ("name", "string", "chain", "rom"))
+    check_keys(where, table, ("top_drive", "bit", "friction"), ("name", "string", "chain", "rom"))
     td = table["top_drive"]
     dc = isinstance(td, dict) and td.get("kind") == "dc-motor"
-    _check_keys(f"{where} [top_drive]", td, ("kind", "inertia", "damping") + (_DC_KEYS if dc else ()), () if dc else ())
+    check_keys(f"{where} [top_drive]", td, ("kind", "inertia", "damping") + (_DC_KEYS if dc else ()), () if dc else ())
     for name in ("bit", "friction"):
-        _check_keys(f"{where} [{name}]", table[name], *_SCHEMA[name])
+        check_keys(f"{where} [{name}]", table[name], *_SCHEMA[name])
     try:
         top_drive = TopDrive(**td)
         bit = Bit(**table["bit"])
@@ -118,7 +99,7 @@ def plant_from_table(table: dict, where: str, default_name: str) -> LumpedPlant:
             sections = tuple(_sections(where, table["string"]))
             chain = chain_from_sections(list(sections))
         else:
-            _check_keys(f"{where} [chain]", table["chain"], *_SCHEMA["chain"])
+            check_keys(f"{where} [chain]", table["chain"], *_SCHEMA["chain"])
             chain = Chain(**table["chain"])
     except ConfigError as exc:
         message = str(exc)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["ConfigError", "require_positive", "require_nonnegative", "require_finite"]
+__all__ = ["ConfigError", "require_positive", "require_nonnegative", "require_finite", "check_keys", "read_toml"]
 
 
 class ConfigError(ValueError):
@@ -40,3 +40,31 @@ def require_nonnegative(field: str, value: float) -> float:
     if number < 0.0:
         raise ConfigError(f"{field} = {value!r}: expected a finite number >= 0")
     return number
+
+
+def check_keys(where: str, table: dict, required, optional) -> None:
+    """Raise naming ``where`` if ``table`` is not a table, has a key outside required + optional,
+    or lacks a required one; the message lists the allowed keys."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: expected a table")
+    allowed = tuple(required) + tuple(optional)
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{where}: unknown key {key!r}; allowed: {', '.join(allowed)}")
+    for key in required:
+        if key not in table:
+            raise ConfigError(f"{where}: missing required key {key!r}; allowed: {', '.join(allowed)}")
+
+
+def read_toml(path, kind: str) -> dict:
+    """Parse the TOML file ``path`` (a ``kind`` file: plant, scenario, study); errors name the file."""
+    import tomllib
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such {kind} file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None

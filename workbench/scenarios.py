@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, replace
 
-from plants.validation import ConfigError, require_positive, require_finite
+from plants.validation import ConfigError, read_toml, require_finite, require_positive
 
 __all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "get_scenario", "SCENARIO_KEYS", "apply_scenario_overrides", "RPM"]
 
@@ -105,16 +105,10 @@ _FILE_KEYS = ("name", "phase", "description", *SCENARIO_KEYS)
 def load_scenario_file(path) -> Scenario:
     """A scenario from TOML: omega_d or omega_rpm, wob or wob_kN, optional torque (or torque_kNm),
     duration [s] (default 100), phase (1 or 2, needed by the paper's plants), name, description."""
-    import tomllib
     from pathlib import Path
 
     path = Path(path)
-    try:
-        table = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    table = read_toml(path, "scenario")
     for key in table:
         if key not in _FILE_KEYS:
             raise ConfigError(f"{path}: unknown key {key!r}; allowed: {', '.join(_FILE_KEYS)}")

@@ -122,6 +122,17 @@ def _summary(frame, reference, rows) -> list[str]:
     return lines
 
 
+def _save(fig, out, kind: str, controller: str, scenario: str) -> str:
+    """Lay out, write to out/figures and close ``fig``; returns its file name."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    name = f"{kind}_{controller}_{scenario}.png".replace("/", "_").replace("@", "_at_")
+    fig.savefig(Path(out) / "figures" / name, dpi=90)
+    plt.close(fig)
+    return name
+
+
 def _figure_overlays(frame, out, figures: dict) -> None:
     import matplotlib
 
@@ -146,11 +157,7 @@ def _figure_overlays(frame, out, figures: dict) -> None:
         axes[0].set_title(f"{controller} — {scenario}")
         for ax in axes:
             ax.grid(alpha=0.3)
-        fig.tight_layout()
-        name = f"overlay_{controller}_{scenario}.png".replace("/", "_").replace("@", "_at_")
-        fig.savefig(Path(out) / "figures" / name, dpi=90)
-        plt.close(fig)
-        figures[f"{controller} — {scenario}"] = name
+        figures[f"{controller} — {scenario}"] = _save(fig, out, "overlay", controller, scenario)
 
 
 def _map_axes(frame):
@@ -196,11 +203,7 @@ def _figure_maps(frame, out, figures: dict) -> None:
         overlay.set_xlabel(xk[5:])
         overlay.legend(fontsize=8)
         fig.suptitle(f"{controller} — {scenario}", fontsize=10)
-        fig.tight_layout()
-        name = f"map_{controller}_{scenario}.png".replace("/", "_").replace("@", "_at_")
-        fig.savefig(Path(out) / "figures" / name, dpi=90)
-        plt.close(fig)
-        figures[f"{controller} — {scenario} (map)"] = name
+        figures[f"{controller} — {scenario} (map)"] = _save(fig, out, "map", controller, scenario)
 
 
 def _design_matrix(frame):

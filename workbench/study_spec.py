@@ -29,12 +29,11 @@ file and listing the allowed keys.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 from controllers import CONTROLLERS
-from plants.validation import ConfigError, require_positive
+from plants.validation import ConfigError, check_keys, read_toml, require_positive
 
 __all__ = ["PlantEntry", "ControllerEntry", "StudySpec", "load_study"]
 
@@ -77,17 +76,6 @@ class StudySpec:
     reference: str
 
 
-def _keys(where: str, table: dict, allowed: tuple, required: tuple = ()) -> None:
-    if not isinstance(table, dict):
-        raise ConfigError(f"{where}: expected a table, got {table!r}")
-    for key in table:
-        if key not in allowed:
-            raise ConfigError(f"{where}: unknown key {key!r}; allowed: {', '.join(allowed)}")
-    for key in required:
-        if key not in table:
-            raise ConfigError(f"{where}: missing {key!r}; allowed: {', '.join(allowed)}")
-
-
 def _settings(where: str, value) -> tuple:
     if not isinstance(value, dict):
         raise ConfigError(f"{where}.set: expected a table of KEY = VALUE, got {value!r}")
@@ -96,7 +84,7 @@ def _settings(where: str, value) -> tuple:
 
 def _plant(path: Path, i: int, table: dict) -> PlantEntry:
     where = f"{path}: plants[{i}]"
-    _keys(where, table, _PLANT)
+    check_keys(where, table, (), _PLANT)
     if ("name" in table) == ("file" in table):
         raise ConfigError(f"{where}: give exactly one of 'name' (catalog or 'rom') or 'file'")
     if "file" in table:
@@ -116,7 +104,7 @@ def _plant(path: Path, i: int, table: dict) -> PlantEntry:
 
 def _controller(path: Path, i: int, table: dict, labels: set) -> ControllerEntry:
     where = f"{path}: controllers[{i}]"
-    _keys(where, table, _CONTROLLER, ("name",))
+    check_keys(where, table, ("name",), tuple(k for k in _CONTROLLER if k != "name"))
     name = str(table["name"])
     if name not in CONTROLLERS:
         raise ConfigError(f"{where}.name = {name!r}: unknown; expected one of {', '.join(CONTROLLERS)}")
@@ -155,13 +143,9 @@ def _grid(path: Path, table) -> tuple:
 def load_study(path) -> StudySpec:
     """Read and validate a study file (:class:`ConfigError` naming the file and key on bad input)."""
     path = Path(path)
-    try:
-        table = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such study file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
-    _keys(str(path), table, _TOP, ("name", "plants", "controllers", "scenarios"))
+    table = read_toml(path, "study")
+    required = ("name", "plants", "controllers", "scenarios")
+    check_keys(str(path), table, required, tuple(k for k in _TOP if k not in required))
     for key in ("plants", "controllers", "scenarios"):
         if not isinstance(table[key], list) or not table[key]:
             raise ConfigError(f"{path}: {key}: expected a non-empty list")
