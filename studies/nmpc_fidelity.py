@@ -17,13 +17,12 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from threadpoolctl import threadpool_limits
-
 from controllers import build_controller
 from workbench.metrics import all_metrics
 from workbench.scenarios import get_scenario
 from workbench.simulate import simulate
 from workbench.sources import PlantSource
+from workbench.threads import one_blas_thread
 
 SCENARIOS = ("phase1-stick-slip", "phase2-stick-slip")
 ESTIMATORS = ("true", "ekf")
@@ -37,7 +36,7 @@ TRUTH = ("catalog", "multi-dof", {})
 
 
 def run_case(design: str, estimator: str, scenario_name: str, evaluated_on: str, duration: float) -> dict:
-    with threadpool_limits(limits=1):  # reproducible bit for bit (workbench.study_runner.run_case says why)
+    with one_blas_thread():  # reproducible bit for bit (workbench.threads says why)
         return _run_case(design, estimator, scenario_name, evaluated_on, duration)
 
 

@@ -3,6 +3,7 @@ serially, on local processes and on a Dask cluster, failed cases recorded, valid
 
 from __future__ import annotations
 
+import ast
 import itertools
 import os
 import signal
@@ -203,3 +204,16 @@ design = "two-dof"
     serial = (tmp_path / "serial" / "cases.csv").read_text()
     assert serial == (tmp_path / "jobs2" / "cases.csv").read_text()
     assert serial.count(",ok,") == 4
+
+
+def test_one_blas_thread_reaches_every_blas_in_a_fresh_process():
+    """Cases run on one BLAS thread; that must include CasADi's bundled OpenBLAS (IPOPT's MUMPS calls it, and
+    threadpoolctl does not know its file name) and the BLAS that scipy and slycot load on first use."""
+    code = ("from workbench.threads import one_blas_thread, blas_threads\n"
+            "with one_blas_thread():\n    print(blas_threads())\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={**os.environ, "OPENBLAS_NUM_THREADS": "2"}).stdout
+    threads = ast.literal_eval(out)  # the dict the child printed
+    assert any(name.startswith("libcasadi-tp-openblas") for name in threads), threads
+    assert len(threads) >= 3, threads  # numpy's, scipy's (or slycot's) and CasADi's
+    assert set(threads.values()) == {1}, threads

@@ -14,12 +14,11 @@ import json
 from dataclasses import dataclass
 from functools import lru_cache
 
-from threadpoolctl import threadpool_limits
-
 from plants.validation import ConfigError
 from workbench.scenarios import SCENARIO_KEYS, apply_scenario_overrides, get_scenario, load_scenario_file
 from workbench.sources import PlantSource
 from workbench.study_spec import StudySpec
+from workbench.threads import one_blas_thread
 
 __all__ = ["Case", "plan", "scenario_of", "plant_of", "reference_label"]
 
@@ -70,7 +69,7 @@ def reference_label(spec: StudySpec) -> str:
     """The study's reference plant: as given, else the plant with the most states (the highest fidelity)."""
     if spec.reference:
         return spec.reference
-    with threadpool_limits(limits=1):  # plants are cached: build them as the runner's cases do
+    with one_blas_thread():  # plants are cached: build them as the runner's cases do
         return _most_states(spec)
 
 
@@ -86,7 +85,7 @@ def plan(spec: StudySpec) -> list[Case]:
 
     Plants are built (and cached) on one BLAS thread, as :func:`workbench.study_runner.run_case`
     builds them, so a serial run reuses bit-identical plants."""
-    with threadpool_limits(limits=1):
+    with one_blas_thread():
         return _plan(spec)
 
 

@@ -35,14 +35,12 @@ def case_path(out: Path, case_id: str) -> Path:
 def run_case(recipe: dict) -> dict:
     """Simulate one case from its recipe; never raises (a failure is returned as a record).
 
-    Linear algebra runs on one thread: multithreaded BLAS may sum in a different order from run
-    to run, and a closed loop near a stick–slip boundary amplifies such last-digit differences
-    (measured: an NMPC case's ssi 0.083, 0.092 or 0.095 by BLAS threading); one thread per
-    case makes every case reproducible wherever it runs, and the parallelism is across cases.
+    Linear algebra runs on one thread (:mod:`workbench.threads` says why), so a case gives the
+    same numbers wherever and after whatever it runs; the parallelism is across cases.
     """
-    from threadpoolctl import threadpool_limits
+    from workbench.threads import one_blas_thread
 
-    with threadpool_limits(limits=1):
+    with one_blas_thread():
         return _run_case(recipe)
 
 
