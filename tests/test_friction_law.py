@@ -52,9 +52,11 @@ def test_simulated_friction_obeys_the_law(run, plant_name):
     # Slipping (outside the D_v band): friction opposes the bit's motion.
     moving = ~stuck & (np.abs(r["omega_bit"]) > 1e-6)
     assert np.all(np.sign(r["torque_friction"][moving]) == np.sign(r["omega_bit"][moving]))
-    # Slipping friction equals the sliding law at the recorded speed (1e-9 relative: the kernel's Newton tolerance).
+    # Slipping friction equals the sliding law at the recorded speed, 1e-12 relative: the kernel's closed-form
+    # end friction neglects at most 1.7e-13 of T_s − T_c (kernel._QUICK_SPAN), its Newton stops ~1e-14 (measured
+    # worst: 1.6e-14 two-dof, 3.7e-14 multi-dof).
     expected = LAW.sliding_torque(r["omega_bit"][moving], 0.2032, 100e3) * np.sign(r["omega_bit"][moving])
-    assert np.allclose(r["torque_friction"][moving], expected, rtol=1e-9, atol=0)
+    assert np.allclose(r["torque_friction"][moving], expected, rtol=1e-12, atol=0)
 
 
 @pytest.mark.parametrize("plant_name", FIDELITIES)

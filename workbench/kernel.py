@@ -2,7 +2,8 @@
 
 Per step of length h the linear part advances exactly (modal form, O(n)); the
 friction torque is a first-order hold between its values at the two ends of
-the step, the end value solved implicitly (Newton on one scalar). Transitions
+the step, the end value solved implicitly (in closed form to second order when the
+bit speed changes little over the step, else by Newton on one scalar). Transitions
 are located inside the step: slip → stick when |ω_b| falls to D_v, stick →
 slip when |T_e| reaches T_s (regula falsi, Illinois variant). Sticking, the
 bit is held by the projected dynamics, so ω_b is exactly zero.
@@ -28,6 +29,8 @@ EVENT_STICK = 1.0
 EVENT_SLIP = 2.0
 
 _MAX_SUBSTEPS = 20
+#: Largest γ·|Δω_b| over a step for the closed-form end friction (see ``advance``).
+_QUICK_SPAN = 1e-4
 #: Reassociation lets LLVM vectorise the modal sums ("nnan"/"ninf" stay off). It may also
 #: cancel an overflow inside a sum, so non-finite states are caught in plain arithmetic too.
 _FAST = {"contract", "reassoc", "nsz", "arcp"}
@@ -143,10 +146,12 @@ def _finite(x):
 @njit(cache=True, fastmath=_FAST)
 def _prepare(a, pb, pe, pr, q, u, qa, bu, pep):
     """Per-call (command held) products for the hot loop: qa = q∘a, bu = pb·u, pep = pe − pr,
-    and the scalars Re Σ q·bu, Re Σ q·pe, Re Σ q·pr (the row q read through the step)."""
+    and the scalars Re Σ q·bu, Re Σ q·pe, Re Σ q·pr (the row q read through the step) and
+    Re Σ qa·pr (the end friction's share of the next step's Re Σ qa·z)."""
     c_bu = 0.0
     c_pe = 0.0
     c_pr = 0.0
+    c_qpr = 0.0
     for i in range(a.shape[0]):
         qa[i] = q[i] * a[i]
         bu[i] = pb[i] * u
@@ -154,7 +159,8 @@ def _prepare(a, pb, pe, pr, q, u, qa, bu, pep):
         c_bu += (q[i] * bu[i]).real
         c_pe += (q[i] * pe[i]).real
         c_pr += (q[i] * pr[i]).real
-    return c_bu, c_pe, c_pr
+        c_qpr += (qa[i] * pr[i]).real
+    return c_bu, c_pe, c_pr, c_qpr
 
 
 @njit(cache=True, fastmath=_FAST)
@@ -223,8 +229,8 @@ def advance(
     a_k, p_bk = ad_k.copy(), pb_k.copy()
     qa_s, bu_s, pep_s = np.empty(ms, np.complex128), np.empty(ms, np.complex128), np.empty(ms, np.complex128)
     qa_k, bu_k, pep_k = np.empty(mk, np.complex128), np.empty(mk, np.complex128), np.empty(mk, np.complex128)
-    c_bu, c_pe, s2 = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
-    c_bu_k, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
+    c_bu, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
+    c_bu_k, _, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
     replaced = False
     carried = False  # wa holds Re Σ (q∘a)·z of the current mode's state and step coefficients
     wa = 0.0
@@ -240,8 +246,8 @@ def advance(
             if sub > 0:
                 phi_coefficients(ls, remaining, bs, es, a_s, p_b, p_e, p_r)
                 phi_coefficients(lk, remaining, bk, zero_e, a_k, p_bk, c_pe_k, c_pr_k)
-                c_bu, c_pe, s2 = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
-                c_bu_k, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
+                c_bu, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
+                c_bu_k, _, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
                 replaced = True
             if sc[0] == SLIP:
                 sigma = sc[1]
@@ -252,11 +258,25 @@ def advance(
                 wf = wa + c_bu + c_pe * f0
                 if not _finite(wf):
                     return STATUS_NONFINITE, t_here
-                # Implicit end friction: ω1 = wf + s2·(σ·T_c(σ·ω1) − f0).
+                # Implicit end friction: ω1 = wf + s2·(σ·T_c(σ·ω1) − f0). With Δ = ω1 − wf and
+                # T_c'' = −γ·T_c' (exponential law), to second order in Δ:
+                # Δ·(1 − s2·T_c') = s2·(σ·T_c − f0) + s2·σ·T_c''·Δ²/2, solved by one fixed-point
+                # correction; the neglected terms are (γΔ)³/6 of (T_s − T_c)·e^(−γσwf) in the
+                # friction, <= 1.7e-13 of it under _QUICK_SPAN. Otherwise (breakaway, fast
+                # transients) Newton on the exact law.
                 val, slope, e_ref = _sliding(sigma * wf, ts, tc, decay)
-                w1 = wf + s2 * (sigma * val - f0)
+                den = 1.0 - s2 * slope
+                d0 = s2 * (sigma * val - f0) / den
+                curv = -decay * slope
+                w1 = wf + d0
                 f1 = sigma * val
-                for _ in range(8):
+                quick = sigma * wf > 0.0 and abs(decay * d0) <= _QUICK_SPAN
+                if quick:
+                    d1 = d0 + 0.5 * s2 * sigma * curv * d0 * d0 / den
+                    w1 = wf + d1
+                    f1 = sigma * val + slope * d1 + 0.5 * sigma * curv * d1 * d1
+                    quick = sigma * w1 > 0.0  # the law's kink at zero speed is not crossed
+                for _ in range(0 if quick else 8):
                     val, slope, _ = _sliding_near(sigma * w1, sigma * wf, e_ref, ts, tc, decay)
                     dw = -(w1 - wf - s2 * (sigma * val - f0)) / (1.0 - s2 * slope)
                     w1 += dw
@@ -265,11 +285,12 @@ def advance(
                     if abs(dw) <= 1e-7 * (1.0 + abs(w1)):
                         break
                 if sigma * w1 > dv:  # the common case: still slipping at the end of the step
-                    wa = 0.0  # and the next step's Re(q∘a·z), in the same pass
+                    wa = 0.0  # and the next step's Re(q∘a·z), in the same pass (its f1 part apart)
                     for i in range(ms):
-                        znew = a_s[i] * zs[i] + bu_s[i] + pep_s[i] * f0 + p_r[i] * f1
-                        zs[i] = znew
-                        wa += qa_s[i].real * znew.real - qa_s[i].imag * znew.imag
+                        zb = a_s[i] * zs[i] + bu_s[i] + pep_s[i] * f0
+                        zs[i] = zb + p_r[i] * f1
+                        wa += qa_s[i].real * zb.real - qa_s[i].imag * zb.imag
+                    wa += c_qpr * f1
                     carried = sub == 0
                     sc[2] = f1
                     remaining = 0.0
@@ -356,8 +377,8 @@ def advance(
             p_r[:] = pr_s
             a_k[:] = ad_k
             p_bk[:] = pb_k
-            c_bu, c_pe, s2 = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
-            c_bu_k, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
+            c_bu, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
+            c_bu_k, _, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
             replaced = False
         rec_state[0] += 1
         if rec_state[0] >= rec_every:

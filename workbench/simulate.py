@@ -232,7 +232,7 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
     Y = np.zeros((n_records, len(d_out)))
     F = np.zeros(n_records)
     S = np.zeros(n_records)
-    events = np.zeros((_MAX_EVENTS, 2))
+    events = np.empty((_MAX_EVENTS, 2))  # rows below n_events only: not zeroed (3.2 MB per call)
     n_events = np.zeros(1, dtype=np.int64)
     rec_pos = np.ones(1, dtype=np.int64)
     rec_state = np.zeros(1, dtype=np.int64)
