@@ -31,9 +31,11 @@ EVENT_SLIP = 2.0
 _MAX_SUBSTEPS = 20
 #: Largest γ·|Δω_b| over a step for the closed-form end friction (see ``advance``).
 _QUICK_SPAN = 1e-4
-#: Reassociation lets LLVM vectorise the modal sums ("nnan"/"ninf" stay off). It may also
-#: cancel an overflow inside a sum, so non-finite states are caught in plain arithmetic too.
-_FAST = {"contract", "reassoc", "nsz", "arcp"}
+#: Fused multiply-add only. Reassociation would let LLVM vectorise the modal sums, but its
+#: code differed between a kernel compiled in the process and one loaded from numba's cache
+#: (a study case's ssi 5.7101622449e-6 against 5.7101622438e-6), so results would depend on
+#: the cache's state; the sums are split into four partial sums in a fixed order instead.
+_FAST = {"contract"}
 
 
 @njit(cache=True)
@@ -70,11 +72,66 @@ def _propagate(z, tau, u, f0, f1, lam, b, e, out):
 
 
 @njit(cache=True, fastmath=_FAST)
-def _row(q, z):
-    acc = 0.0
-    for i in range(z.shape[0]):
-        acc += (q[i] * z[i]).real
-    return acc
+def _re_dot(q, z):
+    """Re Σ q·z in four interleaved partial sums (independent chains, a fixed order)."""
+    m = z.shape[0]
+    n4 = m - m % 4
+    s0 = s1 = s2 = s3 = 0.0
+    for i in range(0, n4, 4):
+        s0 += q[i].real * z[i].real - q[i].imag * z[i].imag
+        s1 += q[i + 1].real * z[i + 1].real - q[i + 1].imag * z[i + 1].imag
+        s2 += q[i + 2].real * z[i + 2].real - q[i + 2].imag * z[i + 2].imag
+        s3 += q[i + 3].real * z[i + 3].real - q[i + 3].imag * z[i + 3].imag
+    for i in range(n4, m):
+        s0 += q[i].real * z[i].real - q[i].imag * z[i].imag
+    return (s0 + s1) + (s2 + s3)
+
+
+@njit(cache=True, inline="always")
+def _slip_one(z, a, bu, pep, pr, f0, f1, qa, i):
+    zb = a[i] * z[i] + bu[i] + pep[i] * f0
+    z[i] = zb + pr[i] * f1
+    return qa[i].real * zb.real - qa[i].imag * zb.imag
+
+
+@njit(cache=True, fastmath=_FAST)
+def _slip_update(z, a, bu, pep, pr, f0, f1, qa):
+    """z ← a∘z + bu + pep·f0 + pr·f1 (one slipping step); returns Re Σ qa·z of the new z without
+    its f1 term (Re Σ qa·pr·f1, added by the caller), in four partial sums as :func:`_re_dot`."""
+    m = z.shape[0]
+    n4 = m - m % 4
+    s0 = s1 = s2 = s3 = 0.0
+    for i in range(0, n4, 4):
+        s0 += _slip_one(z, a, bu, pep, pr, f0, f1, qa, i)
+        s1 += _slip_one(z, a, bu, pep, pr, f0, f1, qa, i + 1)
+        s2 += _slip_one(z, a, bu, pep, pr, f0, f1, qa, i + 2)
+        s3 += _slip_one(z, a, bu, pep, pr, f0, f1, qa, i + 3)
+    for i in range(n4, m):
+        s0 += _slip_one(z, a, bu, pep, pr, f0, f1, qa, i)
+    return (s0 + s1) + (s2 + s3)
+
+
+@njit(cache=True, inline="always")
+def _stick_one(z, a, bu, qa, i):
+    zn = a[i] * z[i] + bu[i]
+    z[i] = zn
+    return qa[i].real * zn.real - qa[i].imag * zn.imag
+
+
+@njit(cache=True, fastmath=_FAST)
+def _stick_update(z, a, bu, qa):
+    """z ← a∘z + bu (one stuck step); returns Re Σ qa·z of the new z, in four partial sums."""
+    m = z.shape[0]
+    n4 = m - m % 4
+    s0 = s1 = s2 = s3 = 0.0
+    for i in range(0, n4, 4):
+        s0 += _stick_one(z, a, bu, qa, i)
+        s1 += _stick_one(z, a, bu, qa, i + 1)
+        s2 += _stick_one(z, a, bu, qa, i + 2)
+        s3 += _stick_one(z, a, bu, qa, i + 3)
+    for i in range(n4, m):
+        s0 += _stick_one(z, a, bu, qa, i)
+    return (s0 + s1) + (s2 + s3)
 
 
 @njit(cache=True)
@@ -90,7 +147,7 @@ def _root(z, tau_hi, u, f0, f1_fixed, lam, b, e, q, offset, sign, g_lo, g_hi, tm
         if not (lo < tau < hi):
             tau = 0.5 * (lo + hi)
         _propagate(z, tau, u, f0, f1_fixed, lam, b, e, tmp)
-        g = sign * (_row(q, tmp) + offset)
+        g = sign * (_re_dot(q, tmp) + offset)
         if g >= 0.0:
             hi, g_hi = tau, g
             if side == 1:
@@ -161,14 +218,6 @@ def _prepare(a, pb, pe, pr, q, u, qa, bu, pep):
         c_pr += (q[i] * pr[i]).real
         c_qpr += (qa[i] * pr[i]).real
     return c_bu, c_pe, c_pr, c_qpr
-
-
-@njit(cache=True, fastmath=_FAST)
-def _re_dot(q, z):
-    acc = 0.0
-    for i in range(z.shape[0]):
-        acc += q[i].real * z[i].real - q[i].imag * z[i].imag
-    return acc
 
 
 @njit(cache=True)
@@ -285,25 +334,21 @@ def advance(
                     if abs(dw) <= 1e-7 * (1.0 + abs(w1)):
                         break
                 if sigma * w1 > dv:  # the common case: still slipping at the end of the step
-                    wa = 0.0  # and the next step's Re(q∘a·z), in the same pass (its f1 part apart)
-                    for i in range(ms):
-                        zb = a_s[i] * zs[i] + bu_s[i] + pep_s[i] * f0
-                        zs[i] = zb + p_r[i] * f1
-                        wa += qa_s[i].real * zb.real - qa_s[i].imag * zb.imag
-                    wa += c_qpr * f1
+                    # and the next step's Re(q∘a·z), in the same pass (its f1 part apart)
+                    wa = _slip_update(zs, a_s, bu_s, pep_s, p_r, f0, f1, qa_s) + c_qpr * f1
                     carried = sub == 0
                     sc[2] = f1
                     remaining = 0.0
                     continue
                 for i in range(ms):
                     zf[i] = a_s[i] * zs[i] + bu_s[i] + p_e[i] * f0
-                w0 = _row(qb_s, zs)  # ω_b at the start of the interval
+                w0 = _re_dot(qb_s, zs)  # ω_b at the start of the interval
                 if sigma * w0 <= dv:
                     # Just broken away and not yet out of the band: it sticks again if |T_e| <= T_s.
                     for i in range(ms):
                         zs[i] = zf[i] + p_r[i] * (f1 - f0)
                     sc[2] = f1
-                    te = _row(qte_s, zs) + te_cmd * u
+                    te = _re_dot(qte_s, zs) + te_cmd * u
                     if abs(te) <= ts:
                         _to_state(Vs, ws, zs, x)
                         _project(x, cb, bf, cbe)
@@ -316,11 +361,11 @@ def advance(
                 # The bit reaches the stick band within the interval: friction ramps to σ·T_s there.
                 f_end = sigma * ts
                 _propagate(zs, remaining, u, f0, f_end, ls, bs, es, tmp_s)
-                g_hi = -(sigma * _row(qb_s, tmp_s) - dv)
+                g_hi = -(sigma * _re_dot(qb_s, tmp_s) - dv)
                 if g_hi < 0.0:
                     for i in range(ms):
                         zs[i] = tmp_s[i]
-                    w_end = _row(qb_s, zs)
+                    w_end = _re_dot(qb_s, zs)
                     val, slope, _ = _sliding(sigma * w_end, ts, tc, decay)
                     sc[2] = sigma * val
                     remaining = 0.0
@@ -331,7 +376,7 @@ def advance(
                 _to_state(Vs, ws, tmp_s, x)
                 _project(x, cb, bf, cbe)
                 _from_state(Ws, x, zs)
-                te = _row(qte_s, zs) + te_cmd * u
+                te = _re_dot(qte_s, zs) + te_cmd * u
                 if abs(te) <= ts:
                     _from_state(Wk, x, zk)
                     sc[0] = STICK
@@ -348,17 +393,13 @@ def advance(
                 if not _finite(te):
                     return STATUS_NONFINITE, t_here
                 if abs(te) <= ts:
-                    wa = 0.0  # and the next step's Re(q∘a·z), in the same pass
-                    for i in range(mk):
-                        znew = a_k[i] * zk[i] + bu_k[i]
-                        zk[i] = znew
-                        wa += qa_k[i].real * znew.real - qa_k[i].imag * znew.imag
+                    wa = _stick_update(zk, a_k, bu_k, qa_k)  # and the next step's Re(q∘a·z)
                     carried = sub == 0
                     sc[2] = te
                     remaining = 0.0
                     continue
                 sigma = 1.0 if te > 0.0 else -1.0
-                te0 = _row(qte_k, zk) + te_cmd * u
+                te0 = _re_dot(qte_k, zk) + te_cmd * u
                 tau = _root(zk, remaining, u, 0.0, 0.0, lk, bk, zero_e, qte_k, te_cmd * u - sigma * ts, sigma,
                             sigma * te0 - ts, sigma * te - ts, tmp_k)
                 _propagate(zk, tau, u, 0.0, 0.0, lk, bk, zero_e, tmp_k)
@@ -393,8 +434,8 @@ def advance(
                     S[row] = 0.0
                 F[row] = sc[2]
                 rec_pos[0] = row + 1
-                # The fast-math sums may reassociate an overflow away; the recorded outputs
-                # (plain arithmetic) cannot, so every record also checks the state.
+                # Every record also checks the state through all its outputs (the step itself
+                # checks only the bit-speed or constraint-torque row).
                 if not _finite(total):
                     return STATUS_NONFINITE, t_step
     if sc[0] == STICK:

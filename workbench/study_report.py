@@ -27,6 +27,8 @@ RELATIVE_FLOOR = 0.01
 #: Metrics shown in the mismatch table (all metrics are in cases.csv).
 METRICS = ("ssi", "stick_fraction", "omega_bit_peak_ratio", "tracking_rms")
 _ID = ("id", "plant", "controller", "design", "scenario")
+#: Verdict differences named in the summary, per plant (the table marks them all).
+_LISTED = 8
 #: Measurements of the machine, not of the case: in timings.csv, not in cases.csv (which is then
 #: identical wherever the cases ran).
 TIMINGS = ("wall_time", "solve_time_median", "solve_time_p95", "solve_time_max")
@@ -111,9 +113,10 @@ def _summary(frame, reference, rows) -> list[str]:
             by_plant.setdefault(r["plant"], []).append(r)
         for plant, items in sorted(by_plant.items()):
             examples = "; ".join(f"{r['controller']} on {r['scenario']}{' (' + r['grid'] + ')' if r['grid'] else ''}: "
-                                 f"{r['verdict']}, reference says otherwise" for r in items[:4])
-            lines.append(f"The verdict of **{plant}** differs from {reference}'s in {len(items)} case(s) — {examples}"
-                         + (" …" if len(items) > 4 else "") + ".")
+                                 f"{r['verdict']}, reference says otherwise" for r in items[:_LISTED])
+            more = f"; and {len(items) - _LISTED} more" if len(items) > _LISTED else ""
+            lines.append(f"The verdict of **{plant}** differs from {reference}'s in {len(items)} case(s) — "
+                         f"{examples}{more}.")
     else:
         lines.append(f"Every plant's verdict agrees with the reference ({reference}) in every compared case.")
     failed = frame[frame.status != "ok"]

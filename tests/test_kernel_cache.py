@@ -1,0 +1,41 @@
+"""The simulator's results do not depend on whether its kernel was compiled in this process or loaded
+from numba's on-disk cache (with LLVM's reassociation on they did: a study case's ssi moved in the 9th
+digit between a fresh clone's first run and later ones)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+# 60 s of 2-DOF and 20-disk stick–slip, open loop and closed loop (the closed loop calls the kernel
+# every 10 ms, so it also runs the per-call paths); prints a digest of every recorded output, bit for bit.
+_RUN = """
+import hashlib
+import numpy as np
+import plants
+from controllers import build_controller
+from workbench.scenarios import get_scenario
+from workbench.simulate import simulate
+scenario = get_scenario("phase2-stick-slip")
+digest = hashlib.sha256()
+for name, over in (("two-dof", {}), ("multi-dof", {"n_dof": 20})):
+    plant = plants.build_plant(name, scenario.phase, over)
+    for controller in (None, build_controller("soft-speed", plant, scenario, {})):
+        result = simulate(plant, scenario, controller, duration=60.0)
+        for key in ("omega_bit", "omega_td", "torque_surface", "torque_friction"):
+            digest.update(np.ascontiguousarray(result[key]).tobytes())
+print(digest.hexdigest())
+"""
+
+
+@pytest.mark.slow
+def test_fresh_compile_and_cached_kernel_give_identical_results(tmp_path):
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
+    runs = [subprocess.run([sys.executable, "-c", _RUN], env=env, capture_output=True, text=True, check=True)
+            for _ in range(2)]
+    assert any((tmp_path / "numba-cache").rglob("*.nbi")), "the first run wrote no cache: nothing was compared"
+    fresh, cached = (r.stdout.strip() for r in runs)
+    assert len(fresh) == 64 and fresh == cached
