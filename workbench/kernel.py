@@ -194,12 +194,6 @@ def _project(x, cb, bf, cbe):
         x[r] -= bf[r] * s
 
 
-@njit(cache=True)
-def _finite(x):
-    """math.isfinite outside the fast-math code (whose flags may fold the test away)."""
-    return math.isfinite(x)
-
-
 @njit(cache=True, fastmath=_FAST)
 def _prepare(a, pb, pe, pr, q, u, qa, bu, pep):
     """Per-call (command held) products for the hot loop: qa = q∘a, bu = pb·u, pep = pe − pr,
@@ -305,7 +299,7 @@ def advance(
                 if not use_carry:
                     wa = _re_dot(qa_s, zs)
                 wf = wa + c_bu + c_pe * f0
-                if not _finite(wf):
+                if not math.isfinite(wf):
                     return STATUS_NONFINITE, t_here
                 # Implicit end friction: ω1 = wf + s2·(σ·T_c(σ·ω1) − f0). With Δ = ω1 − wf and
                 # T_c'' = −γ·T_c' (exponential law), to second order in Δ:
@@ -390,7 +384,7 @@ def advance(
                 if not use_carry:
                     wa = _re_dot(qa_k, zk)
                 te = wa + c_bu_k + te_cmd * u  # T_e at the end of the interval
-                if not _finite(te):
+                if not math.isfinite(te):
                     return STATUS_NONFINITE, t_here
                 if abs(te) <= ts:
                     wa = _stick_update(zk, a_k, bu_k, qa_k)  # and the next step's Re(q∘a·z)
@@ -436,7 +430,7 @@ def advance(
                 rec_pos[0] = row + 1
                 # Every record also checks the state through all its outputs (the step itself
                 # checks only the bit-speed or constraint-torque row).
-                if not _finite(total):
+                if not math.isfinite(total):
                     return STATUS_NONFINITE, t_step
     if sc[0] == STICK:
         _outputs(Ck, zk, d_out, u, True, bit_out, y_now)
