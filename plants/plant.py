@@ -11,13 +11,12 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-import control
 import numpy as np
 
 from plants.chain import Chain
 from plants.friction import FrictionLaw
 from plants.topdrive import TopDrive
-from plants.validation import require_nonnegative, require_positive
+from plants.validation import require_memory, require_nonnegative, require_positive
 
 __all__ = ["Bit", "LumpedPlant", "FRICTION_INPUT"]
 
@@ -50,6 +49,16 @@ class LumpedPlant:
     friction: FrictionLaw = field(default_factory=FrictionLaw)
     parameters: tuple[tuple[str, object], ...] = ()
     sections: tuple = ()  # the PipeSections the chain was built from, if any
+
+    def __post_init__(self) -> None:
+        # The plant is a cache key (discretisations, reductions): every parameter must hash,
+        # so list-valued entries of a plant file (chain.inertias, ...) are stored as tuples.
+        object.__setattr__(self, "parameters", tuple((str(k), _hashable(v)) for k, v in self.parameters))
+        object.__setattr__(self, "sections", tuple(self.sections))
+        # The linear part is dense (n = 2N states) and the simulator diagonalises it: about twelve
+        # n×n arrays of 16 bytes at the peak (A, its eigenvectors and their inverse, slip and stick).
+        states = 2 * self.chain.n_disks
+        require_memory(f"plant {self.name!r} with {self.chain.n_disks} disks ({states} states)", 12 * 16.0 * states**2)
 
     @property
     def n_disks(self) -> int:
@@ -104,7 +113,7 @@ class LumpedPlant:
         ground = np.array((td.damping, *chain.ground_damping, bit.damping))
         return inertia, np.array(chain.stiffness), np.array(chain.damping), ground
 
-    def linear_part(self) -> control.StateSpace:
+    def linear_part(self) -> "control.StateSpace":
         """The string + top drive as a StateSpace in twist coordinates.
 
         States: ``twist[i]`` = θ_i − θ_{i+1} (i = 1..N−1) [rad], ``omega[i]`` [rad/s]
@@ -118,7 +127,16 @@ class LumpedPlant:
         return _assemble(self)
 
 
-def _assemble(plant: LumpedPlant) -> control.StateSpace:
+def _hashable(value):
+    """``value`` with lists (at any depth) as tuples."""
+    if isinstance(value, (list, tuple)):
+        return tuple(_hashable(v) for v in value)
+    return value
+
+
+def _assemble(plant: LumpedPlant) -> "control.StateSpace":
+    import control  # python-control loads scipy.signal: kept out of the command line's start-up
+
     inertia, k, c, ground = plant.disk_arrays()
     td = plant.top_drive
     n = len(inertia)
