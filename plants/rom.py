@@ -65,8 +65,9 @@ def _stable_linear_part(plant) -> control.StateSpace:
     worst = float(np.max(np.linalg.eigvals(sys.A).real))
     if worst >= 0.0:
         raise ConfigError(
-            f"plant {plant.name!r}: the linear part has a pole at Re = {worst:.3g} >= 0; with no damping to "
-            "ground its rigid-body mode (a pole at 0) makes balanced truncation impossible"
+            f"plant {plant.name!r}: the linear part has a pole at Re = {worst:.3g} >= 0 (an undamped mode, or "
+            "the rigid-body mode of a string with no damping to ground); balanced truncation needs every pole "
+            "in the open left half-plane (add damping)"
         )
     return sys
 

@@ -7,7 +7,7 @@ import pytest
 from scipy.optimize import brentq
 
 import plants
-from workbench.linear import equilibria
+from workbench.linear import equilibria, with_reference_speed
 from workbench.scenarios import get_scenario
 from workbench.simulate import simulate
 
@@ -35,8 +35,11 @@ def test_equilibria_satisfy_the_torque_balance(name):
     assert [e.stable for e in found] == [False, True]
     for e in found:
         assert abs(_torque_balance(PLANT, e.omega_bit, scenario)) <= 1e-9 * scenario.torque
-    # The catalog's reference speed is the stable branch (to its 4 printed decimals).
-    assert found[1].omega_bit == pytest.approx(scenario.omega_d, abs=1e-4)
+    # The catalog's reference speed is derived: the stable branch, which is the speed the catalog
+    # printed before it was derived (4.3450 and 5.0050 rad/s, to those 4 decimals).
+    assert with_reference_speed(PLANT, scenario).omega_d == found[1].omega_bit
+    assert found[1].omega_bit == pytest.approx({"navarro-lopez-smooth": 4.3450, "navarro-lopez-stick-slip": 5.0050}[name],
+                                               abs=1e-4)
 
 
 def test_stability_agrees_with_the_simulator():
@@ -72,8 +75,8 @@ def test_stable_branch_disappears_where_the_eigenvalues_say():
     assert abs(crossing.real) < 1e-8 and abs(crossing.imag) > 1.0  # a complex pair: oscillatory loss
     assert len(equilibria(PLANT, replace(SCENARIO, wob=110e3))) == 0  # past the fold none are left
     for offset, stable in ((-300.0, True), (300.0, False)):
-        scenario = replace(SCENARIO, wob=hopf + offset)
-        e = _fast_branch(scenario.wob)
+        e = _fast_branch(hopf + offset)
+        scenario = replace(SCENARIO, wob=hopf + offset, omega_d=e.omega_bit)  # past the Hopf point none is stable
         assert e.stable is stable
         x0 = _steady_state(PLANT, scenario, e.omega_bit)
         x0[PLANT.linear_part().state_labels.index("omega[2]")] += 0.01

@@ -15,7 +15,8 @@ from scipy.optimize import brentq, minimize_scalar
 from plants.rom import hankel_singular_values
 from plants.validation import ConfigError
 
-__all__ = ["natural_frequencies", "Equilibrium", "equilibria", "open_loop_command", "linear_report"]
+__all__ = ["natural_frequencies", "Equilibrium", "equilibria", "open_loop_command", "linear_report",
+           "with_reference_speed"]
 
 
 def natural_frequencies(plant, modes: int = 5, fixed_top: bool | None = None) -> np.ndarray:
@@ -128,20 +129,65 @@ def equilibria(plant, scenario, omega_max: float = 1000.0) -> list[Equilibrium]:
     return result
 
 
+def with_reference_speed(plant, scenario):
+    """``scenario`` with its reference speed ω_D [rad/s]: as given, or — for a torque-driven top drive
+    run at the scenario's constant torque without one — the stable steady sliding speed there.
+
+    Several stable states: the fastest (the one the drill string is run for). None: a
+    :class:`ConfigError` listing the sliding states and why each does not qualify.
+    """
+    from dataclasses import replace
+
+    if scenario.omega_d is not None:
+        return scenario
+    if plant.top_drive.kind != "torque" or scenario.torque is None:
+        raise ConfigError(
+            f"scenario {scenario.name!r} has no omega_d: it is derived only for a torque-driven top drive at the "
+            f"scenario's torque (plant {plant.name!r} has top_drive.kind = {plant.top_drive.kind!r}); give omega_d")
+    states = equilibria(plant, scenario)
+    stable = [e for e in states if e.stable]
+    if not stable:
+        found = ", ".join(f"{e.omega_bit:.6g} rad/s (unstable)" for e in states) or "none"
+        raise ConfigError(
+            f"scenario {scenario.name!r}: omega_d not given and no stable steady sliding state exists for plant "
+            f"{plant.name!r} at torque = {scenario.torque:g} N·m, wob = {scenario.wob:g} N (sliding states: {found}); "
+            "give omega_d")
+    speed = max(e.omega_bit for e in stable)
+    return replace(scenario, omega_d=speed, omega_d_source=(
+        f"derived: the stable steady sliding speed of plant {plant.name!r} at torque = {scenario.torque:g} N·m, "
+        f"wob = {scenario.wob:g} N"))
+
+
 def linear_report(plant, scenario=None, modes: int = 5) -> dict:
-    """The ``workbench linear`` answer as plain data."""
+    """The ``workbench linear`` answer as plain data.
+
+    Every part that can be computed is; a part that cannot (Hankel singular values of a plant
+    with undamped or rigid-body modes, equilibria of a singular linear part) is None, with the
+    reason in ``notes``.
+    """
     sections = getattr(plant, "sections", ())
+    notes = []
+
+    def attempt(key, compute):
+        try:
+            return compute()
+        except ConfigError as exc:
+            notes.append(f"{key}: {exc}")
+            return None
+
+    hsv = attempt("hankel_singular_values", lambda: [float(s) for s in hankel_singular_values(plant)])
     report = {
         "plant": plant.name,
         "natural_frequencies_hz": [float(f) for f in natural_frequencies(plant, modes)],
         "wave_speed": [s.wave_speed for s in sections] if sections else None,
         "impedance": [s.impedance for s in sections] if sections else None,
         "equilibria": None,
-        "hankel_singular_values": [float(s) for s in hankel_singular_values(plant)],
+        "hankel_singular_values": hsv,
     }
     if len(sections) == 1:
         report["wave_speed"], report["impedance"] = report["wave_speed"][0], report["impedance"][0]
     if scenario is not None:
         report["scenario"] = scenario.name
-        report["equilibria"] = [e.as_dict() for e in equilibria(plant, scenario)]
+        report["equilibria"] = attempt("equilibria", lambda: [e.as_dict() for e in equilibria(plant, scenario)])
+    report["notes"] = notes
     return report

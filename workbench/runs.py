@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from controllers import build_controller
-from workbench.drive import DRIVE_KEYS, DriveLimits
 from plants.validation import ConfigError
+from workbench.drive import DRIVE_KEYS, DriveLimits
+from workbench.linear import with_reference_speed
 from workbench.metrics import SSI_DEFINITION, all_metrics
 from workbench.plotting import paper_figures
 from workbench.scenarios import apply_scenario_overrides, get_scenario, load_scenario_file
@@ -77,11 +78,13 @@ def simulate_and_write(
     settings, overrides = split_controller_settings(overrides)
     limits, overrides = split_drive_limits(overrides)
     scenario, plants = resolve(plant_names, scenario_name, overrides, plant_files, scenario_file)
-    controllers = {name: build_controller(controller, plant, scenario, settings) for name, plant in plants.items()}
+    scenarios = {name: with_reference_speed(plant, scenario) for name, plant in plants.items()}
+    controllers = {name: build_controller(controller, plant, scenarios[name], settings)
+                   for name, plant in plants.items()}
     out_dir = Path(out_dir)
     runs = {}
     for name, plant in plants.items():
-        result = simulate(plant, scenario, controllers[name], dt=dt, record_interval=record_interval,
+        result = simulate(plant, scenarios[name], controllers[name], dt=dt, record_interval=record_interval,
                           duration=duration, drive_limits=limits)
         metrics = all_metrics(result)
         target = out_dir / name

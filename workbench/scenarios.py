@@ -22,20 +22,27 @@ RPM = 2.0 * math.pi / 60.0
 class Scenario:
     """An operating point. phase: 1 or 2 (the paper's plants depend on it) or None;
     omega_d [rad/s]: the desired speed (for a torque-driven open loop, the
-    reference speed the metrics use); wob [N]; duration [s]; torque [N·m] or None."""
+    reference speed the metrics use; None with a ``torque``: derived per plant as the stable
+    steady sliding speed, :func:`workbench.linear.with_reference_speed`); wob [N]; duration [s];
+    torque [N·m] or None; omega_d_source: "given", or how omega_d was derived."""
 
     name: str
     phase: int | None
-    omega_d: float
+    omega_d: float | None
     wob: float
     duration: float = 100.0
     torque: float | None = None
     description: str = ""
+    omega_d_source: str = "given"
 
     def __post_init__(self) -> None:
         if self.phase not in (1, 2, None):
             raise ConfigError(f"phase = {self.phase!r}: expected 1 or 2 (or none, for a plant that does not depend on it)")
-        require_finite("omega_d", self.omega_d)
+        if self.omega_d is None:
+            if self.torque is None:
+                raise ConfigError("omega_d: missing; expected omega_d (or omega_rpm), or a torque from which it is derived")
+        else:
+            require_finite("omega_d", self.omega_d)
         require_positive("wob", self.wob)
         require_positive("duration", self.duration)
         if self.torque is not None:
@@ -56,13 +63,13 @@ SCENARIOS: dict[str, Scenario] = {
                  "phase 2 (2000 m), 13 rad/s, 50 kN: smooth after the start-up transient"),
         Scenario("phase2-stick-slip", 2, 13.0, 100e3, 100.0, None,
                  "phase 2 (2000 m), 13 rad/s, 100 kN: sustained stick-slip"),
-        # Published torque-driven models (REFERENCES.md §1). omega_d is the stable steady sliding
-        # speed at that torque and WOB (`workbench linear`), the reference for the metrics.
-        Scenario("navarro-lopez-smooth", None, 4.3450, 50e3, 100.0, 6000.0,
+        # Published torque-driven models (REFERENCES.md §1). omega_d (None) is derived per plant: the
+        # stable steady sliding speed at that torque and WOB (`workbench linear`), the metrics' reference.
+        Scenario("navarro-lopez-smooth", None, None, 50e3, 100.0, 6000.0,
                  "navarro-lopez-2dof: u = 6 kN·m, 50 kN: settles on the sliding equilibrium (4.345 rad/s)"),
-        Scenario("navarro-lopez-stick-slip", None, 5.0050, 97347.0, 100.0, 10e3,
+        Scenario("navarro-lopez-stick-slip", None, None, 97347.0, 100.0, 10e3,
                  "navarro-lopez-2dof: u = 10 kN·m, 97.347 kN: stick-slip from rest"),
-        Scenario("cheng-stick-slip", None, 5.0050, 97347.0, 100.0, 10e3,
+        Scenario("cheng-stick-slip", None, None, 97347.0, 100.0, 10e3,
                  "cheng-4dof: u = 10 kN·m, 97.347 kN: stick-slip from rest"),
     )
 }
@@ -104,7 +111,8 @@ _FILE_KEYS = ("name", "phase", "description", *SCENARIO_KEYS)
 
 def load_scenario_file(path) -> Scenario:
     """A scenario from TOML: omega_d or omega_rpm, wob or wob_kN, optional torque (or torque_kNm),
-    duration [s] (default 100), phase (1 or 2, needed by the paper's plants), name, description."""
+    duration [s] (default 100), phase (1 or 2, needed by the paper's plants), name, description.
+    With a torque, omega_d may be left out: it is derived per plant (the stable sliding speed)."""
     from pathlib import Path
 
     path = Path(path)
@@ -115,12 +123,15 @@ def load_scenario_file(path) -> Scenario:
     for pair in (("omega_d", "omega_rpm"), ("wob", "wob_kN"), ("torque", "torque_kNm")):
         if all(k in table for k in pair):
             raise ConfigError(f"{path}: give {pair[0]} or {pair[1]}, not both")
+    has_torque = "torque" in table or "torque_kNm" in table
     for pair in (("omega_d", "omega_rpm"), ("wob", "wob_kN")):
+        if pair[0] == "omega_d" and has_torque:
+            continue  # derived from the torque, per plant (workbench.linear.with_reference_speed)
         if not any(k in table for k in pair):
             raise ConfigError(f"{path}: missing {pair[0]} (or {pair[1]}); allowed: {', '.join(_FILE_KEYS)}")
     try:
-        base = Scenario(str(table.get("name", path.stem)), table.get("phase"), 1.0, 1.0,
-                        description=str(table.get("description", "")))
+        base = Scenario(str(table.get("name", path.stem)), table.get("phase"), None if has_torque else 1.0, 1.0,
+                        torque=0.0 if has_torque else None, description=str(table.get("description", "")))
         return apply_scenario_overrides(base, {k: v for k, v in table.items() if k in SCENARIO_KEYS})
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None

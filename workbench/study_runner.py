@@ -2,9 +2,12 @@
 
 Each finished case is written at once to ``OUT/cases/<id>/metrics.json`` through a
 temporary file and an atomic rename, so an interrupted run leaves only whole
-results; a rerun skips the cases whose file exists (``force`` recomputes
-them). A case that raises is recorded as failed, with its error, and the
-others go on. Results do not depend on where a case ran.
+results. Each result records the workbench version, the fingerprint of the code
+that computed it and the numerical stack (:mod:`workbench.provenance`). A rerun
+skips the cases whose file exists and was computed by the current code; a case
+computed by other code (an upgrade, a fix in the kernel) is recomputed and counted
+as ``stale``; ``force`` recomputes every case. A case that raises is recorded as
+failed, with its error, and the others go on. Results do not depend on where a case ran.
 """
 
 from __future__ import annotations
@@ -38,15 +41,18 @@ def run_case(recipe: dict) -> dict:
     Linear algebra runs on one thread (:mod:`workbench.threads` says why), so a case gives the
     same numbers wherever and after whatever it runs; the parallelism is across cases.
     """
+    from workbench.provenance import provenance
     from workbench.threads import one_blas_thread
 
     with one_blas_thread():
-        return _run_case(recipe)
+        record = _run_case(recipe)
+    return {**record, **provenance()}  # the code that ran the case, wherever it ran
 
 
 def _run_case(recipe: dict) -> dict:
     from controllers import build_controller
     from controllers.nmpc_setup import build_nmpc
+    from workbench.linear import with_reference_speed
     from workbench.metrics import all_metrics
     from workbench.simulate import simulate
 
@@ -55,6 +61,7 @@ def _run_case(recipe: dict) -> dict:
         scenario = scenario_of(recipe["scenario"], recipe["scenario_overrides"])
         plant = plant_of(recipe["plant"], scenario.phase, recipe["plant_overrides"])
         design = plant_of(recipe["design"], scenario.phase, recipe["plant_overrides"]) if recipe["design"] else None
+        scenario = with_reference_speed(plant, scenario)
         if recipe["controller"] == "nmpc":
             controller = build_nmpc(plant, scenario, recipe["settings"], model_plant=design)
         else:
@@ -63,7 +70,8 @@ def _run_case(recipe: dict) -> dict:
         every = max(1, round(SERIES_INTERVAL / (result.t[1] - result.t[0])))
         series = {"t": result.t[::every].tolist(), **{k: result[k][::every].tolist() for k in _SERIES}}
         metrics = all_metrics(result, recipe["window"])
-        return {"status": "ok", "metrics": metrics, "omega_d": scenario.omega_d, "series": series,
+        return {"status": "ok", "metrics": metrics, "diagnostics": result.diagnostics, "omega_d": scenario.omega_d,
+                "omega_d_source": scenario.omega_d_source, "series": series,
                 "wall_time": time.perf_counter() - start}
     except Exception as error:  # noqa: BLE001 - a failed case is recorded and the study goes on
         return {"status": "failed", "error": f"{type(error).__name__}: {error}".splitlines()[0],
@@ -78,6 +86,17 @@ def _write(out: Path, case: Case, record: dict) -> None:
     tmp = path.with_name(f"{path.name}.tmp{os.getpid()}")
     tmp.write_text(json.dumps(body, default=_jsonable))
     os.replace(tmp, path)  # atomic: a reader sees the old state or the whole file
+
+
+def _computed_by(out: Path, case_id: str) -> str | None:
+    """The code fingerprint of case ``case_id``'s stored result ("" if it has none), None if there is none."""
+    path = case_path(out, case_id)
+    if not path.is_file():
+        return None
+    try:
+        return str(json.loads(path.read_text()).get("code_fingerprint", ""))
+    except (OSError, ValueError):  # unreadable: recompute it
+        return ""
 
 
 def _jsonable(value):
@@ -108,8 +127,13 @@ def run(spec: StudySpec, out, *, jobs: int | None = None, scheduler: str | None 
     cases = plan(spec) if cases is None else cases
     for stale in (out / "cases").glob("*/*.tmp*") if (out / "cases").is_dir() else ():
         stale.unlink()  # a temporary file of a killed run: never a result
-    todo = [c for c in cases if force or not case_path(out, c.id).is_file()]
-    counts = {"planned": len(cases), "skipped": len(cases) - len(todo), "ok": 0, "failed": 0}
+    from workbench.provenance import code_fingerprint
+
+    current = code_fingerprint()
+    by = {c.id: _computed_by(out, c.id) for c in cases}
+    stale = [c for c in cases if not force and by[c.id] not in (None, current)]
+    todo = [c for c in cases if force or by[c.id] != current]
+    counts = {"planned": len(cases), "skipped": len(cases) - len(todo), "stale": len(stale), "ok": 0, "failed": 0}
     jobs = jobs or os.cpu_count() or 1
     bar = tqdm(total=len(todo), desc=spec.name, unit="case", disable=not progress)
     bar.set_postfix(failed=0, skipped=counts["skipped"])
