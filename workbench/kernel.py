@@ -18,17 +18,27 @@ from numba import njit
 
 from workbench.modal import phi12, phi_coefficients
 
-__all__ = ["advance", "SLIP", "STICK", "STATUS_OK", "STATUS_NONFINITE", "STATUS_EVENTS"]
+__all__ = ["advance", "SLIP", "STICK", "STATUS_OK", "STATUS_NONFINITE", "STATUS_EVENTS", "STATUS_SUBSTEPS",
+           "DIAG_ROOT", "DIAG_NEWTON", "DIAGNOSTICS", "LIMITS"]
 
 SLIP = 0.0
 STICK = 1.0
 STATUS_OK = 0
 STATUS_NONFINITE = 1
 STATUS_EVENTS = 2
+STATUS_SUBSTEPS = 3  # more transitions inside one step than the limit: the step could not be completed
+#: Counters of the ``diag`` array: root searches and end-friction Newton solves that hit their
+#: iteration limit (their last iterate is used; the simulator reports the counts).
+DIAG_ROOT = 0
+DIAG_NEWTON = 1
+DIAGNOSTICS = ("transition_roots_unconverged", "friction_solves_unconverged")
 EVENT_STICK = 1.0
 EVENT_SLIP = 2.0
 
-_MAX_SUBSTEPS = 20
+#: Iteration limits of the ``limits`` array (the simulator passes :data:`LIMITS`; tests lower them):
+#: stick/slip transitions inside one step, regula-falsi iterations of a transition, Newton
+#: iterations of the implicit end friction.
+LIMITS = (20, 100, 8)
 #: Largest γ·|Δω_b| over a step for the closed-form end friction (see ``advance``).
 _QUICK_SPAN = 1e-4
 #: Fused multiply-add only. Reassociation would let LLVM vectorise the modal sums, but its
@@ -135,14 +145,15 @@ def _stick_update(z, a, bu, qa):
 
 
 @njit(cache=True)
-def _root(z, tau_hi, u, f0, f1_fixed, lam, b, e, q, offset, sign, g_lo, g_hi, tmp):
+def _root(z, tau_hi, u, f0, f1_fixed, lam, b, e, q, offset, sign, g_lo, g_hi, tmp, max_iter, diag):
     """τ in (0, τ_hi] where sign·(q·z(τ) + offset) crosses 0, g_lo < 0 <= g_hi given.
 
-    ``f1_fixed`` is the friction at the end of the candidate interval.
+    ``f1_fixed`` is the friction at the end of the candidate interval. After ``max_iter``
+    iterations without convergence the bracket's upper end is returned and diag[DIAG_ROOT] counted.
     """
     lo, hi = 0.0, tau_hi
     side = 0
-    for _ in range(100):
+    for _ in range(max_iter):
         tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
         if not (lo < tau < hi):
             tau = 0.5 * (lo + hi)
@@ -159,7 +170,8 @@ def _root(z, tau_hi, u, f0, f1_fixed, lam, b, e, q, offset, sign, g_lo, g_hi, tm
                 g_hi *= 0.5
             side = -1
         if hi - lo <= 1e-13 * tau_hi or abs(g) <= 1e-12 * (1.0 + abs(offset)):
-            break
+            return hi
+    diag[DIAG_ROOT] += 1
     return hi
 
 
@@ -246,16 +258,18 @@ def advance(
     lk, bk, ad_k, pb_k, qte_k, Vk, wk, Wk, Ck,
     d_out, bit_out, cb, bf, cbe, te_cmd,
     ts, tc, decay, dv,
-    rec_every, rec_state, Y, F, S, rec_pos, events, n_events, y_now,
+    rec_every, rec_state, Y, F, S, rec_pos, events, n_events, y_now, limits, diag,
 ):
     """Advance ``n_steps`` steps of ``h`` [s] from time ``t0`` with command ``u`` held.
 
     State: ``zs``/``zk`` slip/stick modal coordinates, ``sc`` = [mode, σ, T_f].
     Records every ``rec_every`` steps (``rec_state[0]`` counts steps since the
     last record) into Y (outputs), F (friction torque) and S (stuck flag) at row
-    ``rec_pos[0]``; events (time, kind) into ``events``. Returns a status and
-    the time it refers to.
+    ``rec_pos[0]``; events (time, kind) into ``events``. ``limits`` = :data:`LIMITS`;
+    unconverged iterations are counted in ``diag``. Returns a status and the time it refers to
+    (STATUS_SUBSTEPS: the step starting then needed more transitions than allowed and stops there).
     """
+    max_sub, max_root, max_newton = limits[0], limits[1], limits[2]
     ms = zs.shape[0]
     mk = zk.shape[0]
     n = Vs.shape[0]
@@ -280,9 +294,11 @@ def advance(
     for step in range(n_steps):
         t_step = t0 + step * h
         remaining = h
-        for sub in range(_MAX_SUBSTEPS):
+        for sub in range(max_sub + 1):
             if remaining <= 1e-12 * h:
                 break
+            if sub == max_sub:
+                return STATUS_SUBSTEPS, t_step
             t_here = t_step + (h - remaining)
             use_carry = carried and sub == 0
             carried = False
@@ -319,14 +335,19 @@ def advance(
                     w1 = wf + d1
                     f1 = sigma * val + slope * d1 + 0.5 * sigma * curv * d1 * d1
                     quick = sigma * w1 > 0.0  # the law's kink at zero speed is not crossed
-                for _ in range(0 if quick else 8):
-                    val, slope, _ = _sliding_near(sigma * w1, sigma * wf, e_ref, ts, tc, decay)
-                    dw = -(w1 - wf - s2 * (sigma * val - f0)) / (1.0 - s2 * slope)
-                    w1 += dw
-                    f1 = sigma * val + slope * dw  # T_c at the updated speed, to first order in dw
-                    # Newton converges quadratically: after a correction below 1e-7 the next is ~1e-14.
-                    if abs(dw) <= 1e-7 * (1.0 + abs(w1)):
-                        break
+                if not quick:
+                    converged = False
+                    for _ in range(max_newton):
+                        val, slope, _ = _sliding_near(sigma * w1, sigma * wf, e_ref, ts, tc, decay)
+                        dw = -(w1 - wf - s2 * (sigma * val - f0)) / (1.0 - s2 * slope)
+                        w1 += dw
+                        f1 = sigma * val + slope * dw  # T_c at the updated speed, to first order in dw
+                        # Newton converges quadratically: after a correction below 1e-7 the next is ~1e-14.
+                        if abs(dw) <= 1e-7 * (1.0 + abs(w1)):
+                            converged = True
+                            break
+                    if not converged:
+                        diag[DIAG_NEWTON] += 1
                 if sigma * w1 > dv:  # the common case: still slipping at the end of the step
                     # and the next step's Re(q∘a·z), in the same pass (its f1 part apart)
                     wa = _slip_update(zs, a_s, bu_s, pep_s, p_r, f0, f1, qa_s) + c_qpr * f1
@@ -365,7 +386,8 @@ def advance(
                     remaining = 0.0
                     continue
                 g_lo = -(sigma * w0 - dv)
-                tau = _root(zs, remaining, u, f0, f_end, ls, bs, es, qb_s, -sigma * dv, -sigma, g_lo, g_hi, tmp_s)
+                tau = _root(zs, remaining, u, f0, f_end, ls, bs, es, qb_s, -sigma * dv, -sigma, g_lo, g_hi, tmp_s,
+                            max_root, diag)
                 _propagate(zs, tau, u, f0, f_end, ls, bs, es, tmp_s)
                 _to_state(Vs, ws, tmp_s, x)
                 _project(x, cb, bf, cbe)
@@ -395,7 +417,7 @@ def advance(
                 sigma = 1.0 if te > 0.0 else -1.0
                 te0 = _re_dot(qte_k, zk) + te_cmd * u
                 tau = _root(zk, remaining, u, 0.0, 0.0, lk, bk, zero_e, qte_k, te_cmd * u - sigma * ts, sigma,
-                            sigma * te0 - ts, sigma * te - ts, tmp_k)
+                            sigma * te0 - ts, sigma * te - ts, tmp_k, max_root, diag)
                 _propagate(zk, tau, u, 0.0, 0.0, lk, bk, zero_e, tmp_k)
                 _to_state(Vk, wk, tmp_k, x)
                 _project(x, cb, bf, cbe)

@@ -21,7 +21,9 @@ class SimResult:
     located inside the simulation step. ``config`` is the resolved plant,
     scenario, controller and simulation settings. ``log`` holds the
     controller's ``info`` at its sample instants (``log["t"]`` [s]; numbers as
-    arrays, text as lists).
+    arrays, text as lists). ``diagnostics`` counts what the simulator's iterations
+    did not resolve to their tolerance (:data:`workbench.kernel.DIAGNOSTICS`) and the
+    number of stick/slip transitions; ``versions`` names the numerical stack that ran.
     """
 
     t: np.ndarray
@@ -31,6 +33,7 @@ class SimResult:
     omega_d: float = float("nan")
     states: np.ndarray | None = None
     log: dict = field(default_factory=dict)
+    diagnostics: dict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "t":
@@ -55,4 +58,9 @@ class SimResult:
             np.savetxt(handle, columns, delimiter=",", fmt="%.10g")
 
     def write_metrics(self, path: Path, metrics: dict) -> None:
-        Path(path).write_text(json.dumps({"metrics": metrics, "config": self.config}, indent=2, default=float))
+        """``metrics.json``: the metrics, the simulator's diagnostics, the resolved configuration and the
+        versions of the workbench and its numerical stack."""
+        from workbench.provenance import provenance
+
+        body = {"metrics": metrics, "diagnostics": self.diagnostics, "config": self.config, **provenance()}
+        Path(path).write_text(json.dumps(body, indent=2, default=float))

@@ -15,9 +15,10 @@ from functools import lru_cache
 import numpy as np
 
 from plants.friction import STRIBECK_SPEED
-from plants.validation import ConfigError, require_positive
+from plants.validation import ConfigError, require_memory, require_positive
 from workbench import kernel
 from workbench.drive import Drive, DriveLimits
+from workbench.errors import SimulationError
 from workbench.measurements import MeasurementSpec, Measurements
 from workbench.modal import ModalPair, modal_pair, phi_coefficients
 from workbench.result import SimResult
@@ -30,10 +31,6 @@ STEPS_PER_LOCAL_PERIOD = 20.0
 MAX_FRICTION_COUPLING = 0.5
 
 _MAX_EVENTS = 200_000
-
-
-class SimulationError(RuntimeError):
-    """The simulation could not go on (non-finite state, a failing controller)."""
 
 
 @dataclass(frozen=True)
@@ -132,7 +129,9 @@ def simulate(
     controller's speed reference.
     """
     from controllers.open_loop import OpenLoop
+    from workbench.linear import with_reference_speed
 
+    scenario = with_reference_speed(plant, scenario)
     require_positive("dt", dt)
     require_positive("record_interval", record_interval)
     duration = scenario.duration if duration is None else require_positive("duration", duration)
@@ -163,6 +162,9 @@ def simulate(
     disc = discretize(plant, dt)
     n_steps = round(duration / dt)
     n_records = n_steps // rec_every + 1
+    columns = len(disc.output_names) + 3 + (disc.pair.slip.V.shape[0] if record_states else 0)
+    require_memory(f"duration = {duration:g} s recorded every {rec_every * dt:g} s ({n_records} samples)",
+                   16.0 * n_records * columns)  # the records and their copy into the result
     loop = None
     if getattr(controller, "commands_torque", False):
         limits = replace(drive_limits or DriveLimits(), torque_limit=controller.torque_limit)
@@ -234,6 +236,8 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
     S = np.zeros(n_records)
     events = np.empty((_MAX_EVENTS, 2))  # rows below n_events only: not zeroed (3.2 MB per call)
     n_events = np.zeros(1, dtype=np.int64)
+    limits = np.array(kernel.LIMITS, dtype=np.int64)
+    diag = np.zeros(len(kernel.DIAGNOSTICS), dtype=np.int64)
     rec_pos = np.ones(1, dtype=np.int64)
     rec_state = np.zeros(1, dtype=np.int64)
     y_now = np.zeros(len(d_out))
@@ -288,7 +292,7 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
             stick.V, stick.weight, stick.W, out_k,
             d_out, bit, pair.bit_speed, pair.friction_column, cbe, pair.te_command,
             ts, tc, fr.stribeck_decay / STRIBECK_SPEED, fr.velocity_threshold,
-            rec_every, rec_state, Y, F, S, rec_pos, events, n_events, y_now,
+            rec_every, rec_state, Y, F, S, rec_pos, events, n_events, y_now, limits, diag,
         )
         if status == kernel.STATUS_NONFINITE:
             raise SimulationError(
@@ -296,6 +300,13 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
             )
         if status == kernel.STATUS_EVENTS:
             raise SimulationError(f"more than {_MAX_EVENTS} stick/slip events by t = {t_status:.6g} s")
+        if status == kernel.STATUS_SUBSTEPS:
+            stuck = sc[0] == kernel.STICK
+            speed = 0.0 if stuck else float(np.real(slip.outputs[bit] @ zs))
+            raise SimulationError(
+                f"more than {kernel.LIMITS[0]} stick/slip transitions inside the step at t = {t_status:.9g} s "
+                f"(bit {'stuck' if stuck else 'slipping'}, omega_bit = {speed:.6g} rad/s, friction {sc[2]:.6g} N·m, "
+                f"command {u:.6g}); the step could not be completed: lower dt")
         done += steps
         t = done * dt
         y = dict(zip(names, y_now))
@@ -315,7 +326,10 @@ def _run(plant, scenario, controller, disc, n_steps, rec_every, n_records, ctrl_
     if loop is not None:
         config["drive"] = asdict(loop[0].limits)
         config["measurement"] = asdict(loop[1].spec)
-    result = SimResult(t_axis, signals, events[: n_events[0]].copy(), config, scenario.omega_d, log=log.arrays())
+    diagnostics = {name: int(v) for name, v in zip(kernel.DIAGNOSTICS, diag)}
+    diagnostics["transitions"] = int(n_events[0])
+    result = SimResult(t_axis, signals, events[: n_events[0]].copy(), config, scenario.omega_d, log=log.arrays(),
+                       diagnostics=diagnostics)
     if record_states:
         result.states = Y[:, len(names):].copy()
     return result
