@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["ConfigError", "require_positive", "require_nonnegative", "require_finite", "check_keys", "read_toml"]
+__all__ = ["ConfigError", "require_positive", "require_nonnegative", "require_finite", "check_keys", "read_toml",
+           "require_memory", "memory_budget"]
 
 
 class ConfigError(ValueError):
@@ -68,3 +69,28 @@ def read_toml(path, kind: str) -> dict:
         raise ConfigError(f"{path}: no such {kind} file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+
+
+def memory_budget() -> int:
+    """Bytes one run may allocate: half of this machine's physical memory."""
+    import os
+
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 2
+    except (ValueError, OSError, AttributeError):  # not a POSIX system: assume 8 GiB of memory
+        return 4 << 30
+
+
+def require_memory(what: str, needed: float) -> None:
+    """Raise, before anything is allocated, if ``what`` would need more than :func:`memory_budget` bytes."""
+    budget = memory_budget()
+    if needed > budget:
+        raise ConfigError(f"{what}: needs an estimated {_bytes(needed)} of memory; expected at most {_bytes(budget)} "
+                          "(half of this machine's memory)")
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024

@@ -217,3 +217,51 @@ def test_one_blas_thread_reaches_every_blas_in_a_fresh_process():
     assert any(name.startswith("libcasadi-tp-openblas") for name in threads), threads
     assert len(threads) >= 3, threads  # numpy's, scipy's (or slycot's) and CasADi's
     assert set(threads.values()) == {1}, threads
+
+
+def test_cases_computed_by_other_code_are_recomputed(reference, tmp_path):
+    """Each case records the version and fingerprint of the code that computed it; a rerun
+    recomputes a case whose fingerprint is not the current code's (as after an upgrade) and
+    skips the others. Catches a runner that skips on the case file's existence alone."""
+    import json
+
+    from workbench.provenance import code_fingerprint
+    from workbench.study_runner import case_path
+
+    path, _ = reference
+    out = tmp_path / "out"
+    spec = study.load(path)
+    study.run(spec, out, jobs=1, progress=False)
+    cases = study.plan(spec)
+    records = [json.loads(case_path(out, c.id).read_text()) for c in cases]
+    assert {r["code_fingerprint"] for r in records} == {code_fingerprint()}
+    assert all(r["workbench_version"] and r["versions"]["numba"] for r in records)
+    old = case_path(out, cases[3].id)
+    body = json.loads(old.read_text())
+    body["code_fingerprint"], body["metrics"]["ssi"] = "0123456789abcdef", -1.0  # "older code", a wrong number
+    old.write_text(json.dumps(body))
+    counts = study.run(spec, out, jobs=1, progress=False)
+    assert (counts["ok"], counts["stale"], counts["skipped"]) == (1, 1, len(cases) - 1)
+    again = json.loads(old.read_text())
+    assert again["code_fingerprint"] == code_fingerprint() and again["metrics"]["ssi"] == records[3]["metrics"]["ssi"]
+    assert study.run(spec, out, jobs=1, progress=False)["skipped"] == len(cases)
+
+
+def test_code_fingerprint_follows_the_source(tmp_path):
+    """The fingerprint is of the package's source: a copy of the packages gives the same
+    fingerprint, and one changed character in the kernel's source changes it."""
+    import shutil
+
+    root = Path(__file__).resolve().parents[1]
+    for package in ("plants", "controllers", "workbench"):
+        shutil.copytree(root / package, tmp_path / package, ignore=shutil.ignore_patterns("__pycache__"))
+    probe = [sys.executable, "-c", "from workbench.provenance import code_fingerprint; print(code_fingerprint())"]
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    same = subprocess.run(probe, cwd=tmp_path, env=env, capture_output=True, text=True, check=True).stdout
+    kernel = tmp_path / "workbench" / "kernel.py"
+    kernel.write_text(kernel.read_text().replace("_QUICK_SPAN = 1e-4", "_QUICK_SPAN = 2e-4"))
+    changed = subprocess.run(probe, cwd=tmp_path, env=env, capture_output=True, text=True, check=True).stdout
+    from workbench.provenance import code_fingerprint
+
+    assert same.strip() == code_fingerprint()
+    assert changed.strip() != same.strip()

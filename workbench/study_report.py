@@ -46,6 +46,7 @@ def collect(out, timings: bool = False):
         row.update({f"grid.{k}": v for k, v in record["grid"].items()})
         row["status"] = record["status"]
         row["error"] = record.get("error", "")
+        row["code_fingerprint"] = record.get("code_fingerprint", "")
         row.update({k: v for k, v in record.get("metrics", {}).items() if timings or k not in TIMINGS})
         if timings:
             row["wall_time"] = record.get("wall_time")
@@ -227,12 +228,10 @@ def _design_matrix(frame):
 
 
 def _versions() -> str:
-    import casadi
-    import control
-    import scipy
+    from workbench.provenance import code_fingerprint, stack_versions, workbench_version
 
-    return (f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
-            f"control {control.__version__}, casadi {casadi.__version__}")
+    stack = ", ".join(f"{k} {v}" for k, v in stack_versions().items())
+    return f"workbench {workbench_version()} (code {code_fingerprint()}); {stack}"
 
 
 def write_report(spec, out, reference: str, command: str) -> Path:
@@ -280,7 +279,10 @@ def write_report(spec, out, reference: str, command: str) -> Path:
     failed = frame[frame.status != "ok"] if len(frame) else frame
     if len(failed):
         md += ["## Failed cases", ""] + [f"- {r.plant} / {r.controller} / {r.scenario}: {r.error}" for _, r in failed.iterrows()]
-    md += ["", "## Provenance", "", f"Command: `{command}`", "", f"Versions: {_versions()}", ""]
+    produced = sorted({str(c) for c in frame.get("code_fingerprint", [])}) if len(frame) else []
+    md += ["", "## Provenance", "", f"Command: `{command}`", "", f"Report written by: {_versions()}", "",
+           "Cases computed by code " + ", ".join(f"`{c}`" for c in produced) + " (each case's metrics.json "
+           "names its code fingerprint and the versions of the numerical stack)." if produced else "", ""]
     (out / "report.md").write_text("\n".join(md))
     (out / "report.html").write_text(_html(md, out))
     return out / "report.html"
