@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import control
 import numpy as np
 
 __all__ = ["LinearController", "CONTROLLER_INPUTS"]
@@ -66,8 +65,10 @@ class LinearController:
         self.x = x_next
         return limited, {"success": True, "saturated": saturated, "integrator": float(self.x[0])}
 
-    def linear(self) -> control.StateSpace:
+    def linear(self) -> "control.StateSpace":
         """The controller without its limit, as a discrete StateSpace (inputs CONTROLLER_INPUTS)."""
+        import control  # loaded when asked for (the command line starts without it)
+
         return control.ss(self.A, self.B, self.C[None, :], self.D[None, :], self.dt,
                           inputs=list(CONTROLLER_INPUTS), outputs=["torque_cmd"], name=self.name)
 

@@ -11,7 +11,7 @@ from plants import PLANTS
 from plants.validation import ConfigError
 from workbench.overrides import parse_assignments
 from workbench.scenarios import SCENARIOS
-from workbench.simulate import SimulationError
+from workbench.errors import SimulationError
 
 __all__ = ["main"]
 
@@ -45,15 +45,16 @@ def _names(text: str | None) -> list[str]:
 def _cmd_simulate(args) -> int:
     from workbench.runs import simulate_and_write
 
-    if args.controller not in CONTROLLERS:
-        raise ConfigError(f"--controller {args.controller!r}: unknown; expected one of {', '.join(CONTROLLERS)}")
     runs = simulate_and_write(
         _names(args.plant), args.scenario, parse_assignments(args.set), Path(args.out),
         plant_files=args.plant_file or [], scenario_file=args.scenario_file, controller=args.controller,
         dt=args.dt, record_interval=args.record_interval, duration=args.duration, plots=not args.no_plots,
     )
-    for name, (_, metrics) in runs.items():
+    for name, (result, metrics) in runs.items():
         summary = ", ".join(f"{k}={v:.4g}" for k, v in metrics.items())
+        scenario = result.config["scenario"]
+        if scenario["omega_d_source"] != "given":
+            print(f"{name}: omega_d = {scenario['omega_d']:.6g} rad/s, {scenario['omega_d_source']}")
         print(f"{name}: {summary}")
     print(f"results in {args.out}/")
     return 0
@@ -102,7 +103,10 @@ def _cmd_linear(args) -> int:
         if not report["equilibria"]:
             print("  none")
     hsv = report["hankel_singular_values"]
-    print(f"Hankel singular values (per unit, first 10 of {len(hsv)}): " + ", ".join(f"{s:.4g}" for s in hsv[:10]))
+    if hsv is not None:
+        print(f"Hankel singular values (per unit, first 10 of {len(hsv)}): " + ", ".join(f"{s:.4g}" for s in hsv[:10]))
+    for note in report["notes"]:
+        print(f"note: {note}")
     return 0
 
 
@@ -131,6 +135,7 @@ def _cmd_stability(args) -> int:
     import json
 
     from controllers import build_controller
+    from workbench.linear import with_reference_speed
     from workbench.runs import resolve, split_controller_settings, split_drive_limits
     from workbench.stability import stability_report
 
@@ -145,6 +150,7 @@ def _cmd_stability(args) -> int:
     limits, overrides = split_drive_limits(overrides)
     scenario, built = resolve(names, args.scenario, overrides, files, args.scenario_file)
     plant = next(iter(built.values()))
+    scenario = with_reference_speed(plant, scenario)
     report = stability_report(plant, scenario, build_controller(args.controller, plant, scenario, settings), limits)
     if args.json:
         print(json.dumps(report))
@@ -168,11 +174,14 @@ def _cmd_stability(args) -> int:
 
 def _plant_arguments(parser, many: bool) -> None:
     parser.add_argument("--plant", help="plant name" + (", or several separated by commas" if many else "")
-                        + " (rom: a reduced model, --set rom.order=R)")
-    parser.add_argument("--plant-file", action="append", metavar="FILE", help="a plant file (TOML)")
-    parser.add_argument("--scenario", help="scenario name")
+                        + " (see `workbench list`; rom: a reduced model, --set rom.order=R)")
+    parser.add_argument("--plant-file", action="append", metavar="FILE",
+                        help="a plant file (TOML)" + ("; may be repeated" if many else ""))
+    parser.add_argument("--scenario", help="scenario name (see `workbench list`)")
     parser.add_argument("--scenario-file", metavar="FILE", help="a scenario file (TOML)")
-    parser.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario or plant parameter")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help="override a scenario, plant, controller.*, drive.* or measurement.* parameter; "
+                             "may be repeated (an unknown key lists the valid ones)")
 
 
 def _cmd_study_run(args) -> int:
@@ -183,7 +192,9 @@ def _cmd_study_run(args) -> int:
     spec = study.load(args.file)
     counts = study.run(spec, args.out, jobs=args.jobs, scheduler=args.scheduler, force=args.force,
                        command="workbench study run " + " ".join(args.raw))
-    print(f"{counts['planned']} cases: {counts['ok']} run, {counts['failed']} failed, {counts['skipped']} already done")
+    stale = f" (of them {counts['stale']} recomputed: computed by other code)" if counts["stale"] else ""
+    print(f"{counts['planned']} cases: {counts['ok']} run, {counts['failed']} failed, {counts['skipped']} already done"
+          f"{stale}")
     print(f"report: {counts['report']}")
     return 0
 
@@ -199,53 +210,78 @@ def _cmd_study_report(args) -> int:
 
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="workbench", description="Stick-slip control-design workbench")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    sub.add_parser("list", help="plants, scenarios and controllers").set_defaults(func=_cmd_list)
-    sim = sub.add_parser("simulate", help="simulate plants under a scenario")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}",
+                        help="print the workbench's version and exit")
+    parser.add_argument("--debug", action="store_true", default=False,
+                        help="show the Python traceback of an internal error")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show the Python traceback of an internal error")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+
+    def command(name, help_text, func, parent=sub):
+        p = parent.add_parser(name, help=help_text, description=help_text, parents=[common])
+        p.set_defaults(func=func)
+        return p
+
+    command("list", "plants, scenarios and controllers", _cmd_list)
+    sim = command("simulate", "simulate plants under a scenario", _cmd_simulate)
     _plant_arguments(sim, many=True)
-    sim.add_argument("--controller", default="open-loop")
+    sim.add_argument("--controller", default="open-loop", choices=list(CONTROLLERS), metavar="NAME",
+                     help="top-drive controller, one of: " + ", ".join(CONTROLLERS) + " (default open-loop)")
     sim.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
     sim.add_argument("--dt", type=float, default=1e-3, help="simulation step [s] (default 0.001)")
     sim.add_argument("--record-interval", type=float, default=0.01,
                      help="sampling interval of the written signals [s], a multiple of --dt (default 0.01)")
     sim.add_argument("--out", required=True, help="output directory")
-    sim.add_argument("--no-plots", action="store_true")
-    sim.set_defaults(func=_cmd_simulate)
-    lin = sub.add_parser("linear", help="torsional modes, steady sliding states and their stability, Hankel singular values")
+    sim.add_argument("--no-plots", action="store_true", help="write the signals and metrics only, no figures")
+    lin = command("linear", "torsional modes, steady sliding states and their stability, Hankel singular values",
+                  _cmd_linear)
     _plant_arguments(lin, many=False)
     lin.add_argument("--modes", type=int, default=5, help="how many natural frequencies (default 5)")
     lin.add_argument("--json", action="store_true", help="one JSON object on standard output")
-    lin.set_defaults(func=_cmd_linear)
-    stab = sub.add_parser("stability", help="closed-loop poles, damping and margins at a steady sliding state")
+    stab = command("stability", "closed-loop poles, damping and margins at a steady sliding state", _cmd_stability)
     _plant_arguments(stab, many=False)
-    stab.add_argument("--controller", required=True)
+    stab.add_argument("--controller", required=True, choices=list(CONTROLLERS), metavar="NAME",
+                      help="controller, one of: " + ", ".join(c for c in CONTROLLERS if c != "open-loop"))
     stab.add_argument("--json", action="store_true", help="one JSON object on standard output")
-    stab.set_defaults(func=_cmd_stability)
-    st = sub.add_parser("study", help="run a study file (cases in parallel) and write its report")
-    st_sub = st.add_subparsers(dest="study_command", required=True, parser_class=_Parser)
-    st_run = st_sub.add_parser("run", help="run the study's missing cases into --out, then write the report")
+    st = sub.add_parser("study", help="run a study file (cases in parallel) and write its report",
+                        description="run a study file (cases in parallel) and write its report", parents=[common])
+    st_sub = st.add_subparsers(dest="study_command", required=True, parser_class=_Parser, metavar="COMMAND")
+    st_run = command("run", "run the study's missing cases into --out, then write the report", _cmd_study_run,
+                     st_sub)
     st_run.add_argument("file", help="study file (TOML)")
     st_run.add_argument("--out", required=True, help="output directory")
     st_run.add_argument("--jobs", type=int, default=None, help="local processes (default: the number of cores)")
     st_run.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
-    st_run.add_argument("--force", action="store_true", help="recompute cases already done")
-    st_run.set_defaults(func=_cmd_study_run)
-    st_rep = st_sub.add_parser("report", help="(re)write the report of a study directory from its results")
-    st_rep.add_argument("dir")
-    st_rep.set_defaults(func=_cmd_study_report)
-    red = sub.add_parser("reduce", help="balanced truncation of a plant's linear part")
+    st_run.add_argument("--force", action="store_true",
+                        help="recompute every case, also those already done with the current code")
+    st_rep = command("report", "(re)write the report of a study directory from its results", _cmd_study_report,
+                     st_sub)
+    st_rep.add_argument("dir", help="the study's output directory (the --out of `study run`)")
+    red = command("reduce", "balanced truncation of a plant's linear part", _cmd_reduce)
     _plant_arguments(red, many=False)
-    red.add_argument("--order", type=int)
+    red.add_argument("--order", type=int, help="states of the reduced model")
     red.add_argument("--tolerance", type=float, help="bound 2·sum(sigma_i>r) relative to ||G||_inf (per unit)")
-    red.add_argument("--out", required=True)
-    red.set_defaults(func=_cmd_reduce)
+    red.add_argument("--out", required=True, help="output directory (reduction.json and figures)")
     return parser
 
 
+def _version() -> str:
+    from workbench.provenance import workbench_version
+
+    return workbench_version()
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status (0 done, 1 failed, 2 bad input)."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as done:  # --help, --version (0) and usage errors (2, one line already printed)
+        return int(done.code or 0)
     args.raw = argv[2:] if argv[:2] == ["study", "run"] else argv
+    command = args.command + (f" {args.study_command}" if args.command == "study" else "")
     try:
         return args.func(args)
     except ConfigError as exc:
@@ -253,6 +289,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except SimulationError as exc:
         print(f"workbench: simulation failed: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"workbench: {command} interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - anything unexpected is one line, the traceback on --debug
+        if args.debug:
+            raise
+        message = str(exc).splitlines()[0] if str(exc) else ""
+        print(f"workbench: internal error in {command}: {type(exc).__name__}: {message} "
+              "(rerun with --debug for the traceback)", file=sys.stderr)
         return 1
 
 
