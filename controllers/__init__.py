@@ -30,7 +30,7 @@ def build_controller(name: str, plant, scenario, settings: dict | None = None):
     settings = dict(settings or {})
     if name == "open-loop":
         if settings:
-            raise ConfigError(f"controller.{next(iter(settings))}: the open-loop drive has no settings")
+            raise ConfigError(f"controller.{next(iter(settings))}: unknown; the open-loop drive has no settings")
         return OpenLoop.from_plant(plant, scenario)
     if name == "nmpc":
         from controllers.nmpc_setup import build_nmpc  # CasADi is loaded only when asked for

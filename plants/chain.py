@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plants.validation import ConfigError, require_nonnegative, require_positive
+from plants.validation import ConfigError, require_finite, require_memory, require_nonnegative, require_positive
 
 __all__ = ["Chain", "uniform_pipe_chain"]
 
@@ -27,10 +27,10 @@ class Chain:
     ground_damping: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "inertias", tuple(float(v) for v in self.inertias))
-        object.__setattr__(self, "stiffness", tuple(float(v) for v in self.stiffness))
-        object.__setattr__(self, "damping", tuple(float(v) for v in self.damping))
-        ground = tuple(float(v) for v in self.ground_damping) or (0.0,) * len(self.inertias)
+        object.__setattr__(self, "inertias", _numbers("chain.inertias", self.inertias))
+        object.__setattr__(self, "stiffness", _numbers("chain.stiffness", self.stiffness))
+        object.__setattr__(self, "damping", _numbers("chain.damping", self.damping))
+        ground = _numbers("chain.ground_damping", self.ground_damping) or (0.0,) * len(self.inertias)
         object.__setattr__(self, "ground_damping", ground)
         n_springs = len(self.inertias) + 1
         for field, values in (("stiffness", self.stiffness), ("damping", self.damping)):
@@ -64,6 +64,13 @@ class Chain:
         return 1.0 / float(np.sum(1.0 / np.asarray(self.stiffness)))
 
 
+def _numbers(field: str, values) -> tuple[float, ...]:
+    """``values`` as a tuple of finite floats, or a ConfigError naming ``field``."""
+    if not isinstance(values, (list, tuple, np.ndarray)):
+        raise ConfigError(f"{field} = {values!r}: expected an array of numbers")
+    return tuple(require_finite(f"{field}[{i}]", v) for i, v in enumerate(values))
+
+
 def uniform_pipe_chain(
     n_disks: int,
     length: float,
@@ -80,9 +87,11 @@ def uniform_pipe_chain(
     last spring are half segments (2K, 2d·K), so the total compliance is l/(G·I_p).
     ``kv_damping`` is d [s]; ``ground_damping`` is per pipe disk [N·m·s/rad].
     """
-    if int(n_disks) != n_disks or n_disks < 3:
+    count = require_finite("n_dof", n_disks)
+    if int(count) != count or count < 3:
         raise ConfigError(f"n_dof = {n_disks!r}: expected an integer >= 3")
-    n_disks = int(n_disks)
+    n_disks = int(count)
+    require_memory(f"n_dof = {n_disks} ({2 * n_disks} states)", 12 * 16.0 * (2.0 * n_disks) ** 2)
     require_positive("string.length", length)
     require_positive("string.polar_moment", polar_moment)
     require_positive("string.shear_modulus", shear_modulus)

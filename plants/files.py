@@ -49,7 +49,8 @@ def _sections(where: str, string: dict) -> list[PipeSection]:
     check_keys(f"{where} [string]", string, ("sections",), ())
     entries = string["sections"]
     if not isinstance(entries, list) or not entries:
-        raise ConfigError(f"{where} [string]: 'sections' must be a non-empty array of tables ([[string.sections]])")
+        raise ConfigError(f"{where} [string]: sections = {entries!r}: expected a non-empty array of tables "
+                          "([[string.sections]])")
     result = []
     for i, entry in enumerate(entries):
         label = f"string.sections[{i}]"

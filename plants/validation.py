@@ -12,18 +12,27 @@ __all__ = ["ConfigError", "require_positive", "require_nonnegative", "require_fi
            "require_memory", "memory_budget"]
 
 
+#: The largest magnitude of any configuration number in SI units: seven orders above the largest
+#: physical one (the shear modulus of steel, 8e10 Pa); past it the linear part's arithmetic overflows.
+MAX_MAGNITUDE = 1e18
+
+
 class ConfigError(ValueError):
     """A configuration value is missing, unknown or out of range."""
 
 
 def require_finite(field: str, value: float) -> float:
     """Return ``value`` as float, or raise naming ``field`` if it is not a finite number."""
+    if isinstance(value, bool):  # float(True) is 1.0: a TOML true is not a number
+        raise ConfigError(f"{field} = {value!r}: expected a number")
     try:
         number = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ConfigError(f"{field} = {value!r}: expected a number") from None
     if not math.isfinite(number):
         raise ConfigError(f"{field} = {value!r}: expected a finite number")
+    if abs(number) > MAX_MAGNITUDE:
+        raise ConfigError(f"{field} = {value!r}: expected a finite number of magnitude <= {MAX_MAGNITUDE:g} (SI units)")
     return number
 
 

@@ -143,7 +143,8 @@ def with_reference_speed(plant, scenario):
     if plant.top_drive.kind != "torque" or scenario.torque is None:
         raise ConfigError(
             f"scenario {scenario.name!r} has no omega_d: it is derived only for a torque-driven top drive at the "
-            f"scenario's torque (plant {plant.name!r} has top_drive.kind = {plant.top_drive.kind!r}); give omega_d")
+            f"scenario's torque (plant {plant.name!r} has top_drive.kind = {plant.top_drive.kind!r}); expected omega_d "
+            "(or omega_rpm) in the scenario")
     states = equilibria(plant, scenario)
     stable = [e for e in states if e.stable]
     if not stable:
@@ -151,7 +152,7 @@ def with_reference_speed(plant, scenario):
         raise ConfigError(
             f"scenario {scenario.name!r}: omega_d not given and no stable steady sliding state exists for plant "
             f"{plant.name!r} at torque = {scenario.torque:g} N·m, wob = {scenario.wob:g} N (sliding states: {found}); "
-            "give omega_d")
+            "expected omega_d (or omega_rpm) in the scenario")
     speed = max(e.omega_bit for e in stable)
     return replace(scenario, omega_d=speed, omega_d_source=(
         f"derived: the stable steady sliding speed of plant {plant.name!r} at torque = {scenario.torque:g} N·m, "

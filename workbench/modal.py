@@ -90,8 +90,9 @@ def modal_form(A: np.ndarray, b: np.ndarray, e: np.ndarray, C: np.ndarray, d: np
     condition = np.linalg.cond(V)
     if not np.isfinite(condition) or condition > MAX_EIGENVECTOR_CONDITION:
         raise ConfigError(
-            f"the {what} dynamics are not diagonalisable to working accuracy (eigenvector condition "
-            f"{condition:.3g} > {MAX_EIGENVECTOR_CONDITION:.0e}); the exact modal step cannot be used"
+            f"the {what} dynamics are not diagonalisable to working accuracy: eigenvector condition "
+            f"{condition:.3g}, expected <= {MAX_EIGENVECTOR_CONDITION:.0e} (inertias, stiffnesses or dampings "
+            "many orders of magnitude apart); the exact modal step cannot be used"
         )
     W = np.linalg.inv(V)
     keep = lam.imag >= 0.0

@@ -16,6 +16,11 @@ __all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "get_scenario", "SCENARIO
 
 #: One revolution per minute in rad/s.
 RPM = 2.0 * math.pi / 60.0
+#: Bounds of a physical operating point, far beyond any rig (10^4 rpm, 10^4 t on bit, 10^8 N·m):
+#: past them the simulated torques and states overflow.
+MAX_SPEED = 1e3  # rad/s
+MAX_WOB = 1e8  # N
+MAX_TORQUE = 1e8  # N·m
 
 
 @dataclass(frozen=True)
@@ -42,14 +47,19 @@ class Scenario:
             if self.torque is None:
                 raise ConfigError("omega_d: missing; expected omega_d (or omega_rpm), or a torque from which it is derived")
         else:
-            require_finite("omega_d", self.omega_d)
-        require_positive("wob", self.wob)
+            _bounded("omega_d", require_finite("omega_d", self.omega_d), MAX_SPEED, "rad/s")
+        _bounded("wob", require_positive("wob", self.wob), MAX_WOB, "N")
         require_positive("duration", self.duration)
         if self.torque is not None:
-            require_finite("torque", self.torque)
+            _bounded("torque", require_finite("torque", self.torque), MAX_TORQUE, "N·m")
 
     def config(self) -> dict:
         return asdict(self)
+
+
+def _bounded(field: str, value: float, limit: float, unit: str) -> None:
+    if abs(value) > limit:
+        raise ConfigError(f"{field} = {value!r}: expected |{field}| <= {limit:g} {unit} (a physical operating point)")
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -103,7 +113,13 @@ def apply_scenario_overrides(scenario: Scenario, overrides: dict) -> Scenario:
         field, scale = SCENARIO_KEYS[key]
         check = require_positive if field in ("wob", "duration") else require_finite
         changes[field] = check(key, value) * scale
+        if field in _LIMITS:  # named as typed, in the unit typed
+            _bounded(key, changes[field] / scale, _LIMITS[field] / scale, _UNITS[key])
     return replace(scenario, **changes)
+
+
+_LIMITS = {"omega_d": MAX_SPEED, "wob": MAX_WOB, "torque": MAX_TORQUE}
+_UNITS = {"omega_d": "rad/s", "omega_rpm": "rpm", "wob": "N", "wob_kN": "kN", "torque": "N·m", "torque_kNm": "kN·m"}
 
 
 _FILE_KEYS = ("name", "phase", "description", *SCENARIO_KEYS)
@@ -122,7 +138,7 @@ def load_scenario_file(path) -> Scenario:
             raise ConfigError(f"{path}: unknown key {key!r}; allowed: {', '.join(_FILE_KEYS)}")
     for pair in (("omega_d", "omega_rpm"), ("wob", "wob_kN"), ("torque", "torque_kNm")):
         if all(k in table for k in pair):
-            raise ConfigError(f"{path}: give {pair[0]} or {pair[1]}, not both")
+            raise ConfigError(f"{path}: expected {pair[0]} or {pair[1]}, not both")
     has_torque = "torque" in table or "torque_kNm" in table
     for pair in (("omega_d", "omega_rpm"), ("wob", "wob_kN")):
         if pair[0] == "omega_d" and has_torque:
