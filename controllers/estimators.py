@@ -119,14 +119,14 @@ class ExtendedKalman:
             z.append(y[name])
             h.append(float(row @ self.x) + d * torque)
             r.append(sigma**2)
-        mwd = y.get("omega_bit_mwd")
-        if mwd is not None and mwd != self.last_mwd:
+        mwd, taken = y.get("omega_bit_mwd"), y.get("omega_bit_mwd_time", math.nan)
+        if mwd is not None and math.isfinite(taken) and taken != self.last_mwd:  # each sample once, by its time
             row, d = m.outputs["omega_bit"]
             H.append(row)
             z.append(mwd)
             h.append(float(row @ self.x) + d * torque)
             r.append(self.sigma_mwd**2)
-            self.last_mwd = mwd
+            self.last_mwd = taken
         return np.array(H), np.array(z, dtype=float), np.array(h), np.array(r)
 
     def update(self, y: dict, torque: float) -> tuple[np.ndarray, bool]:

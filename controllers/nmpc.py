@@ -180,7 +180,7 @@ class Nmpc:
     def step(self, t: float, y: dict, r: float) -> tuple[float, dict]:
         x_hat, measured = self.estimator.update(y, self.applied)
         fallback_u = None
-        finite = all(math.isfinite(float(v)) for k, v in y.items() if k != "truth")
+        finite = all(math.isfinite(float(v)) for k, v in y.items() if k not in ("truth", "omega_bit_mwd_time"))
         if self.fallback is not None and finite:
             fallback_u, _ = self.fallback.step(t, y, r)
         info = {"success": False, "status": "", "iterations": 0, "solve_time": 0.0,

@@ -30,7 +30,7 @@ import numpy as np
 from plants.validation import ConfigError, require_positive
 
 __all__ = [
-    "NOMINAL_SPEED", "NOMINAL_TORQUE", "channel_scales", "per_unit", "hankel_singular_values",
+    "NOMINAL_SPEED", "NOMINAL_TORQUE", "channel_scales", "per_unit", "hankel_singular_values", "balanced_channels",
     "order_for_tolerance", "RomPlant", "reduce_plant", "CHANNELS", "DRIVE_TIME_CONSTANT",
 ]
 
@@ -111,6 +111,14 @@ def _balanced(plant, channels: str = "command"):
     sys, scales, loop = _in_channels(plant, channels)
     unit = per_unit(sys, *scales)
     return sys, scales, unit, np.real(control.hsvd(unit)), float(control.norm(unit, p="inf")), loop
+
+
+def balanced_channels(plant, channels: str = "command") -> control.StateSpace:
+    """``plant``'s linear part in per-unit ``channels`` — the system balanced truncation sees (for
+    ``torque``, with the drive's current loop closed), in the full plant's scales for a ROM too."""
+    full = plant.full if isinstance(plant, RomPlant) else plant
+    sys = _in_channels(plant, channels)[0]
+    return per_unit(sys, *_balanced(full, channels)[1])
 
 
 def hankel_singular_values(plant, channels: str = "command") -> np.ndarray:

@@ -54,7 +54,7 @@ def _execute(name: str, study_dir: Path, monkeypatch) -> None:
     book.cells.append(nbformat.v4.new_code_cell(EXERCISE[name]))
     for key, value in {"WORKBENCH_NOTEBOOK_SHORT": "1", "MPLBACKEND": "Agg", "STUDY_DIR": str(study_dir)}.items():
         monkeypatch.setenv(key, value)  # the kernel inherits the environment
-    NotebookClient(book, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
+    NotebookClient(book, timeout=240, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
 
 
 @pytest.mark.slow

@@ -5,7 +5,9 @@ dc-motor), surface torque ``torque_surface`` from a torque sub, each with
 optional seeded Gaussian noise (standard deviation in the channel's SI unit);
 optionally ``omega_bit_mwd``, the downhole bit speed from an MWD tool sampled
 every ``mwd_period`` [s] and available ``mwd_delay`` [s] later (held between
-updates; 0 until the first one arrives).
+updates; 0 until the first one arrives) with ``omega_bit_mwd_time``, the time [s] its sample was
+taken (NaN until the first arrives), so a consumer fuses each sample once — also a stuck bit's
+repeated 0.0.
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ class Measurements:
         self.rng = np.random.default_rng(self.spec.seed)
         self.history: dict[int, float] = {}
         self.mwd_value = 0.0
+        self.mwd_time = float("nan")
 
     def __call__(self, k: int, outputs: dict) -> dict:
         """Measurements at sample k (time k·dt) from the plant's outputs there."""
@@ -65,8 +68,9 @@ class Measurements:
             period, delay = round(spec.mwd_period / self.dt), round(spec.mwd_delay / self.dt)
             newest = (k - delay) // period * period  # the latest MWD sample that has arrived
             if k - delay >= 0 and newest in self.history:
-                self.mwd_value = self.history[newest]
+                self.mwd_value, self.mwd_time = self.history[newest], newest * self.dt
             y["omega_bit_mwd"] = self.mwd_value
+            y["omega_bit_mwd_time"] = self.mwd_time
             for old in [i for i in self.history if i < newest]:
                 del self.history[old]
         for channel, std in spec.noise.items():

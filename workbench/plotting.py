@@ -4,19 +4,37 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+__all__ = ["paper_figures", "new_figure"]
 
-__all__ = ["paper_figures"]
+
+def new_figure(*grid, figsize, **options):
+    """(figure, axes) drawn without pyplot: no backend is selected or changed (a notebook keeps its
+    own), and nothing stays registered once the figure is saved. ``grid`` and ``options`` as
+    :meth:`matplotlib.figure.Figure.subplots`."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*grid, **options)
 
 _COLOURS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown")
 
 
+def _coloured(results: dict) -> list:
+    """(colour, (label, result)) for every result: the paper's palette, or, for more plants than it
+    has colours, as many distinct colours from a continuous map (no plant is left out)."""
+    if len(results) <= len(_COLOURS):
+        colours = _COLOURS
+    else:
+        from matplotlib import colormaps
+
+        colours = [colormaps["turbo"](x) for x in np.linspace(0.05, 0.95, len(results))]
+    return list(zip(colours, results.items()))
+
+
 def _overlay(results: dict, signal: str, ylabel: str, title: str, path: Path, levels: bool) -> None:
-    fig, ax = plt.subplots(figsize=(8, 4))
-    for colour, (label, result) in zip(_COLOURS, results.items()):
+    fig, ax = new_figure(figsize=(8, 4))
+    for colour, (label, result) in _coloured(results):
         ax.plot(result.t, result[signal] / 1e3, color=colour, lw=0.9, label=label)
     if levels:
         first = next(iter(results.values()))
@@ -31,7 +49,6 @@ def _overlay(results: dict, signal: str, ylabel: str, title: str, path: Path, le
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def paper_figures(results: dict, out_dir: Path, title: str) -> list[Path]:
@@ -41,7 +58,7 @@ def paper_figures(results: dict, out_dir: Path, title: str) -> list[Path]:
     _overlay(results, "torque_bit", "driving torque on bit [kN·m]", f"Driving torque on the bit: {title}", paths[0], True)
     _overlay(results, "torque_friction", "friction torque [kN·m]", f"Friction torque: {title}", paths[1], True)
 
-    fig, axes = plt.subplots(len(results), 1, figsize=(8, 2.6 * len(results)), sharex=True, squeeze=False)
+    fig, axes = new_figure(len(results), 1, figsize=(8, 2.6 * len(results)), sharex=True, squeeze=False)
     for ax, (label, result) in zip(axes[:, 0], results.items()):
         ax.plot(result.t, result["omega_td"], color="tab:red", lw=0.9, label="top drive $\\omega_{td}$")
         ax.plot(result.t, result["omega_bit"], color="tab:blue", lw=0.9, label="bit $\\omega_b$")
@@ -54,10 +71,9 @@ def paper_figures(results: dict, out_dir: Path, title: str) -> list[Path]:
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(paths[2], dpi=110)
-    plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    for colour, (label, result) in zip(_COLOURS, results.items()):
+    fig, ax = new_figure(figsize=(6, 4.5))
+    for colour, (label, result) in _coloured(results):
         ax.plot(result["twist"], result["omega_bit"], color=colour, lw=0.7, label=label)
     ax.set_xlabel("twist $\\theta_{td}-\\theta_b$ [rad]")
     ax.set_ylabel("bit speed [rad/s]")
@@ -66,5 +82,4 @@ def paper_figures(results: dict, out_dir: Path, title: str) -> list[Path]:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(paths[3], dpi=110)
-    plt.close(fig)
     return paths

@@ -8,7 +8,7 @@ from pathlib import Path
 import control
 import numpy as np
 
-from plants.rom import channel_scales, hankel_singular_values, per_unit
+from plants.rom import balanced_channels, channel_scales, hankel_singular_values
 
 __all__ = ["CHANNELS", "hinf_error", "reduction_report", "write_reduction"]
 
@@ -28,9 +28,11 @@ def _siso(sys, output: str, inp: int) -> control.StateSpace:
 
 def reduction_report(rom_plant) -> dict:
     """Everything ``workbench reduce`` prints and writes, as plain data (SI units unless per-unit)."""
-    full_plant = rom_plant.full
+    full_plant, balanced_in = rom_plant.full, rom_plant.channels
     full, rom = full_plant.linear_part(), rom_plant.linear_part()
-    hsv = hankel_singular_values(full_plant)
+    # The singular values, the bound and the measured per-unit error all in the channels balanced.
+    hsv = hankel_singular_values(full_plant, balanced_in)
+    unit_full, unit_rom = balanced_channels(full_plant, balanced_in), balanced_channels(rom_plant, balanced_in)
     scales = channel_scales(full_plant, full)
     channels = {}
     for output in CHANNELS:
@@ -45,8 +47,9 @@ def reduction_report(rom_plant) -> dict:
         "order": rom_plant.order,
         "hankel_singular_values": [float(s) for s in hsv],
         "error_bound_per_unit": rom_plant.error_bound(),
-        "error_hinf_per_unit": hinf_error(per_unit(full, *scales), per_unit(rom, *scales)),
-        "hinf_norm_per_unit": float(control.norm(per_unit(full, *scales), p="inf")),
+        "channels_balanced": balanced_in,
+        "error_hinf_per_unit": hinf_error(unit_full, unit_rom),
+        "hinf_norm_per_unit": float(control.norm(unit_full, p="inf")),
         "channels": channels,
         "per_unit_scales": {
             "inputs": dict(zip(full.input_labels, map(float, scales[0]))),
@@ -57,17 +60,14 @@ def reduction_report(rom_plant) -> dict:
 
 def write_reduction(rom_plant, report: dict, out_dir: Path) -> list[Path]:
     """``reduction.json``, ``hankel_singular_values.png`` and ``bode.png`` into ``out_dir``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from workbench.plotting import new_figure
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "reduction.json").write_text(json.dumps(report, indent=2))
     hsv = np.array(report["hankel_singular_values"])
     r = report["order"]
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = new_figure(figsize=(7, 4))
     ax.semilogy(np.arange(1, len(hsv) + 1), hsv, ".", color="tab:blue", label="Hankel singular values (per unit)")
     tails = 2 * np.concatenate([np.cumsum(hsv[::-1])[::-1][1:], [0.0]])
     ax.semilogy(np.arange(1, len(hsv)), tails[:-1], "-", color="tab:red", lw=0.9, label="bound $2\\sum_{i>r}\\sigma_i$")
@@ -78,11 +78,10 @@ def write_reduction(rom_plant, report: dict, out_dir: Path) -> list[Path]:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out_dir / "hankel_singular_values.png", dpi=110)
-    plt.close(fig)
 
     full, rom = rom_plant.full.linear_part(), rom_plant.linear_part()
     omega = np.logspace(-2, 3, 600)
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    fig, axes = new_figure(2, 2, figsize=(10, 6), sharex=True)
     for col, output in enumerate(CHANNELS):
         g, gr = _siso(full, output, 1), _siso(rom, output, 1)
         for sys, style, label in ((g, "-", f"full ({full.nstates} states)"), (gr, "--", f"ROM ({rom.nstates})")):
@@ -99,5 +98,4 @@ def write_reduction(rom_plant, report: dict, out_dir: Path) -> list[Path]:
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out_dir / "bode.png", dpi=110)
-    plt.close(fig)
     return [out_dir / "reduction.json", out_dir / "hankel_singular_values.png", out_dir / "bode.png"]

@@ -127,25 +127,19 @@ def _summary(frame, reference, rows) -> list[str]:
 
 
 def _save(fig, out, kind: str, controller: str, scenario: str) -> str:
-    """Lay out, write to out/figures and close ``fig``; returns its file name."""
-    import matplotlib.pyplot as plt
-
+    """Lay out and write ``fig`` to out/figures; returns its file name."""
     fig.tight_layout()
     name = f"{kind}_{controller}_{scenario}.png".replace("/", "_").replace("@", "_at_")
     fig.savefig(Path(out) / "figures" / name, dpi=90)
-    plt.close(fig)
     return name
 
 
 def _figure_overlays(frame, out, figures: dict) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from workbench.plotting import new_figure
 
     ok = frame[frame.status == "ok"]
     for (controller, scenario), group in ok.groupby(["controller", "scenario"], sort=True):
-        fig, axes = plt.subplots(3, 1, figsize=(8, 6.5), sharex=True)
+        fig, axes = new_figure(3, 1, figsize=(8, 6.5), sharex=True)
         for _, r in group.iterrows():
             s = _series(out, r.id)
             if not s:
@@ -173,10 +167,7 @@ def _map_axes(frame):
 
 
 def _figure_maps(frame, out, figures: dict) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from workbench.plotting import new_figure
 
     axes_keys = _map_axes(frame)
     if axes_keys is None:
@@ -185,7 +176,7 @@ def _figure_maps(frame, out, figures: dict) -> None:
     ok = frame[frame.status == "ok"]
     for (controller, scenario), group in ok.groupby(["controller", "scenario"], sort=True):
         plants = sorted(group.plant.unique())
-        fig, axes = plt.subplots(1, len(plants) + 1, figsize=(4.2 * (len(plants) + 1), 3.8), squeeze=False)
+        fig, axes = new_figure(1, len(plants) + 1, figsize=(4.2 * (len(plants) + 1), 3.8), squeeze=False)
         overlay = axes[0, -1]
         for i, plant in enumerate(plants):
             g = group[group.plant == plant]

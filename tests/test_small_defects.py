@@ -1,0 +1,110 @@
+"""Small defects found reading the code (issue 12, item 10), each with the behaviour it must have."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import plants
+from workbench.measurements import MeasurementSpec, Measurements
+from workbench.scenarios import get_scenario
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def _ekf():
+    from controllers.estimators import ExtendedKalman
+    from controllers.prediction import PredictionModel
+
+    plant = plants.build_plant("two-dof", 2)
+    model = PredictionModel.from_plant(plant, 100e3, 0.05, 0.1, 0.02, None)
+    return ExtendedKalman(model, sigma_speed=0.1, sigma_torque=1e3, sigma_current=50.0, sigma_mwd=0.2,
+                          sigma_bit=2e3, sigma_td=500.0, sigma_disturbance=500.0)
+
+
+def test_ekf_fuses_every_new_mwd_sample_even_a_repeated_value():
+    """A stuck bit reads 0.0 at every MWD sample: each new sample (a new sample time) is fused once,
+    a held one (same time) is not. The old test on the value dropped every repeated 0.0."""
+    ekf = _ekf()
+    m = Measurements(MeasurementSpec(mwd_period=0.5), 0.05)
+    fused = []
+    for k in range(40):  # 2 s: MWD samples at 0, 0.5, 1.0, 1.5 s, the bit stuck throughout
+        y = m(k, {"omega_bit": 0.0, "omega_td": 0.0, "torque_surface": 0.0, "current": 0.0, "torque_td": 0.0})
+        H, *_ = ekf._rows(y, 0.0)
+        fused.append(len(H) > len(ekf.channels))
+    assert [k for k, f in enumerate(fused) if f] == [0, 10, 20, 30]
+
+
+def test_paper_figures_draw_every_plant_in_its_own_colour(tmp_path):
+    """Seven plants (the palette has six): seven lines, seven distinct colours, none dropped."""
+    from matplotlib.colors import to_rgba
+
+    from workbench import plotting
+    from workbench.simulate import simulate
+
+    scenario = get_scenario("phase2-smooth")
+    base = simulate(plants.build_plant("two-dof", 2), scenario, duration=1.0)
+    results = {f"plant{i}": base for i in range(7)}
+    lines = []
+    original = plotting.new_figure
+
+    def spy(*args, **kwargs):
+        fig, axes = original(*args, **kwargs)
+        lines.append(fig)
+        return fig, axes
+
+    plotting.new_figure = spy
+    try:
+        plotting.paper_figures(results, tmp_path, "phase2-smooth")
+    finally:
+        plotting.new_figure = original
+    drawn = [line for line in lines[0].axes[0].get_lines() if line.get_label().startswith("plant")]
+    assert len(drawn) == 7 and len({to_rgba(line.get_color()) for line in drawn}) == 7
+
+
+def test_importing_and_plotting_leave_the_matplotlib_backend_alone(tmp_path):
+    """A notebook's backend is not switched to Agg by importing the workbench or drawing its figures."""
+    code = f"""
+import matplotlib
+matplotlib.use("svg")
+import workbench.plotting, workbench.reduction, workbench.study_report, workbench.runs
+from workbench.runs import simulate_and_write
+simulate_and_write(["two-dof"], "phase2-smooth", {{}}, r"{tmp_path}", duration=1.0)
+print(matplotlib.get_backend())
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=100, check=True)
+    assert out.stdout.strip().lower() == "svg"
+    assert (tmp_path / "speeds.png").is_file()
+
+
+def test_torque_channel_reduction_report_is_in_one_channel_set():
+    """For a ROM balanced in the torque channels, the report's singular values are those of the
+    drive-closed system (closed here by hand with the drive's linear gains, workbench.drive, and
+    python-control's hsvd), and σ_{r+1} <= measured per-unit error <= the bound 2·Σσ_{i>r} holds
+    in those channels. (Before: singular values of the voltage channels, bound of the torque ones.)"""
+    import control
+
+    from plants.rom import channel_scales, reduce_plant, NOMINAL_TORQUE
+    from workbench.drive import Drive
+    from workbench.reduction import reduction_report
+
+    full = plants.build_plant("multi-dof", 2, {"n_dof": 40})
+    rom = reduce_plant(full, 10, channels="torque")
+    report = reduction_report(rom)
+    sys_ = full.linear_part()
+    g = Drive(full, 0.02).linear_gains()
+    names = list(sys_.output_labels)
+    k_x = g["omega_td"] * sys_.C[names.index("omega_td")] + g["current"] * sys_.C[names.index("current")]
+    A = sys_.A + np.outer(sys_.B[:, 0], k_x)
+    B = np.column_stack([sys_.B[:, 0] * g["torque"], sys_.B[:, 1]])
+    C = sys_.C + np.outer(sys_.D[:, 0], k_x)
+    D = np.column_stack([sys_.D[:, 0] * g["torque"], sys_.D[:, 1]])
+    outputs = channel_scales(full, sys_)[1]
+    inputs = np.array([NOMINAL_TORQUE, NOMINAL_TORQUE])
+    unit = control.ss(A, B * inputs, C / outputs[:, None], D * inputs / outputs[:, None])
+    by_hand = np.sort(np.real(control.hsvd(unit)))[::-1]
+    hsv = np.array(report["hankel_singular_values"])
+    assert hsv[:12] == pytest.approx(by_hand[:12], rel=1e-8)
+    assert hsv[10] <= report["error_hinf_per_unit"] <= report["error_bound_per_unit"]
+    assert report["error_bound_per_unit"] == pytest.approx(2 * hsv[10:].sum(), rel=1e-12)
