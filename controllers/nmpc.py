@@ -140,6 +140,7 @@ class Nmpc:
         plugin, options = SOLVERS[s["solver"]]
         options = {**options, "expand": True, _ITERATIONS[s["solver"]]: int(s["max_iter"])}
         self.solver = ca.nlpsol("nmpc", plugin, nlp, options)
+        self._nlp = nlp
 
     def _unpack(self, wv: np.ndarray):
         nx, n = self.layout
@@ -243,6 +244,45 @@ class Nmpc:
             return float(fallback_u)
         info["source"] = "hold"
         return self.applied
+
+    def linearised_law(self, x: np.ndarray, r: float, u_last: float, disturbance: float = 0.0,
+                       rel_step: float = 1e-4) -> dict:
+        """The first optimal move T*_0(x̂, r, T*_−1, d) linearised at a point, by central differences of
+        converged solves (IPOPT to 1e-12, warm-started from the solution at the point).
+
+        Returns ``command`` [N·m] at the point and the derivatives ``state`` (∂T*/∂x̂, one per model
+        state), ``reference`` (∂T*/∂r [N·m·s/rad]), ``last`` (∂T*/∂T*_−1) and ``disturbance`` (∂T*/∂d).
+        Each step is ``rel_step`` of the quantity's scale (its magnitude at the point, at least 1).
+        """
+        precise = ca.nlpsol("nmpc_precise", "ipopt", self._nlp, {
+            **SOLVERS["ipopt"][1], "expand": True, "ipopt.tol": 1e-12, "ipopt.acceptable_tol": 1e-12,
+            "ipopt.max_iter": 500, "ipopt.mu_init": 1e-8})
+        nx, n = self.layout
+        base = np.concatenate([np.asarray(x, float), [r, u_last, disturbance]])
+        guess = np.concatenate([np.concatenate([base[:nx], [u_last, 0.0]]) for _ in range(n)] + [base[:nx]])
+
+        def solve(p, start, lam_x, lam_g):
+            sol = precise(x0=start, p=p, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg,
+                          lam_x0=lam_x, lam_g0=lam_g)
+            if not precise.stats().get("success", False):
+                raise RuntimeError(f"NMPC linearisation: a solve did not converge ({precise.stats()['return_status']})")
+            return sol
+
+        at = solve(base, guess, np.zeros(len(self.lbw)), np.zeros(len(self.lbg)))
+        warm = (np.array(at["x"]).ravel(), np.array(at["lam_x"]).ravel(), np.array(at["lam_g"]).ravel())
+        derivative = np.zeros(len(base))
+        for i in range(len(base)):
+            h = rel_step * max(abs(base[i]), 1.0)
+            moves = []
+            for sign in (1.0, -1.0):
+                p = base.copy()
+                p[i] += sign * h
+                start = warm[0].copy()
+                start[:nx] = p[:nx]
+                moves.append(float(np.array(solve(p, start, warm[1], warm[2])["x"]).ravel()[nx]))
+            derivative[i] = (moves[0] - moves[1]) / (2.0 * h)
+        return {"command": float(warm[0][nx]), "state": derivative[:nx], "reference": float(derivative[nx]),
+                "last": float(derivative[nx + 1]), "disturbance": float(derivative[nx + 2])}
 
     def predicted(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The last successful solution: (states x_0..x_N, torque commands T*_0..T*_N−1 [N·m]), or None."""

@@ -164,6 +164,23 @@ class PredictionModel:
         return cls(plant.name, A_d, b_t, b_f, outputs, friction_feed, voltage,
                    t_s, t_c, gamma, friction_smoothing, dt, phi, g_torque, g_start, g_end)
 
+    def steady_state(self, omega_bit: float) -> tuple[np.ndarray, float]:
+        """The model's steady sliding state at bit speed ``omega_bit`` [rad/s] and the torque command
+        T* [N·m] that holds it: A_d·x + b_T·T* + b_f·T̃_f(ω_b) = 0 with c_b·x = ω_b."""
+        n = self.nx
+        M = np.zeros((n + 1, n + 1))
+        M[:n, :n], M[:n, n], M[n, :n] = self.A, self.b_torque, self.bit_row
+        rhs = np.concatenate([-self.b_friction * float(self.friction(omega_bit)), [omega_bit]])
+        solution = np.linalg.solve(M, rhs)
+        return solution[:n], float(solution[n])
+
+    def torque_column(self, x: np.ndarray, torque: float, disturbance: float = 0.0) -> np.ndarray:
+        """∂x_k+1/∂T* of :meth:`step` at (x, T*) [1/(N·m) in state units], through the implicit end friction."""
+        cb, beta = self.bit_row, float(self.bit_row @ self.gamma_end)
+        w = float(cb @ self.step(x, torque, disturbance)[0])
+        return self.gamma_torque + self.gamma_end * self.slope(w) * float(cb @ self.gamma_torque) / (
+            1.0 - beta * self.slope(w))
+
     def friction(self, omega):
         """The surrogate friction T̃_f(ω) [N·m] (numpy or CasADi)."""
         return surrogate_friction(omega, self.t_static, self.t_coulomb, self.gamma, self.eps)

@@ -17,10 +17,13 @@ import control
 import numpy as np
 from scipy.linalg import expm
 
+from controllers.estimators import TrueState
 from controllers.linear import CONTROLLER_INPUTS
+from controllers.nmpc import Nmpc
+from plants.validation import ConfigError
 from workbench.drive import Drive, DriveLimits
 
-__all__ = ["closed_loop", "stability_report"]
+__all__ = ["closed_loop", "nmpc_closed_loop", "stability_report"]
 
 
 def _zoh(A, B, dt):
@@ -106,9 +109,109 @@ def _margins(opened, dt) -> tuple[float | None, float | None]:
     return gm, pm
 
 
+def _steady_estimator(model, estimator, plant_outputs: dict, x_star, torque_star):
+    """The estimator linearised at the model's steady state, in the form
+
+        z_k+1 = Ez·z_k + Ex·x_k + Ex1·x_k+1 + Et·T*_k,   x̂_k = Sz·z_k + Sx·x_k,   d̂_k = dz·z_k,
+
+    with x the plant's state, z the estimator's own (none for a state solved from the outputs)."""
+    nx = model.nx
+    if isinstance(estimator, TrueState) and estimator.exact:  # x̂ solved from the truth's outputs
+        rows = np.array([plant_outputs[n] for n in estimator.names])
+        Sx = np.linalg.lstsq(estimator.rows, rows, rcond=None)[0]
+        return (np.zeros((0, 0)), np.zeros((0, Sx.shape[1])), np.zeros((0, Sx.shape[1])), np.zeros(0),
+                np.zeros((nx, 0)), Sx, np.zeros(0))
+    n_plant = plant_outputs["omega_bit"].shape[0]
+    if isinstance(estimator, TrueState):  # the model driven by the truth's friction (slope s at the point)
+        slope = plant_outputs["friction_slope"]
+        cb = plant_outputs["omega_bit"]
+        return (model.phi, np.outer(model.gamma_start, cb) * slope, np.outer(model.gamma_end, cb) * slope,
+                model.gamma_torque, np.eye(nx), np.zeros((nx, n_plant)), np.zeros(nx))
+    # Extended Kalman filter with its steady-state gain at the point (Riccati iterated to convergence).
+    _, jac, jac_d = model.step(x_star, torque_star, 0.0)
+    J = np.eye(nx + 1)
+    J[:nx, :nx], J[:nx, nx] = jac, jac_d
+    G = np.concatenate([model.torque_column(x_star, torque_star), [0.0]])
+    H = np.array([np.concatenate([model.outputs[n][0], [0.0]]) for n, _ in estimator.channels])
+    hd = np.array([model.outputs[n][1] for n, _ in estimator.channels])
+    R = np.diag([sigma**2 for _, sigma in estimator.channels])
+    P = estimator.Q.copy()
+    for _ in range(20000):
+        P_pred = J @ P @ J.T + estimator.Q
+        K = np.linalg.solve(H @ P_pred @ H.T + R, H @ P_pred).T
+        I_KH = np.eye(nx + 1) - K @ H
+        updated = I_KH @ P_pred @ I_KH.T + K @ R @ K.T
+        if np.max(np.abs(updated - P)) <= 1e-13 * np.max(np.abs(updated)):
+            break
+        P = updated
+    else:
+        raise ConfigError("stability: the EKF's covariance does not converge at the steady state (no steady gain)")
+    C_meas = np.array([plant_outputs[n] for n, _ in estimator.channels])
+    I_KH = np.eye(nx + 1) - K @ H
+    Sz = np.hstack([np.eye(nx), np.zeros((nx, 1))])
+    dz = np.concatenate([np.zeros(nx), [1.0]])
+    return I_KH @ J, np.zeros((nx + 1, n_plant)), K @ C_meas, I_KH @ G - K @ hd, Sz, np.zeros((nx, n_plant)), dz
+
+
+def nmpc_closed_loop(plant, scenario, nmpc: Nmpc, limits: DriveLimits = DriveLimits()):
+    """(closed loop, loop broken at the torque command) of the NMPC as :func:`closed_loop` gives them.
+
+    The NMPC's first move is linearised at its prediction model's steady state at ω_D
+    (:meth:`~controllers.nmpc.Nmpc.linearised_law`), its estimator there too; the plant (friction
+    slope at ω_D) runs the drive's current loop every ``drive_dt`` with the command held over
+    ``dt``. The loop's state is (plant, estimator, last command); margins as for linear controllers.
+    """
+    sys = plant.linear_part()
+    names = list(sys.output_labels)
+    cb = sys.C[names.index("omega_bit")]
+    slope = plant.friction.sliding_slope(scenario.omega_d, plant.bit_radius, scenario.wob)
+    A = sys.A + np.outer(sys.B[:, 1], cb) * slope
+    tau, ticks = nmpc.drive_dt, round(nmpc.dt / nmpc.drive_dt)
+    Phi, Gam = _zoh(A, sys.B[:, [0]], tau)
+    gains = Drive(plant, tau, limits).linear_gains()
+    k_y = gains["omega_td"] * sys.C[names.index("omega_td")]
+    if "current" in names:
+        k_y = k_y + gains["current"] * sys.C[names.index("current")]
+    step = Phi + np.outer(Gam[:, 0], k_y)
+    M, N = np.eye(len(A)), np.zeros(len(A))
+    for _ in range(ticks):  # over one controller period, the command held
+        M, N = step @ M, step @ N + Gam[:, 0] * gains["torque"]
+    model = nmpc.model
+    x_star, torque_star = model.steady_state(scenario.omega_d)
+    law = nmpc.linearised_law(x_star, scenario.omega_d, torque_star, 0.0)
+    outputs = {n: sys.C[i] for i, n in enumerate(names)}
+    outputs["friction_slope"] = slope
+    Ez, Ex, Ex1, Et, Sz, Sx, dz = _steady_estimator(model, nmpc.estimator, outputs, x_star, torque_star)
+    n, nz = len(A), Ez.shape[0]
+    tx, tz, tu = law["state"] @ Sx, law["state"] @ Sz + law["disturbance"] * dz, law["last"]
+
+    def loop(torque_row, torque_in):
+        """State matrix with T* = torque_row·X + torque_in·T_in, and the T_in column."""
+        F = np.zeros((n + nz + 1, n + nz + 1))
+        F[:n, :n] = M
+        F[n:n + nz, n:n + nz] = Ez
+        F[n:n + nz, :n] = Ex + Ex1 @ M
+        column = np.concatenate([N, Ex1 @ N + Et, [1.0]])
+        return F + np.outer(column, torque_row), (column * torque_in)[:, None]
+
+    torque_row = np.concatenate([tx, tz, [tu]])
+    F, G = loop(torque_row, 1.0)
+    G = G * law["reference"]  # the reference enters through the first move only
+    Cx = np.hstack([sys.C + np.outer(sys.D[:, 0], k_y), np.zeros((len(names), nz)), sys.D[:, [0]] * gains["torque"]])
+    closed = control.ss(F, G, Cx, np.zeros((len(names), 1)), nmpc.dt, inputs=["omega_ref"], outputs=names)
+    Fo, Go = loop(np.zeros(n + nz + 1), 1.0)
+    opened = control.ss(Fo, Go, torque_row[None, :], np.zeros((1, 1)), nmpc.dt, inputs=["torque_in"],
+                        outputs=["torque_cmd"])
+    return closed, opened
+
+
 def stability_report(plant, scenario, controller, limits: DriveLimits = DriveLimits()) -> dict:
-    """Closed-loop poles, modal damping, speed-loop margins and the verdict, as plain data."""
-    closed, opened = closed_loop(plant, scenario, controller, limits)
+    """Closed-loop poles, modal damping, speed-loop margins and the verdict, as plain data
+    (a linear controller as it is; the NMPC linearised, :func:`nmpc_closed_loop`)."""
+    if isinstance(controller, Nmpc):
+        closed, opened = nmpc_closed_loop(plant, scenario, controller, limits)
+    else:
+        closed, opened = closed_loop(plant, scenario, controller, limits)
     dt = controller.dt
     z = np.linalg.eigvals(closed.A)
     z = z[np.argsort(-np.abs(z))]
