@@ -8,13 +8,14 @@ from controllers import build_controller
 from plants.validation import ConfigError
 from workbench.drive import DRIVE_KEYS, DriveLimits
 from workbench.linear import with_reference_speed
+from workbench.measurements import NOISY_CHANNELS, MeasurementSpec
 from workbench.metrics import SSI_DEFINITION, all_metrics
 from workbench.plotting import paper_figures
 from workbench.scenarios import apply_scenario_overrides, get_scenario, load_scenario_file
 from workbench.simulate import simulate
 from workbench.sources import plant_sources, route_overrides
 
-__all__ = ["resolve", "split_controller_settings", "split_drive_limits", "simulate_and_write"]
+__all__ = ["resolve", "split_controller_settings", "split_drive_limits", "split_measurement", "simulate_and_write"]
 
 
 def split_controller_settings(overrides: dict) -> tuple[dict, dict]:
@@ -32,6 +33,29 @@ def split_drive_limits(overrides: dict) -> tuple[DriveLimits, dict]:
     if "torque_limit" in settings:
         raise ConfigError("--set drive.torque_limit: the torque limit is the controller's: use controller.torque_limit")
     return DriveLimits(**settings), {k: v for k, v in overrides.items() if not k.startswith("drive.")}
+
+
+def split_measurement(overrides: dict) -> tuple[MeasurementSpec | None, dict]:
+    """(the rig's measurements with the ``measurement.KEY`` settings — ``noise.CHANNEL`` [SI], ``seed``,
+    ``mwd_period`` [s], ``mwd_delay`` [s] — or None if there are none, the other overrides)."""
+    settings = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("measurement.")}
+    rest = {k: v for k, v in overrides.items() if not k.startswith("measurement.")}
+    if not settings:
+        return None, rest
+    noise, fields = {}, {}
+    valid = [f"noise.{c}" for c in NOISY_CHANNELS] + ["seed", "mwd_period", "mwd_delay"]
+    for key, value in settings.items():
+        if key not in valid:
+            raise ConfigError(f"--set measurement.{key}: unknown; valid: {', '.join('measurement.' + k for k in valid)}")
+        if key.startswith("noise."):
+            noise[key.split(".", 1)[1]] = value
+        elif key == "seed":
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ConfigError(f"measurement.seed = {value!r}: expected an integer >= 0")
+            fields["seed"] = value
+        else:
+            fields[key] = value
+    return MeasurementSpec(noise=noise, **fields), rest
 
 
 def resolve(plant_names: list[str], scenario_name: str | None, overrides: dict,
@@ -77,6 +101,11 @@ def simulate_and_write(
     """
     settings, overrides = split_controller_settings(overrides)
     limits, overrides = split_drive_limits(overrides)
+    measurement, rest = split_measurement(overrides)
+    if measurement is not None and controller == "open-loop":
+        first = next(k for k in overrides if k.startswith("measurement."))
+        raise ConfigError(f"--set {first}: the open-loop drive measures nothing; expected a closed-loop --controller")
+    overrides = rest
     scenario, plants = resolve(plant_names, scenario_name, overrides, plant_files, scenario_file)
     scenarios = {name: with_reference_speed(plant, scenario) for name, plant in plants.items()}
     controllers = {name: build_controller(controller, plant, scenarios[name], settings)
@@ -85,7 +114,7 @@ def simulate_and_write(
     runs = {}
     for name, plant in plants.items():
         result = simulate(plant, scenarios[name], controllers[name], dt=dt, record_interval=record_interval,
-                          duration=duration, drive_limits=limits)
+                          duration=duration, drive_limits=limits, measurement=measurement)
         metrics = all_metrics(result)
         target = out_dir / name
         target.mkdir(parents=True, exist_ok=True)
