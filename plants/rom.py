@@ -108,9 +108,19 @@ def _in_channels(plant, channels: str):
 
 @lru_cache(maxsize=8)
 def _balanced(plant, channels: str = "command"):
+    import warnings
+
     sys, scales, loop = _in_channels(plant, channels)
     unit = per_unit(sys, *scales)
-    return sys, scales, unit, np.real(control.hsvd(unit)), float(control.norm(unit, p="inf")), loop
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a negative Gramian eigenvalue: checked below
+        hsv = np.real(control.hsvd(unit))
+    if not np.all(np.isfinite(hsv)):
+        raise ConfigError(
+            f"plant {plant.name!r}: {int(np.sum(~np.isfinite(hsv)))} of {len(hsv)} Hankel singular values are not "
+            "computable to working accuracy (its Gramians are not positive definite in floating point: modes "
+            "barely damped or many orders of magnitude apart); expected a plant whose modes are all well damped")
+    return sys, scales, unit, hsv, float(control.norm(unit, p="inf")), loop
 
 
 def balanced_channels(plant, channels: str = "command") -> control.StateSpace:

@@ -108,3 +108,27 @@ def test_torque_channel_reduction_report_is_in_one_channel_set():
     assert hsv[:12] == pytest.approx(by_hand[:12], rel=1e-8)
     assert hsv[10] <= report["error_hinf_per_unit"] <= report["error_bound_per_unit"]
     assert report["error_bound_per_unit"] == pytest.approx(2 * hsv[10:].sum(), rel=1e-12)
+
+
+def test_hankel_singular_values_that_are_not_numbers_are_refused(monkeypatch):
+    """A Gramian eigenvalue below zero in floating point makes python-control return NaN singular
+    values (seen once among the generated plant files): refused with the reason, so `linear` reports
+    it in notes instead of printing NaN. (The NaN is injected: no small plant was found that does it.)"""
+    import control
+
+    from plants.rom import hankel_singular_values
+    from plants.validation import ConfigError
+    from workbench.linear import linear_report
+
+    from plants import rom
+
+    plant = plants.build_plant("multi-dof", 2, {"n_dof": 12})
+    rom._balanced.cache_clear()  # computed afresh, with the injected NaN, and not kept for other tests
+    monkeypatch.setattr(rom, "_balanced", rom._balanced.__wrapped__)
+    real = control.hsvd
+    monkeypatch.setattr(control, "hsvd", lambda sys: np.concatenate([real(sys)[:-1], [np.nan]]))
+    with pytest.raises(ConfigError, match="1 of 24 Hankel singular values are not computable"):
+        hankel_singular_values(plant)
+    report = linear_report(plant)
+    assert report["hankel_singular_values"] is None and "not computable" in report["notes"][0]
+    assert len(report["natural_frequencies_hz"]) == 5
