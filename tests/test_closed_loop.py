@@ -111,8 +111,9 @@ def test_poles_agree_with_the_simulated_step_response(plant_name, name, scenario
     """A 0.1 rad/s reference step after 150 s of smooth drilling: the nonlinear simulation's
     bit-speed response (with the same run without the step subtracted, so that what is left of
     the start-up does not count) equals the linearised closed loop's, whose poles are the
-    report's, to within 10 % RMS of the response over the 60 s after the step (measured below
-    1e-4: in slip the friction is nearly flat at these speeds, so the loop is close to linear)."""
+    report's, to within 2e-5 RMS of the response over the 60 s after the step (measured at most
+    3.4e-6, two-dof pi phase 2; 6e-10 to 2e-6 otherwise: in slip the friction is nearly flat at
+    these speeds, so the loop is close to linear). A wrong sign or delay in the loop model is O(1)."""
     scenario = replace(get_scenario(scenario_name), duration=210.0)
     plant = plants.build_plant(plant_name, scenario.phase)
     step_at, step = 150.0, 0.1
@@ -127,7 +128,7 @@ def test_poles_agree_with_the_simulated_step_response(plant_name, name, scenario
     linear = control.forced_response(closed, np.arange(n) * 0.01, np.full(n, step))
     predicted = np.asarray(linear.outputs[list(closed.output_labels).index("omega_bit")])
     err = np.sqrt(np.mean((response - predicted) ** 2)) / np.sqrt(np.mean(predicted**2))
-    assert err < 0.10, err
+    assert err < 2e-5, err
 
 
 @pytest.mark.parametrize("name", CLOSED_LOOP)

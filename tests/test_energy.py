@@ -37,6 +37,8 @@ def test_energy_balance_stick_slip(plant_name, record_interval):
     work = np.trapezoid(r["voltage"] * current, r.t)
     residual = work - np.trapezoid(dissipated, r.t) - (stored[-1] - stored[0])
     assert r.stick_onsets().size > 5  # it is a stick–slip run
-    assert abs(residual) < 0.005 * work
+    # Measured residuals: 2.3e-7 (2-DOF) and 6.0e-6 (200-DOF) of the work; bound 3e-5, 5x the worst. A
+    # friction torque off by one step's ramp, or a transition missed by a step, breaks it by orders.
+    assert abs(residual) < 3e-5 * work
     # The friction dissipates: the bit–rock interface takes a real share of the work.
     assert np.trapezoid(r["torque_friction"] * r["omega_bit"], r.t) > 0.1 * work

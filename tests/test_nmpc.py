@@ -95,10 +95,11 @@ def _stuck_after(result, t0):
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario_name", ["phase2-stick-slip", "phase1-stick-slip"])
 def test_nmpc_with_true_state_removes_stick_slip_on_the_2dof(scenario_name):
-    """Open loop these scenarios stick–slip (ssi > 1, tests/test_paper_results.py); the NMPC on its own model does not."""
+    """Open loop these scenarios stick–slip (ssi > 1, tests/test_paper_results.py); the NMPC on its own model does not:
+    measured ssi 3.5e-8 (phase 2) and 0 (phase 1); bound 1e-4 (a swing of 0.1 % of ω_D would exceed it)."""
     result = nmpc_run(scenario_name, "true")
     metrics = all_metrics(result)
-    assert metrics["ssi"] < 0.1
+    assert metrics["ssi"] < 1e-4
     assert metrics["stick_fraction"] == 0.0
     assert len(_stuck_after(result, START_UP)) == 0
     assert not np.any(result["stuck"][result.t > START_UP])
@@ -107,16 +108,18 @@ def test_nmpc_with_true_state_removes_stick_slip_on_the_2dof(scenario_name):
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario_name", ["phase2-stick-slip", "phase1-stick-slip"])
 def test_nmpc_with_ekf_converges_and_still_mitigates(scenario_name):
+    """The EKF's bit-speed estimate after 20 s: measured RMS 5.6e-5·ω_D (phase 2), 1.3e-5·ω_D (phase 1),
+    bound 3e-4·ω_D; the loop's ssi 4.0e-4 and 8.4e-5, bound 2e-3 (5x the worst each)."""
     result = nmpc_run(scenario_name, "ekf")
     omega_d = get_scenario(scenario_name).omega_d
     t = result.log["t"]
     late = t >= 20.0
     truth = np.interp(t[late], result.t, result["omega_bit"])
     rms = math.sqrt(np.mean((result.log["omega_bit_est"][late] - truth) ** 2))
-    assert rms < 0.05 * omega_d
+    assert rms < 3e-4 * omega_d
     metrics = all_metrics(result)
-    assert metrics["ssi"] < 0.15
-    assert metrics["estimator_rms_omega_bit"] < 0.05 * omega_d
+    assert metrics["ssi"] < 2e-3
+    assert metrics["estimator_rms_omega_bit"] < 3e-4 * omega_d
     assert len(_stuck_after(result, START_UP)) == 0
 
 

@@ -102,16 +102,20 @@ def test_reduce_command_writes_the_report(tmp_path, capsys):
 
 
 def _drive_closed_static_gain(plant, reference_plant):
-    """Static gain from (torque command, friction) to (ω_td, ω_bit) with the current loop closed."""
-    from plants.rom import _drive_loop
+    """Static gain from (torque command, friction) to (ω_td, ω_bit) with the current loop closed — by
+    the drive's own linear gains (workbench.drive), not the reduction's copy of them under test."""
+    from workbench.drive import Drive
 
     s = plant.linear_part()
-    g_t, kappa = _drive_loop(reference_plant, s)
+    names = list(s.output_labels)
+    gains = Drive(reference_plant, 0.01).linear_gains()  # default τ_c = 0.02 s, as rom.channels = torque
+    g_t, kappa = gains["torque"], np.zeros(len(names))
+    kappa[names.index("omega_td")] = gains["omega_td"]
+    kappa[names.index("current")] = gains["current"]
     A, B, C, D = (np.asarray(m, dtype=float) for m in (s.A, s.B, s.C, s.D))
     k = kappa @ C
     gain = (C + np.outer(D[:, 0], k)) @ np.linalg.solve(-(A + np.outer(B[:, 0], k)),
                                                         np.column_stack([B[:, 0] * g_t, B[:, 1]]))
-    names = list(s.output_labels)
     return gain[[names.index("omega_td"), names.index("omega_bit")]]
 
 
