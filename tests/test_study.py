@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from workbench import study
@@ -144,7 +145,8 @@ name = "soft-speed"
     frame = study.collect(tmp_path / "out")
     failed = frame[frame.status == "failed"].iloc[0]
     assert failed.plant == "speed-driven" and "torque-commanded" in failed.error
-    assert frame[frame.status == "ok"].iloc[0].ssi >= 0.0
+    ok = frame[frame.status == "ok"].iloc[0]
+    assert ok.plant == "two-dof" and ok.error == "" and all(np.isfinite([ok.ssi, ok.tracking_rms, ok.stick_fraction]))
     report = (tmp_path / "out" / "report.md").read_text()
     assert "Failed cases" in report and "speed-driven" in report
 
