@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plants.validation import ConfigError, require_finite, require_memory, require_nonnegative, require_positive
+from plants.validation import ConfigError, require_dense_states, require_finite, require_nonnegative, require_positive
 
 __all__ = ["Chain", "uniform_pipe_chain"]
 
@@ -91,7 +91,7 @@ def uniform_pipe_chain(
     if int(count) != count or count < 3:
         raise ConfigError(f"n_dof = {n_disks!r}: expected an integer >= 3")
     n_disks = int(count)
-    require_memory(f"n_dof = {n_disks} ({2 * n_disks} states)", 12 * 16.0 * (2.0 * n_disks) ** 2)
+    require_dense_states(f"n_dof = {n_disks}", n_disks)  # before the disks' tuples are built
     require_positive("string.length", length)
     require_positive("string.polar_moment", polar_moment)
     require_positive("string.shear_modulus", shear_modulus)

@@ -16,7 +16,7 @@ import numpy as np
 from plants.chain import Chain
 from plants.friction import FrictionLaw
 from plants.topdrive import TopDrive
-from plants.validation import require_memory, require_nonnegative, require_positive
+from plants.validation import require_dense_states, require_nonnegative, require_positive
 
 __all__ = ["Bit", "LumpedPlant", "FRICTION_INPUT"]
 
@@ -55,10 +55,7 @@ class LumpedPlant:
         # so list-valued entries of a plant file (chain.inertias, ...) are stored as tuples.
         object.__setattr__(self, "parameters", tuple((str(k), _hashable(v)) for k, v in self.parameters))
         object.__setattr__(self, "sections", tuple(self.sections))
-        # The linear part is dense (n = 2N states) and the simulator diagonalises it: about twelve
-        # n×n arrays of 16 bytes at the peak (A, its eigenvectors and their inverse, slip and stick).
-        states = 2 * self.chain.n_disks
-        require_memory(f"plant {self.name!r} with {self.chain.n_disks} disks ({states} states)", 12 * 16.0 * states**2)
+        require_dense_states(f"plant {self.name!r} with {self.chain.n_disks} disks", self.chain.n_disks)
 
     @property
     def n_disks(self) -> int:

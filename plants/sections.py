@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass
 
 from plants.chain import Chain
-from plants.validation import ConfigError, require_finite, require_memory, require_nonnegative, require_positive
+from plants.validation import ConfigError, require_dense_states, require_finite, require_nonnegative, require_positive
 
 __all__ = ["PipeSection", "chain_from_sections", "tube_polar_moment", "STEEL_WAVE_SPEED"]
 
@@ -56,8 +56,7 @@ class PipeSection:
         elements = require_finite(f"{self.label}.elements", self.elements)
         if int(elements) != elements or elements < 1:
             raise ConfigError(f"{self.label}.elements = {self.elements!r}: expected an integer >= 1")
-        states = 2 * int(elements)  # before any list of disks is built (see LumpedPlant)
-        require_memory(f"{self.label}.elements = {self.elements!r} ({states} states)", 12 * 16.0 * states**2)
+        require_dense_states(f"{self.label}.elements = {self.elements!r}", int(elements))  # before any list is built
         require_nonnegative(f"{self.label}.damping", self.damping)
         require_nonnegative(f"{self.label}.ground_damping", self.ground_damping)
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 __all__ = ["ConfigError", "require_positive", "require_nonnegative", "require_finite", "check_keys", "read_toml",
-           "require_memory", "memory_budget"]
+           "require_memory", "require_dense_states", "memory_budget"]
 
 
 #: The largest magnitude of any configuration number in SI units: seven orders above the largest
@@ -96,6 +96,14 @@ def require_memory(what: str, needed: float) -> None:
     if needed > budget:
         raise ConfigError(f"{what}: needs an estimated {_bytes(needed)} of memory; expected at most {_bytes(budget)} "
                           "(half of this machine's memory)")
+
+
+def require_dense_states(what: str, disks: int) -> None:
+    """Raise, before anything is built, if a plant of ``disks`` disks (2·disks states) would not fit: its
+    linear part is dense and the simulator diagonalises it, about twelve n×n arrays of 16 bytes at the
+    peak (A, its eigenvectors and their inverse, for slip and stick)."""
+    states = 2 * int(disks)
+    require_memory(f"{what} ({states} states)", 12 * 16.0 * float(states) ** 2)
 
 
 def _bytes(n: float) -> str:

@@ -210,7 +210,9 @@ def _cmd_study_report(args) -> int:
 
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="workbench", description="Stick-slip control-design workbench")
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}",
+    from workbench.provenance import workbench_version
+
+    parser.add_argument("--version", action="version", version=f"%(prog)s {workbench_version()}",
                         help="print the workbench's version and exit")
     parser.add_argument("--debug", action="store_true", default=False,
                         help="show the Python traceback of an internal error")
@@ -265,12 +267,6 @@ def _parser() -> argparse.ArgumentParser:
     red.add_argument("--tolerance", type=float, help="bound 2·sum(sigma_i>r) relative to ||G||_inf (per unit)")
     red.add_argument("--out", required=True, help="output directory (reduction.json and figures)")
     return parser
-
-
-def _version() -> str:
-    from workbench.provenance import workbench_version
-
-    return workbench_version()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -6,7 +6,7 @@ Units: frequencies in Hz, speeds in rad/s, torques in N·m.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.linalg import eigh
@@ -136,8 +136,6 @@ def with_reference_speed(plant, scenario):
     Several stable states: the fastest (the one the drill string is run for). None: a
     :class:`ConfigError` listing the sliding states and why each does not qualify.
     """
-    from dataclasses import replace
-
     if scenario.omega_d is not None:
         return scenario
     if plant.top_drive.kind != "torque" or scenario.torque is None:
