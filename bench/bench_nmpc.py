@@ -16,10 +16,10 @@ import time
 
 from controllers import build_controller
 from controllers.nmpc import SOLVERS
-from workbench.metrics import solver_metrics
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
-from workbench.sources import PlantSource
+from plants.sources import PlantSource
+from workbench.analysis.metrics import solver_metrics
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
 
 DURATION = 60.0  # s of simulated closed loop
 PROBE = 0.5  # s simulated first, to project the wall time

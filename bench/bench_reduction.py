@@ -12,9 +12,9 @@ import numpy as np
 import plants
 from plants import rom as rom_module
 from plants.rom import reduce_plant
-from workbench import metrics
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
+from workbench.analysis import metrics
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
 
 ORDERS = (12, 16, 20)
 

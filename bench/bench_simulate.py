@@ -12,13 +12,13 @@ import platform
 import time
 
 import numpy as np
+from solve_ivp_baseline import simulate_solve_ivp
 
 import plants
-from solve_ivp_baseline import simulate_solve_ivp
-from workbench import metrics
-from workbench.scenarios import PAPER_SCENARIOS, get_scenario
-from workbench import simulate as simulate_module
-from workbench.simulate import discretize, simulate
+from workbench.analysis import metrics
+from workbench.sim import loop as simulate_module
+from workbench.sim.loop import discretize, simulate
+from workbench.sim.scenarios import PAPER_SCENARIOS, get_scenario
 
 DT = 1e-3
 

@@ -1,14 +1,12 @@
 """Top-drive controllers: discrete-time, physical gains, tuning rules from the plant."""
 
-from controllers.base import Controller
-from controllers.industrial import (
-    CONTROLLER_KEYS, build_pi, build_soft_speed, build_soft_torque, build_z_torque,
-)
+from controllers.base import Controller, TorqueController
+from controllers.industrial import INDUSTRIAL, build_industrial
 from controllers.linear import CONTROLLER_INPUTS, LinearController
 from controllers.open_loop import OpenLoop
 from plants.validation import ConfigError
 
-__all__ = ["Controller", "OpenLoop", "LinearController", "CONTROLLERS", "CONTROLLER_INPUTS", "build_controller"]
+__all__ = ["Controller", "TorqueController", "OpenLoop", "LinearController", "CONTROLLERS", "CONTROLLER_INPUTS", "build_controller"]
 
 #: Controller names known to the command line, with a one-line description.
 CONTROLLERS = {
@@ -21,10 +19,6 @@ CONTROLLERS = {
     "nmpc": "nonlinear MPC on CasADi (multiple shooting, smooth friction), true state or EKF, fallback soft-speed",
 }
 
-_BUILDERS = {"pi": build_pi, "soft-speed": build_soft_speed, "soft-torque": build_soft_torque,
-             "z-torque": build_z_torque}
-
-
 def build_controller(name: str, plant, scenario, settings: dict | None = None):
     """The controller ``name`` tuned for ``plant`` (its tuning rules), with ``settings`` overriding."""
     settings = dict(settings or {})
@@ -36,9 +30,6 @@ def build_controller(name: str, plant, scenario, settings: dict | None = None):
         from controllers.nmpc_setup import build_nmpc  # CasADi is loaded only when asked for
 
         return build_nmpc(plant, scenario, settings)
-    if name not in _BUILDERS:
+    if name not in INDUSTRIAL:
         raise ConfigError(f"controller = {name!r}: unknown; expected one of {', '.join(CONTROLLERS)}")
-    for key in settings:
-        if key not in CONTROLLER_KEYS[name]:
-            raise ConfigError(f"controller.{key}: not a setting of {name!r}; valid: {', '.join(CONTROLLER_KEYS[name])}")
-    return _BUILDERS[name](plant, **settings)
+    return build_industrial(name, plant, settings)

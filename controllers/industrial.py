@@ -26,9 +26,12 @@ import math
 import numpy as np
 
 from controllers.linear import LinearController
+from plants.drive import DriveLimits
+from plants.modes import natural_frequencies
 from plants.validation import ConfigError, require_nonnegative, require_positive
 
-__all__ = ["CONTROLLER_KEYS", "build_pi", "build_soft_speed", "build_soft_torque", "build_z_torque"]
+__all__ = ["CONTROLLER_KEYS", "INDUSTRIAL", "build_industrial", "build_pi", "build_soft_speed", "build_soft_torque",
+           "build_z_torque"]
 
 _ERROR = np.array([1.0, -1.0, 0.0, 0.0])  # ω_ref − ω_td as a row on (ω_ref, ω_td, torque_surface, torque_td)
 
@@ -55,8 +58,6 @@ def _stiff_kp(plant, dt, z) -> tuple[float, str]:
 def _first_frequency(plant) -> float:
     """The string's first torsional frequency with the top end held [Hz] (how a drilling string
     rings under a speed-controlled top drive; a reduced model: its first oscillatory pole)."""
-    from workbench.linear import natural_frequencies
-
     return float(natural_frequencies(plant, 1, fixed_top=True)[0])
 
 
@@ -92,7 +93,7 @@ def _check(dt, torque_limit, **gains):
         require_nonnegative(f"controller.{key}", value)
 
 
-def build_pi(plant, dt=0.01, kp=None, ki=None, torque_limit=60e3, impedance=None) -> LinearController:
+def build_pi(plant, dt=0.01, kp=None, ki=None, torque_limit=DriveLimits.torque_limit, impedance=None) -> LinearController:
     """Stiff PI speed control: K_p = 50·Z (capped, see :func:`_stiff_kp`), K_i = 5·J_td unless given."""
     require_positive("controller.dt", dt)
     kp, rule = _stiff_kp(plant, dt, _impedance(plant, impedance)) if kp is None else (kp, "given")
@@ -101,7 +102,7 @@ def build_pi(plant, dt=0.01, kp=None, ki=None, torque_limit=60e3, impedance=None
     return _assemble("pi", dt, kp, ki, torque_limit, {"kp": kp, "ki": ki, "kp_rule": rule})
 
 
-def build_soft_speed(plant, dt=0.01, k=4.0, f_t=None, kp=None, ki=None, j_comp=0.0, torque_limit=60e3,
+def build_soft_speed(plant, dt=0.01, k=4.0, f_t=None, kp=None, ki=None, j_comp=0.0, torque_limit=DriveLimits.torque_limit,
                      impedance=None) -> LinearController:
     """Tuned PI: K_p = k·Z, K_i = (2π·f_t)²·J_td, f_t the first torsional frequency; inertia compensation J_comp."""
     _check(dt, torque_limit, k=k, j_comp=j_comp)
@@ -121,7 +122,7 @@ def _high_pass(dt, tau):
     return tau / (tau + dt)
 
 
-def build_soft_torque(plant, dt=0.01, z_st=None, tau_hp=None, kp=None, ki=None, torque_limit=60e3,
+def build_soft_torque(plant, dt=0.01, z_st=None, tau_hp=None, kp=None, ki=None, torque_limit=DriveLimits.torque_limit,
                       impedance=None, correction_limit=0.5) -> LinearController:
     """Surface-torque feedback: c = HPF(torque_surface)/Z_st, Z_st = 4·Z, corner f_1/10; stiff inner PI.
 
@@ -146,7 +147,7 @@ def build_soft_torque(plant, dt=0.01, z_st=None, tau_hp=None, kp=None, ki=None, 
                      correction_limit=correction_limit)
 
 
-def build_z_torque(plant, dt=0.01, alpha=0.25, tau_hp=20.0, tau_lp=0.1, kp=None, ki=None, torque_limit=60e3,
+def build_z_torque(plant, dt=0.01, alpha=0.25, tau_hp=20.0, tau_lp=0.1, kp=None, ki=None, torque_limit=DriveLimits.torque_limit,
                    impedance=None, correction_limit=0.5) -> LinearController:
     """Impedance matching: c = α·HPF(LPF(τ_motor − J_td·dω_td/dt))/Z; stiff inner PI.
 
@@ -180,3 +181,17 @@ CONTROLLER_KEYS = {
     "soft-torque": ("dt", "z_st", "tau_hp", "kp", "ki", "torque_limit", "impedance", "correction_limit"),
     "z-torque": ("dt", "alpha", "tau_hp", "tau_lp", "kp", "ki", "torque_limit", "impedance", "correction_limit"),
 }
+
+
+#: The industrial controllers by name.
+INDUSTRIAL = {"pi": build_pi, "soft-speed": build_soft_speed, "soft-torque": build_soft_torque,
+              "z-torque": build_z_torque}
+
+
+def build_industrial(name: str, plant, settings: dict) -> LinearController:
+    """The industrial controller ``name`` tuned for ``plant`` by its rules, ``settings`` (its keys of
+    :data:`CONTROLLER_KEYS`) overriding."""
+    for key in settings:
+        if key not in CONTROLLER_KEYS[name]:
+            raise ConfigError(f"controller.{key}: not a setting of {name!r}; valid: {', '.join(CONTROLLER_KEYS[name])}")
+    return INDUSTRIAL[name](plant, **settings)

@@ -41,6 +41,13 @@ class LinearController:
     correction_limit: float = math.inf
     x: np.ndarray = field(init=False)
     commands_torque: bool = field(default=True, init=False)
+    reads_truth: bool = field(default=False, init=False)
+    assumed_drive: None = field(default=None, init=False)
+
+    @property
+    def drive_dt(self) -> float:
+        """The drive's current loop runs at the controller's period [s]."""
+        return self.dt
 
     def __post_init__(self) -> None:
         self.x = np.zeros(self.A.shape[0])

@@ -35,6 +35,7 @@ import numpy as np
 
 from controllers.estimators import ExtendedKalman, TrueState
 from controllers.prediction import PredictionModel
+from plants.drive import DRIVE_KEYS, DriveLimits
 
 __all__ = ["Nmpc", "NMPC_DEFAULTS", "SOLVERS"]
 
@@ -57,8 +58,9 @@ NMPC_DEFAULTS = {
     "torque_min": None, "torque_max": None,
     "dt": 0.05, "horizon": 2.0, "drive_dt": 0.01,
     "weight_bit": 1.0, "weight_td": 0.1, "weight_rate": 0.1, "weight_floor": 100.0, "speed_floor": 0.3,
-    "friction_smoothing": 0.1, "torque_limit": 60e3, "torque_rate_limit": 200e3, "voltage_limit": 2000.0,
-    "current_time_constant": 0.02, "solver": "ipopt", "max_iter": 25, "deadline": None,
+    "friction_smoothing": 0.1, "torque_limit": DriveLimits.torque_limit,
+    "torque_rate_limit": DriveLimits.torque_rate_limit, "voltage_limit": DriveLimits.voltage_limit,
+    "current_time_constant": DriveLimits.current_time_constant, "solver": "ipopt", "max_iter": 25, "deadline": None,
     "estimator": "true", "fallback": "soft-speed",
     "ekf_sigma_speed": 0.1, "ekf_sigma_torque": 1000.0, "ekf_sigma_current": 50.0, "ekf_sigma_mwd": 0.2,
     "ekf_sigma_bit": 2000.0, "ekf_sigma_td": 500.0, "ekf_sigma_disturbance": 500.0,
@@ -75,6 +77,8 @@ class Nmpc:
         s = settings
         self.name, self.model, self.settings = "nmpc", model, s
         self.dt, self.drive_dt, self.torque_limit = s["dt"], s["drive_dt"], s["torque_limit"]
+        #: The drive the prediction model and the constraints assume (the loop checks it is the simulated one).
+        self.assumed_drive = DriveLimits(**{key: s[key] for key in DRIVE_KEYS})
         self.fallback, self.description = fallback, description
         self.n = round(s["horizon"] / s["dt"])
         self.torque_scale = max(model.t_static, 1.0)

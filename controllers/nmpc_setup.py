@@ -17,7 +17,8 @@ Settings (``--set controller.KEY=VALUE``; SI units):
   ``speed_floor`` the soft lower bound on ω_b as a fraction of ω_ref, in [0, 1).
 - limits ``torque_limit`` [N·m] (the drive's), ``torque_min`` <= ``torque_max``
   [N·m] (default ∓torque_limit), ``torque_rate_limit`` [N·m/s], ``voltage_limit``
-  [V], ``current_time_constant`` [s] (should match ``drive.*``).
+  [V], ``current_time_constant`` [s]: the drive's (default
+  :class:`plants.drive.DriveLimits`); the simulator refuses a run whose ``drive.*`` differ.
 - ``solver`` (ipopt | fatrop | sqp), ``max_iter`` (>= 0), ``deadline`` [s] or
   none (a slower solve counts as failed: real-time emulation, not deterministic).
 - ``estimator`` (true | ekf) and the EKF's ``ekf_sigma_*`` (speed [rad/s],
@@ -31,9 +32,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from controllers.estimators import ESTIMATORS
+from controllers.industrial import INDUSTRIAL, build_industrial
 from controllers.nmpc import NMPC_DEFAULTS, SOLVERS, Nmpc
 from controllers.prediction import PredictionModel
+from plants.catalog import PLANTS
 from plants.friction import FrictionLaw
+from plants.rom import RomPlant
+from plants.sources import PlantSource
 from plants.validation import ConfigError, require_nonnegative, require_positive
 
 __all__ = ["build_nmpc", "NMPC_KEYS"]
@@ -87,8 +92,6 @@ def _validated(settings: dict) -> dict:
 
 
 def _model_plant(plant, scenario, s: dict):
-    from workbench.sources import PlantSource
-
     name = s["model"]
     if name is None or name == "plant":
         return plant
@@ -102,8 +105,6 @@ def _model_plant(plant, scenario, s: dict):
         if not Path(name).is_file():
             raise ConfigError(f"controller.model = {name!r}: no such plant file")
         return PlantSource("file", str(name)).build(scenario.phase, {})
-    from plants import PLANTS
-
     if name not in PLANTS:
         raise ConfigError(f"controller.model = {name!r}: expected 'plant', 'rom', a plant name "
                           f"({', '.join(PLANTS)}) or a plant file (.toml)")
@@ -126,8 +127,6 @@ def _model_friction(model_plant, s: dict):
 def build_nmpc(plant, scenario, settings: dict | None = None, model_plant=None) -> Nmpc:
     """The NMPC for running ``plant`` under ``scenario``, predicting with ``model_plant`` if given,
     else with the model ``settings["model"]`` names."""
-    from controllers import build_controller
-
     s = _validated(dict(settings or {}))
     if model_plant is not None and s["model"] is not None:
         raise ConfigError("controller.model: the prediction model is given twice (the study's design plant and model)")
@@ -137,13 +136,13 @@ def build_nmpc(plant, scenario, settings: dict | None = None, model_plant=None) 
                                        s["current_time_constant"], _model_friction(model_plant, s))
     fallback = None
     if s["fallback"] != "none":
-        if s["fallback"] in ("nmpc", "open-loop"):
+        if s["fallback"] not in INDUSTRIAL:
             raise ConfigError(f"controller.fallback = {s['fallback']!r}: expected a feedback controller "
-                              "(pi, soft-speed, soft-torque, z-torque) or none")
-        fallback = build_controller(s["fallback"], model_plant, scenario,
+                              f"({', '.join(INDUSTRIAL)}) or none")
+        fallback = build_industrial(s["fallback"], model_plant,
                                     {"dt": s["dt"], "torque_limit": s["torque_limit"]})
     description = {"model_used": model.name, "model_states": model.nx, "model_wob_used": wob}
-    if hasattr(model_plant, "order"):
+    if isinstance(model_plant, RomPlant):
         description["model_rom"] = {"of": model_plant.full.name, "order": model_plant.order,
                                     "channels": model_plant.channels}
     return Nmpc(model, s, fallback, description)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from plants.validation import ConfigError
+from plants.topdrive import constant_command
 
 __all__ = ["OpenLoop"]
 
@@ -20,18 +20,13 @@ class OpenLoop:
     command: float
     name: str = "open-loop"
     dt: float | None = None
+    drive_dt: float | None = None
+    commands_torque: bool = False
+    reads_truth: bool = False
 
     @classmethod
     def from_plant(cls, plant, scenario) -> "OpenLoop":
-        td = plant.top_drive
-        if td.kind == "torque":
-            if scenario.torque is None:
-                raise ConfigError(
-                    f"scenario {scenario.name!r} has no 'torque': a torque-driven top drive run open "
-                    "loop needs the constant motor torque [N·m] (--set torque=...)"
-                )
-            return cls(scenario.torque)
-        return cls(td.open_loop_command(scenario.omega_d))
+        return cls(constant_command(plant.top_drive, scenario))
 
     def reset(self) -> None:
         return None

@@ -2,7 +2,7 @@
 
 State x: the linear part's states (twist coordinates; balanced coordinates for
 a ROM). Input: the top-drive torque command T* [N·m]. The drive's current
-loop (:mod:`workbench.drive`) is substituted in continuous time, so for a
+loop (:func:`plants.drive.drive_closed`) is substituted in continuous time, so for a
 dc-motor the plant input is V = g_T·T* + g_ω·ω_td + g_I·I and the current
 follows I* = T*/(n·K_m) with rate R/L + 1/τ_c; for a ``torque`` top drive the
 input is T* itself. The prediction is
@@ -19,7 +19,7 @@ at every ω ≠ 0, and a stuck bit is modelled as one creeping at
 ω ≈ ε·(T_e/T_s) against a steep slope T_s/ε.
 
 One control interval h = ``dt`` is integrated as the simulator does
-(:mod:`workbench.kernel`), at the coarser step: the linear part exactly
+(:mod:`workbench.sim.kernel`), at the coarser step: the linear part exactly
 (matrix exponential, T* held) and the friction as a first-order hold between
 its values at the interval's ends,
 
@@ -40,6 +40,7 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import expm
 
+from plants.drive import DriveLimits, drive_closed
 from plants.validation import ConfigError, require_positive
 
 __all__ = ["PredictionModel", "surrogate_friction", "surrogate_slope"]
@@ -77,32 +78,22 @@ def _hold_matrices(A: np.ndarray, b_torque: np.ndarray, b_friction: np.ndarray, 
     return phi, gamma_t, e_f - e_g / h, e_g / h
 
 
-def _drive_closed(plant, current_time_constant: float):
-    """(A_d, b_T, b_f, {output: (row, torque feed)}, {output: friction feed}) with the drive substituted."""
-    td = plant.top_drive
-    if td.kind == "speed":
+def _drive_closed(plant, limits: DriveLimits):
+    """(A_d, b_T, b_f, {output: (row, torque feed)}, {output: friction feed}) with the drive substituted
+    (:func:`plants.drive.drive_closed`)."""
+    if plant.top_drive.kind == "speed":
         raise ConfigError(
             f"controller.model: plant {plant.name!r} has a 'speed' top drive; the NMPC commands torque "
             "(top_drive.kind = dc-motor or torque)")
-    sys = plant.linear_part()
+    try:
+        sys = drive_closed(plant, limits)
+    except ConfigError as error:
+        raise ConfigError(f"controller.model: plant {plant.name!r}: {error}") from None
     names = list(sys.output_labels)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    row = {n: C[i] for i, n in enumerate(names)}
-    feed = {n: D[i] for i, n in enumerate(names)}
-    for n in ("omega_td", "omega_bit", "current"):
-        if n in feed and np.any(feed[n] != 0.0):
-            raise ConfigError(f"controller.model: output {n} of {plant.name!r} has a feedthrough; "
-                              "the prediction model needs it to be a function of the state")
-    if td.kind == "dc-motor":
-        gain = td.gear_ratio * td.motor_constant
-        g_t = (td.resistance + td.inductance / current_time_constant) / gain
-        k_x = gain * row["omega_td"] - td.inductance / current_time_constant * row["current"]  # V = g_T·T* + k_x·x
-    else:
-        g_t, k_x = 1.0, np.zeros(A.shape[0])
-    bu, bf = B[:, 0], B[:, 1]
-    outputs = {n: (row[n] + feed[n][0] * k_x, feed[n][0] * g_t) for n in names}
-    friction_feed = {n: feed[n][1] for n in names if feed[n][1] != 0.0}
-    return A + np.outer(bu, k_x), bu * g_t, bf, outputs, friction_feed
+    outputs = {n: (C[i], D[i, 0]) for i, n in enumerate(names)}
+    friction_feed = {n: D[i, 1] for i, n in enumerate(names) if D[i, 1] != 0.0}
+    return A, B[:, 0], B[:, 1], outputs, friction_feed
 
 
 @dataclass(frozen=True)
@@ -142,10 +133,13 @@ class PredictionModel:
     @classmethod
     def from_plant(cls, plant, wob: float, dt: float, friction_smoothing: float, current_time_constant: float,
                    friction=None) -> "PredictionModel":
-        """The model of ``plant`` at weight on bit ``wob`` [N]; ``friction`` (a FrictionLaw) overrides the plant's."""
+        """The model of ``plant`` at weight on bit ``wob`` [N], the drive's current loop at τ_c =
+        ``current_time_constant`` [s]; ``friction`` (a FrictionLaw) overrides the plant's."""
         require_positive("controller.friction_smoothing", friction_smoothing)
         require_positive("controller.model_wob", wob)
-        A_d, b_t, b_f, outputs, friction_feed = _drive_closed(plant, current_time_constant)
+        A_d, b_t, b_f, outputs, friction_feed = _drive_closed(
+            plant, DriveLimits(current_time_constant=require_positive("controller.current_time_constant",
+                                                                      current_time_constant)))
         fr = friction or plant.friction
         t_s = fr.static_torque(plant.bit_radius, wob)
         t_c = fr.coulomb_torque(plant.bit_radius, wob)

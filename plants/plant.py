@@ -10,6 +10,7 @@ with the same members (a reduced-order model, say) simulates the same way.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -42,6 +43,8 @@ class Bit:
 class LumpedPlant:
     """A lumped torsional chain plant of any number of disks N >= 2."""
 
+    #: The simulator engine for a linear string with friction at the bit (:mod:`workbench.sim.engine`).
+    engine: ClassVar[str] = "modal"
     name: str
     top_drive: TopDrive
     chain: Chain

@@ -10,7 +10,7 @@ one, and the exact friction law at the bit.
 ``channels`` says which system is balanced: ``command`` (default) the linear
 part as it is, driven by its own command (armature voltage for a dc-motor);
 ``torque`` the linear part with the drive's current loop closed
-(:mod:`workbench.drive`, τ_c = :data:`DRIVE_TIME_CONSTANT`), driven by the
+(:func:`plants.drive.drive_closed`, the drive's default τ_c), driven by the
 torque command — the system every closed-loop controller drives. A voltage-
 driven motor is so stiff (back-EMF damping (n·K_m)²/R) that the static gain
 from torque to speed is tiny there and its relative error, unimportant in
@@ -23,22 +23,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import ClassVar
 
 import control
 import numpy as np
 
+from plants.drive import DriveLimits, current_loop_gains, drive_closed
 from plants.validation import ConfigError, require_positive
 
 __all__ = [
     "NOMINAL_SPEED", "NOMINAL_TORQUE", "channel_scales", "per_unit", "hankel_singular_values", "balanced_channels",
-    "order_for_tolerance", "RomPlant", "reduce_plant", "CHANNELS", "DRIVE_TIME_CONSTANT",
+    "order_for_tolerance", "RomPlant", "reduce_plant", "CHANNELS", "hankel_tail_bounds",
 ]
 
 NOMINAL_SPEED = 10.0  # rad/s
 NOMINAL_TORQUE = 1e4  # N·m
 NOMINAL_TWIST = 1.0  # rad
-#: The drive's current-loop time constant used for ``channels = "torque"`` [s] (the drive's default).
-DRIVE_TIME_CONSTANT = 0.02
 CHANNELS = ("command", "torque")
 
 
@@ -73,17 +73,11 @@ def _stable_linear_part(plant) -> control.StateSpace:
 
 
 def _drive_loop(plant, sys: control.StateSpace) -> tuple[float, np.ndarray]:
-    """(g_T, κ): the current loop sets the command u = g_T·T* + κ·y (y the outputs, κ nonzero on
-    omega_td and current), as :class:`workbench.drive.Drive` does without limits."""
-    td = plant.top_drive
-    kappa = np.zeros(len(sys.output_labels))
-    if td.kind != "dc-motor":
-        return 1.0, kappa
-    gain = td.gear_ratio * td.motor_constant
-    names = list(sys.output_labels)
-    kappa[names.index("omega_td")] = gain
-    kappa[names.index("current")] = -td.inductance / DRIVE_TIME_CONSTANT
-    return (td.resistance + td.inductance / DRIVE_TIME_CONSTANT) / gain, kappa
+    """(g_T, κ): the drive's current loop (:func:`plants.drive.current_loop_gains`, default τ_c) as
+    u = g_T·T* + κ·y on the outputs y of ``sys``."""
+    gains = current_loop_gains(plant.top_drive, DriveLimits.current_time_constant)
+    kappa = np.array([gains[n] if n in ("omega_td", "current") else 0.0 for n in sys.output_labels])
+    return gains["torque"], kappa
 
 
 def _in_channels(plant, channels: str):
@@ -94,16 +88,12 @@ def _in_channels(plant, channels: str):
     scales = channel_scales(plant, sys)
     if channels == "command":
         return sys, scales, None
-    g_t, kappa = _drive_loop(plant, sys)
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    k_x = kappa @ C
-    closed = control.ss(A + np.outer(B[:, 0], k_x), np.column_stack([B[:, 0] * g_t, B[:, 1]]),
-                        C + np.outer(D[:, 0], k_x), np.column_stack([D[:, 0] * g_t, D[:, 1]]))
+    closed = drive_closed(plant)
     worst = float(np.max(np.linalg.eigvals(closed.A).real))
     if worst >= 0.0:
         raise ConfigError(f"plant {plant.name!r}: with the drive closed the linear part has a pole at "
                           f"Re = {worst:.3g} >= 0; balanced truncation needs it stable")
-    return closed, (np.array([NOMINAL_TORQUE, NOMINAL_TORQUE]), scales[1]), (g_t, kappa)
+    return closed, (np.array([NOMINAL_TORQUE, NOMINAL_TORQUE]), scales[1]), _drive_loop(plant, sys)
 
 
 @lru_cache(maxsize=8)
@@ -136,9 +126,15 @@ def hankel_singular_values(plant, channels: str = "command") -> np.ndarray:
     return _balanced(plant, channels)[3].copy()
 
 
+def hankel_tail_bounds(hsv: np.ndarray) -> np.ndarray:
+    """The a-priori H∞ error bound 2·Σ_{i>r} σ_i of balanced truncation to r = 1, 2, …, n states
+    (entry r − 1; the last is 0), from the Hankel singular values ``hsv`` in descending order."""
+    return 2.0 * np.concatenate([np.cumsum(hsv[::-1])[::-1][1:], [0.0]])
+
+
 def order_for_tolerance(hsv: np.ndarray, norm: float, tolerance: float) -> int:
     """Smallest r whose a-priori bound 2·Σ_{i>r} σ_i is <= tolerance·‖G‖∞."""
-    tails = 2.0 * np.concatenate([np.cumsum(hsv[::-1])[::-1][1:], [0.0]])
+    tails = hankel_tail_bounds(hsv)
     return int(np.flatnonzero(tails <= tolerance * norm)[0]) + 1
 
 
@@ -165,6 +161,7 @@ def _reduced(plant, order: int, channels: str = "command") -> control.StateSpace
 class RomPlant:
     """A reduced-order model of ``full`` with ``order`` states; same inputs, outputs and bit."""
 
+    engine: ClassVar[str] = "modal"
     full: object
     order: int
     channels: str = "command"
@@ -202,7 +199,7 @@ class RomPlant:
 
     def error_bound(self) -> float:
         """The a-priori bound 2·Σ_{i>r} σ_i of the per-unit H∞ error (in its ``channels``)."""
-        return float(2.0 * np.sum(hankel_singular_values(self.full, self.channels)[self.order:]))
+        return float(hankel_tail_bounds(hankel_singular_values(self.full, self.channels))[self.order - 1])
 
     def config(self) -> dict:
         full = self.full.config()

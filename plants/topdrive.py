@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from plants.validation import ConfigError, require_nonnegative, require_positive
 
-__all__ = ["TopDrive", "TOP_DRIVE_KINDS"]
+__all__ = ["TopDrive", "TOP_DRIVE_KINDS", "constant_command"]
 
 TOP_DRIVE_KINDS = ("dc-motor", "torque", "speed")
 
@@ -59,3 +59,16 @@ class TopDrive:
             "top_drive.kind = 'torque': the open-loop drive of a torque source needs the "
             "scenario's constant motor torque, not a speed"
         )
+
+
+def constant_command(top_drive: TopDrive, scenario) -> float:
+    """The open-loop drive's constant command at ``scenario`` in the plant's input unit: V = K_m·n·ω_D [V]
+    (dc-motor), ω_D [rad/s] (speed source) or the scenario's ``torque`` [N·m] (torque source)."""
+    if top_drive.kind == "torque":
+        if scenario.torque is None:
+            raise ConfigError(
+                f"scenario {scenario.name!r} has no 'torque': a torque-driven top drive run open "
+                "loop needs the constant motor torque [N·m] (--set torque=...)"
+            )
+        return scenario.torque
+    return top_drive.open_loop_command(scenario.omega_d)

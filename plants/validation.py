@@ -15,6 +15,9 @@ __all__ = ["ConfigError", "require_positive", "require_nonnegative", "require_fi
 #: The largest magnitude of any configuration number in SI units: seven orders above the largest
 #: physical one (the shear modulus of steel, 8e10 Pa); past it the linear part's arithmetic overflows.
 MAX_MAGNITUDE = 1e18
+#: The smallest magnitude of a nonzero configuration number: its reciprocal (a 1/J or 1/L in the linear
+#: part) must stay below MAX_MAGNITUDE too.
+MIN_MAGNITUDE = 1.0 / MAX_MAGNITUDE
 
 
 class ConfigError(ValueError):
@@ -33,6 +36,8 @@ def require_finite(field: str, value: float) -> float:
         raise ConfigError(f"{field} = {value!r}: expected a finite number")
     if abs(number) > MAX_MAGNITUDE:
         raise ConfigError(f"{field} = {value!r}: expected a finite number of magnitude <= {MAX_MAGNITUDE:g} (SI units)")
+    if 0.0 < abs(number) < MIN_MAGNITUDE:
+        raise ConfigError(f"{field} = {value!r}: expected 0 or a number of magnitude >= {MIN_MAGNITUDE:g} (SI units)")
     return number
 
 

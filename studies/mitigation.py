@@ -12,9 +12,9 @@ import sys
 
 import plants
 from controllers import build_controller
-from workbench import metrics
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
+from workbench.analysis import metrics
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
 
 CONTROLLERS = ("open-loop", "pi", "soft-torque", "soft-speed", "z-torque")
 PLANTS = (("two-dof", {}), ("multi-dof", {}), ("multi-dof J_td=2122.3", {"top_drive.inertia": 2122.3}))
@@ -33,7 +33,7 @@ def main() -> int:
                 cells.append(f"{metrics.ssi(r):.3f} / {metrics.stick_fraction(r):.3f} / "
                              f"{metrics.torque_surface_range(r) / 1e3:.1f}")
             print(f"| {scenario_name} | {label} | " + " | ".join(cells) + " |", flush=True)
-    print("\nCells: ssi / stick_fraction / torque_surface_range [kN·m], last 40 s of 100 s.")
+    print("\nCells: ssi / stick_fraction / torque_surface_range [kN·m], last {metrics.DEFAULT_WINDOW:g} s of 100 s.")
     return 0
 
 

@@ -18,10 +18,10 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from controllers import build_controller
-from workbench.metrics import all_metrics
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
-from workbench.sources import PlantSource
+from plants.sources import PlantSource
+from workbench.analysis.metrics import DEFAULT_WINDOW, all_metrics
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
 from workbench.threads import one_blas_thread
 
 SCENARIOS = ("phase1-stick-slip", "phase2-stick-slip")
@@ -83,7 +83,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "nmpc_fidelity.json").write_text(json.dumps(rows, indent=2, default=float))
     (out / "nmpc_fidelity.md").write_text(
-        f"NMPC fidelity gap ({args.duration:g} s runs, metrics over the last 40 s); "
+        f"NMPC fidelity gap ({args.duration:g} s runs, metrics over the last {DEFAULT_WINDOW:g} s); "
         f"`python studies/nmpc_fidelity.py --out {args.out}`\n\n" + _table(rows))
     print(f"table in {out / 'nmpc_fidelity.md'}")
 

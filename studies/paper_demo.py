@@ -13,9 +13,9 @@ import sys
 import time
 from pathlib import Path
 
-from workbench.metrics import SSI_DEFINITION
+from workbench.analysis.metrics import DEFAULT_WINDOW, SSI_DEFINITION
 from workbench.runs import simulate_and_write
-from workbench.scenarios import PAPER_SCENARIOS, SCENARIOS
+from workbench.sim.scenarios import PAPER_SCENARIOS, SCENARIOS
 
 PLANTS = ["two-dof", "multi-dof"]
 COLUMNS = ["ssi", "stick_fraction", "omega_bit_peak_ratio", "period", "torque_surface_range", "tracking_rms", "settling_time"]
@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# The paper's scenarios on the 2-DOF and the 200-DOF model",
         "",
-        f"Metrics over the last 40 s of each 100 s run. {SSI_DEFINITION}; stick_fraction: share of the window "
+        f"Metrics over the last {DEFAULT_WINDOW:g} s of each 100 s run. {SSI_DEFINITION}; stick_fraction: share of the window "
         "with |omega_bit| < 0.01 rad/s; period: mean time between stick onsets [s]; torque_surface_range [N·m]; "
         "tracking_rms [rad/s]; settling_time: 5 % band of omega_D [s].",
         "",

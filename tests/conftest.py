@@ -7,8 +7,8 @@ from functools import lru_cache
 import pytest
 
 import plants
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
 
 FIDELITIES = ("two-dof", "multi-dof")
 

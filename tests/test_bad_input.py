@@ -9,8 +9,8 @@ import pytest
 import plants
 from controllers import OpenLoop
 from workbench.cli import main
-from workbench.scenarios import get_scenario
-from workbench.simulate import SimulationError, simulate
+from workbench.sim.loop import SimulationError, simulate
+from workbench.sim.scenarios import get_scenario
 
 CASES = [
     # (extra arguments, words the message must contain)
@@ -106,6 +106,7 @@ def test_non_finite_state_stops_with_the_time():
 
 class _FailsAtOneSecond:
     name, dt, commands_torque, torque_limit = "broken", 0.01, True, 60e3
+    drive_dt, reads_truth, assumed_drive = 0.01, False, None
 
     def reset(self):
         pass

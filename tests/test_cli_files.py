@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from workbench.cli import main
-from workbench.scenarios import load_scenario_file
 from plants.validation import ConfigError
+from workbench.cli import main
+from workbench.sim.scenarios import load_scenario_file
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_FILE = str(ROOT / "studies" / "plant_files" / "paper-phase2-200dof.toml")

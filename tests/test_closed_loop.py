@@ -9,13 +9,13 @@ import pytest
 import plants
 from controllers import build_controller
 from controllers.industrial import build_pi
+from plants.drive import DriveLimits
 from plants.rom import reduce_plant
-from workbench import metrics
-from workbench.drive import DriveLimits
-from workbench.measurements import MeasurementSpec, Measurements
-from workbench.scenarios import PAPER_SCENARIOS, get_scenario
-from workbench.simulate import simulate
-from workbench.stability import closed_loop, stability_report
+from workbench.analysis import metrics
+from workbench.analysis.stability import closed_loop, stability_report
+from workbench.sim.loop import simulate
+from workbench.sim.measurements import Measurements, MeasurementSpec
+from workbench.sim.scenarios import PAPER_SCENARIOS, get_scenario
 
 CLOSED_LOOP = ("pi", "soft-torque", "soft-speed", "z-torque")
 WIDE_OPEN = DriveLimits(torque_rate_limit=1e12)

@@ -9,7 +9,7 @@ period and 0 for the stick fraction (10 ms samples).
 import pytest
 
 from tests.conftest import FIDELITIES
-from workbench import metrics
+from workbench.analysis import metrics
 
 
 @pytest.mark.parametrize("plant_name", FIDELITIES)

@@ -8,11 +8,11 @@ import json
 import pytest
 
 import plants
-from workbench import kernel
 from workbench.cli import main
 from workbench.errors import SimulationError
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
+from workbench.sim import kernel
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
 
 pytestmark = pytest.mark.timeout(120)
 

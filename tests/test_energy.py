@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import plants
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
 
 
 @pytest.mark.parametrize("plant_name, record_interval", [("two-dof", 0.001), ("multi-dof", 0.005)])

@@ -7,9 +7,9 @@ import pytest
 from scipy.optimize import brentq
 
 import plants
-from workbench.linear import equilibria, with_reference_speed
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
+from plants.equilibria import equilibria
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario, with_reference_speed
 
 PLANT = plants.build_plant("navarro-lopez-2dof", None)
 SCENARIO = get_scenario("navarro-lopez-stick-slip")

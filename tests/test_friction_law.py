@@ -87,9 +87,9 @@ def test_bit_never_moves_while_stuck(run, plant_name):
 def test_speed_driven_two_dof_sticks_exactly():
     # Stuck, its only other state (the twist) just integrates the top-drive speed: the held
     # dynamics are reduced to the null space of the bit speed, so this is no defective case.
-    from workbench.scenarios import get_scenario
-    from workbench.simulate import simulate
     import plants
+    from workbench.sim.loop import simulate
+    from workbench.sim.scenarios import get_scenario
 
     r = simulate(plants.build_plant("two-dof", 2, {"top_drive.kind": "speed"}), get_scenario("phase2-stick-slip"))
     stuck = r["stuck"] == 1.0

@@ -17,8 +17,8 @@ import hashlib
 import numpy as np
 import plants
 from controllers import build_controller
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
+from workbench.sim.scenarios import get_scenario
+from workbench.sim.loop import simulate
 scenario = get_scenario("phase2-stick-slip")
 digest = hashlib.sha256()
 for name, over in (("two-dof", {}), ("multi-dof", {"n_dof": 20})):

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from workbench import metrics
-from workbench.result import SimResult
+from workbench.analysis import metrics
+from workbench.sim.result import SimResult
 
 
 def _result(t, omega_bit, omega_d=10.0, events=None, **extra):

@@ -11,9 +11,9 @@ import pytest
 import plants
 from controllers import build_controller
 from controllers.prediction import PredictionModel, surrogate_friction
-from workbench.metrics import all_metrics
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
+from workbench.analysis.metrics import all_metrics
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
 
 #: After this the closed loop has left its start-up (the bit breaks away within ~7 s in every case) [s].
 START_UP = 10.0
@@ -151,7 +151,7 @@ class _NaNMeasurements:
 
     def __init__(self, inner, t0, t1):
         self.inner, self.t0, self.t1 = inner, t0, t1
-        for name in ("name", "dt", "drive_dt", "torque_limit", "commands_torque", "reads_truth"):
+        for name in ("name", "dt", "drive_dt", "torque_limit", "commands_torque", "reads_truth", "assumed_drive"):
             setattr(self, name, getattr(inner, name))
 
     def reset(self):

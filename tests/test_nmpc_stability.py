@@ -12,10 +12,10 @@ import pytest
 
 import plants
 from controllers import build_controller
+from workbench.analysis.stability import nmpc_closed_loop
 from workbench.cli import main
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
-from workbench.stability import nmpc_closed_loop
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
 
 STEP_AT, STEP, PERIOD = 35.0, 0.1, 0.05
 

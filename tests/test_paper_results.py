@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import FIDELITIES
-from workbench import metrics
+from workbench.analysis import metrics
 
 START_UP = 30.0  # [s] the paper's start-up transients are over by then (its Figs. 7–18)
 

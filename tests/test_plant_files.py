@@ -10,8 +10,8 @@ from scipy.optimize import brentq
 
 import plants
 from plants.files import load_plant_file, plant_from_table
+from plants.modes import natural_frequencies
 from plants.validation import ConfigError
-from workbench.linear import natural_frequencies
 
 ROOT = Path(__file__).resolve().parents[1]
 G, RHO = 79.6e9, 7850.0

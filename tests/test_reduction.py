@@ -7,11 +7,11 @@ import plants
 from plants.rom import channel_scales, hankel_singular_values, order_for_tolerance, per_unit, reduce_plant
 from plants.validation import ConfigError
 from tests.conftest import paper_run
-from workbench import metrics
+from workbench.analysis import metrics
+from workbench.analysis.reduction import hinf_error
 from workbench.cli import main
-from workbench.reduction import hinf_error
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
 
 SMALL = plants.build_plant("multi-dof", 2, {"n_dof": 30})  # 60 states: H∞ norms in milliseconds
 
@@ -103,8 +103,8 @@ def test_reduce_command_writes_the_report(tmp_path, capsys):
 
 def _drive_closed_static_gain(plant, reference_plant):
     """Static gain from (torque command, friction) to (ω_td, ω_bit) with the current loop closed — by
-    the drive's own linear gains (workbench.drive), not the reduction's copy of them under test."""
-    from workbench.drive import Drive
+    the drive's own linear gains (plants.drive), not the reduction's copy of them under test."""
+    from plants.drive import Drive
 
     s = plant.linear_part()
     names = list(s.output_labels)

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 import plants
-from workbench.scenarios import get_scenario
-from workbench.simulate import simulate
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
 
 _SPEC = importlib.util.spec_from_file_location(
     "solve_ivp_baseline", Path(__file__).resolve().parents[1] / "bench" / "solve_ivp_baseline.py"

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import plants
-from workbench.measurements import MeasurementSpec, Measurements
-from workbench.scenarios import get_scenario
+from workbench.sim.measurements import Measurements, MeasurementSpec
+from workbench.sim.scenarios import get_scenario
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -41,7 +41,7 @@ def test_paper_figures_draw_every_plant_in_its_own_colour(tmp_path):
     from matplotlib.colors import to_rgba
 
     from workbench import plotting
-    from workbench.simulate import simulate
+    from workbench.sim.loop import simulate
 
     scenario = get_scenario("phase2-smooth")
     base = simulate(plants.build_plant("two-dof", 2), scenario, duration=1.0)
@@ -68,7 +68,7 @@ def test_importing_and_plotting_leave_the_matplotlib_backend_alone(tmp_path):
     code = f"""
 import matplotlib
 matplotlib.use("svg")
-import workbench.plotting, workbench.reduction, workbench.study_report, workbench.runs
+import workbench.plotting, workbench.analysis.reduction, workbench.study.reporting, workbench.runs
 from workbench.runs import simulate_and_write
 simulate_and_write(["two-dof"], "phase2-smooth", {{}}, r"{tmp_path}", duration=1.0)
 print(matplotlib.get_backend())
@@ -80,14 +80,14 @@ print(matplotlib.get_backend())
 
 def test_torque_channel_reduction_report_is_in_one_channel_set():
     """For a ROM balanced in the torque channels, the report's singular values are those of the
-    drive-closed system (closed here by hand with the drive's linear gains, workbench.drive, and
+    drive-closed system (closed here by hand with the drive's linear gains, plants.drive, and
     python-control's hsvd), and σ_{r+1} <= measured per-unit error <= the bound 2·Σσ_{i>r} holds
     in those channels. (Before: singular values of the voltage channels, bound of the torque ones.)"""
     import control
 
-    from plants.rom import channel_scales, reduce_plant, NOMINAL_TORQUE
-    from workbench.drive import Drive
-    from workbench.reduction import reduction_report
+    from plants.drive import Drive
+    from plants.rom import NOMINAL_TORQUE, channel_scales, reduce_plant
+    from workbench.analysis.reduction import reduction_report
 
     full = plants.build_plant("multi-dof", 2, {"n_dof": 40})
     rom = reduce_plant(full, 10, channels="torque")
@@ -116,11 +116,10 @@ def test_hankel_singular_values_that_are_not_numbers_are_refused(monkeypatch):
     it in notes instead of printing NaN. (The NaN is injected: no small plant was found that does it.)"""
     import control
 
+    from plants import rom
     from plants.rom import hankel_singular_values
     from plants.validation import ConfigError
-    from workbench.linear import linear_report
-
-    from plants import rom
+    from workbench.analysis.linear import linear_report
 
     plant = plants.build_plant("multi-dof", 2, {"n_dof": 12})
     rom._balanced.cache_clear()  # computed afresh, with the injected NaN, and not kept for other tests

@@ -228,7 +228,7 @@ def test_cases_computed_by_other_code_are_recomputed(reference, tmp_path):
     import json
 
     from workbench.provenance import code_fingerprint
-    from workbench.study_runner import case_path
+    from workbench.study.runner import case_path
 
     path, _ = reference
     out = tmp_path / "out"
@@ -260,7 +260,7 @@ def test_code_fingerprint_follows_the_source(tmp_path):
     probe = [sys.executable, "-c", "from workbench.provenance import code_fingerprint; print(code_fingerprint())"]
     env = {**os.environ, "PYTHONPATH": str(tmp_path)}
     same = subprocess.run(probe, cwd=tmp_path, env=env, capture_output=True, text=True, check=True).stdout
-    kernel = tmp_path / "workbench" / "kernel.py"
+    kernel = tmp_path / "workbench" / "sim" / "kernel.py"
     kernel.write_text(kernel.read_text().replace("_QUICK_SPAN = 1e-4", "_QUICK_SPAN = 2e-4"))
     changed = subprocess.run(probe, cwd=tmp_path, env=env, capture_output=True, text=True, check=True).stdout
     from workbench.provenance import code_fingerprint

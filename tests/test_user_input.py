@@ -12,8 +12,8 @@ from scipy.optimize import brentq
 import plants
 from plants.files import load_plant_file
 from workbench.cli import main
-from workbench.scenarios import get_scenario, load_scenario_file
-from workbench.simulate import simulate
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario, load_scenario_file
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -59,7 +59,7 @@ def test_single_spring_chain_file_is_the_two_dof_model(tmp_path, capsys):
                  "--out", str(out), "--no-plots"]) == 0
     mine = json.loads((out / "chain" / "metrics.json").read_text())["metrics"]
     scenario = get_scenario("phase2-stick-slip")
-    from workbench.metrics import all_metrics
+    from workbench.analysis.metrics import all_metrics
     reference = all_metrics(simulate(plants.build_plant("two-dof", 2), scenario, duration=30.0))
     for key in ("ssi", "stick_fraction", "omega_bit_peak_ratio", "period"):
         assert mine[key] == pytest.approx(reference[key], rel=1e-12), key  # the same model, the same arithmetic
@@ -82,7 +82,7 @@ def test_speed_driven_chain_of_three_disks(tmp_path):
     # det([[k1+k2 − w²J1, −k2], [−k2, k2 − w²Jb]]) = 0, a quadratic in w².
     a, b, c = J1 * Jb, -((k1 + k2) * Jb + k2 * J1), k1 * k2
     w2 = sorted(np.roots([a, b, c]).real)
-    from workbench.linear import natural_frequencies
+    from plants.modes import natural_frequencies
     assert natural_frequencies(plant, 2) == pytest.approx(np.sqrt(w2) / (2 * math.pi), rel=1e-12)
     result = simulate(plant, get_scenario("phase2-smooth"), duration=20.0)
     assert result["omega_td"][-1] == pytest.approx(13.0)  # the speed source holds ω_D

@@ -9,9 +9,9 @@ from pathlib import Path
 from controllers import CONTROLLERS
 from plants import PLANTS
 from plants.validation import ConfigError
-from workbench.overrides import parse_assignments
-from workbench.scenarios import SCENARIOS
 from workbench.errors import SimulationError
+from workbench.overrides import parse_assignments
+from workbench.sim.scenarios import SCENARIOS
 
 __all__ = ["main"]
 
@@ -62,8 +62,8 @@ def _cmd_simulate(args) -> int:
 
 def _one_plant(args):
     """The one plant of ``linear``/``reduce`` and the scenario, if one was given."""
-    from workbench.runs import resolve
-    from workbench.sources import plant_sources, route_overrides
+    from plants.sources import plant_sources
+    from workbench.runs import resolve, route_overrides
 
     names, files = _names(args.plant), args.plant_file or []
     if len(names) + len(files) != 1:
@@ -82,7 +82,7 @@ def _one_plant(args):
 def _cmd_linear(args) -> int:
     import json
 
-    from workbench.linear import linear_report
+    from workbench.analysis.linear import linear_report
 
     scenario, plant = _one_plant(args)
     report = linear_report(plant, scenario, args.modes)
@@ -112,7 +112,7 @@ def _cmd_linear(args) -> int:
 
 def _cmd_reduce(args) -> int:
     from plants.rom import reduce_plant
-    from workbench.reduction import reduction_report, write_reduction
+    from workbench.analysis.reduction import reduction_report, write_reduction
 
     if (args.order is None) == (args.tolerance is None):
         raise ConfigError("expected exactly one of --order R or --tolerance TOL")
@@ -135,9 +135,9 @@ def _cmd_stability(args) -> int:
     import json
 
     from controllers import build_controller
-    from workbench.linear import with_reference_speed
+    from workbench.analysis.stability import stability_report
     from workbench.runs import resolve, split_controller_settings, split_drive_limits
-    from workbench.stability import stability_report
+    from workbench.sim.scenarios import with_reference_speed
 
     names, files = _names(args.plant), args.plant_file or []
     if len(names) + len(files) != 1:

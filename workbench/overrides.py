@@ -1,4 +1,4 @@
-"""``--set KEY=VALUE`` overrides: parsing (routing is :func:`workbench.sources.route_overrides`)."""
+"""``--set KEY=VALUE`` overrides: parsing (routing is :func:`workbench.runs.route_overrides`)."""
 
 from __future__ import annotations
 

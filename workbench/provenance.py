@@ -2,7 +2,7 @@
 
 Every ``metrics.json`` (simulation and study case) and every study report records these,
 so a result can be reproduced, and a study rerun after a change of code recomputes the
-cases an older code produced (:mod:`workbench.study_runner`).
+cases an older code produced (:mod:`workbench.study.runner`).
 
 The code fingerprint is the SHA-256 of the package's source files (``plants``,
 ``controllers``, ``workbench``: every ``.py``, by relative path and content) and of the
@@ -35,7 +35,7 @@ def workbench_version() -> str:
 @lru_cache(maxsize=1)
 def code_fingerprint() -> str:
     """SHA-256 (first 16 hex digits) of the packages' source and the kernel's compile options."""
-    from workbench import kernel
+    from workbench.sim import kernel
 
     root = Path(__file__).resolve().parent.parent
     digest = hashlib.sha256()

@@ -5,17 +5,18 @@ from __future__ import annotations
 from pathlib import Path
 
 from controllers import build_controller
+from plants.drive import DRIVE_KEYS, DriveLimits
+from plants.sources import PlantSource, plant_sources
 from plants.validation import ConfigError
-from workbench.drive import DRIVE_KEYS, DriveLimits
-from workbench.linear import with_reference_speed
-from workbench.measurements import NOISY_CHANNELS, MeasurementSpec
-from workbench.metrics import SSI_DEFINITION, all_metrics
+from workbench.analysis.metrics import DEFAULT_WINDOW, SSI_DEFINITION, all_metrics
 from workbench.plotting import paper_figures
-from workbench.scenarios import apply_scenario_overrides, get_scenario, load_scenario_file
-from workbench.simulate import simulate
-from workbench.sources import plant_sources, route_overrides
+from workbench.sim.loop import simulate
+from workbench.sim.measurements import NOISY_CHANNELS, MeasurementSpec
+from workbench.sim.scenarios import (SCENARIO_KEYS, apply_scenario_overrides, get_scenario, load_scenario_file,
+                                     with_reference_speed)
 
-__all__ = ["resolve", "split_controller_settings", "split_drive_limits", "split_measurement", "simulate_and_write"]
+__all__ = ["resolve", "split_controller_settings", "split_drive_limits", "split_measurement", "simulate_and_write",
+           "route_overrides"]
 
 
 def split_controller_settings(overrides: dict) -> tuple[dict, dict]:
@@ -119,9 +120,30 @@ def simulate_and_write(
         target = out_dir / name
         target.mkdir(parents=True, exist_ok=True)
         result.write_csv(target / "timeseries.csv")
-        result.config["metric_definitions"] = {"ssi": SSI_DEFINITION, "window_s": 40.0}
+        result.config["metric_definitions"] = {"ssi": SSI_DEFINITION, "window_s": DEFAULT_WINDOW}
         result.write_metrics(target / "metrics.json", metrics)
         runs[name] = (result, metrics)
     if plots:
         paper_figures({n: r for n, (r, _) in runs.items()}, out_dir, scenario.name)
     return runs
+
+
+def route_overrides(overrides: dict, sources: list[PlantSource], phase) -> tuple[dict, list[dict]]:
+    """Split ``--set`` into scenario overrides and, per source, the keys it accepts.
+
+    A plant key applies to every source that accepts it and must belong to at least one.
+    """
+    scenario = {k: v for k, v in overrides.items() if k in SCENARIO_KEYS}
+    rom_of = overrides.get("rom.of")
+    accepted = [src.keys(phase, rom_of) for src in sources]
+    per_source = [{} for _ in sources]
+    for key, value in overrides.items():
+        if key in SCENARIO_KEYS:
+            continue
+        owners = [i for i, keys in enumerate(accepted) if key in keys]
+        if not owners:
+            valid = sorted(set(SCENARIO_KEYS).union(*accepted))
+            raise ConfigError(f"--set {key}: unknown key; valid: {', '.join(valid)}")
+        for i in owners:
+            per_source[i][key] = value
+    return scenario, per_source

@@ -13,11 +13,11 @@ import time
 from dataclasses import dataclass
 from functools import lru_cache
 
-from controllers import build_controller
-from workbench.metrics import all_metrics
-from workbench.scenarios import apply_scenario_overrides, get_scenario
-from workbench.simulate import simulate
-from workbench.sources import PlantSource
+from controllers import LinearController, build_controller
+from plants.sources import PlantSource
+from workbench.analysis.metrics import DEFAULT_WINDOW, all_metrics
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import apply_scenario_overrides, get_scenario
 
 __all__ = ["FIDELITIES", "TuningRun", "fidelity_plant", "closed_loop"]
 
@@ -50,7 +50,7 @@ def closed_loop(label: str, controller: str = "soft-speed", settings: dict | Non
                 duration: float | None = None, poles: bool = True) -> TuningRun:
     """Run ``controller`` (with ``settings``) on fidelity ``label`` under ``scenario`` at the given WOB [kN]
     and rotary speed [rpm]; ``poles`` adds the linearised closed loop's poles (linear controllers)."""
-    from workbench.stability import stability_report
+    from workbench.analysis.stability import stability_report
 
     over = {k: v for k, v in (("wob_kN", wob_kN), ("omega_rpm", omega_rpm)) if v is not None}
     sc = apply_scenario_overrides(get_scenario(scenario), over)
@@ -58,6 +58,6 @@ def closed_loop(label: str, controller: str = "soft-speed", settings: dict | Non
     plant = fidelity_plant(label, sc.phase)
     ctrl = build_controller(controller, plant, sc, dict(settings or {}))
     result = simulate(plant, sc, ctrl, duration=duration)
-    report = stability_report(plant, sc, ctrl) if poles and hasattr(ctrl, "linear") else None
-    return TuningRun(result, all_metrics(result, min(40.0, result.t[-1] / 2)), report,
+    report = stability_report(plant, sc, ctrl) if poles and isinstance(ctrl, LinearController) else None
+    return TuningRun(result, all_metrics(result, min(DEFAULT_WINDOW, result.t[-1] / 2)), report,
                      time.perf_counter() - start, ctrl)

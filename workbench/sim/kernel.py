@@ -16,9 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from workbench.modal import phi12, phi_coefficients
-
-__all__ = ["advance", "SLIP", "STICK", "STATUS_OK", "STATUS_NONFINITE", "STATUS_EVENTS", "STATUS_SUBSTEPS",
+__all__ = ["advance", "phi12", "phi_coefficients", "SLIP", "STICK", "STATUS_OK", "STATUS_NONFINITE", "STATUS_EVENTS", "STATUS_SUBSTEPS",
            "DIAG_ROOT", "DIAG_NEWTON", "DIAGNOSTICS", "LIMITS"]
 
 SLIP = 0.0
@@ -46,6 +44,40 @@ _QUICK_SPAN = 1e-4
 #: (a study case's ssi 5.7101622449e-6 against 5.7101622438e-6), so results would depend on
 #: the cache's state; the sums are split into four partial sums in a fixed order instead.
 _FAST = {"contract"}
+
+
+@njit(cache=True)
+def phi12(x):
+    """exp(x), φ1(x) = (eˣ−1)/x and φ2(x) = (eˣ−1−x)/x² for complex x, accurate near 0."""
+    ex = np.exp(x)
+    if abs(x) < 0.5:
+        term = 1.0 + 0j
+        phi1 = 0j
+        phi2 = 0j
+        # eˣ = Σ xᵏ/k!: φ1 = Σ xᵏ/(k+1)!, φ2 = Σ xᵏ/(k+2)!; 0.5¹⁸/18! < 1e-20.
+        for k in range(18):
+            term_1 = term / (k + 1)
+            phi1 += term_1
+            phi2 += term_1 / (k + 2)
+            term = term * x / (k + 1)
+        return ex, phi1, phi2
+    return ex, (ex - 1.0) / x, (ex - 1.0 - x) / (x * x)
+
+
+@njit(cache=True)
+def phi_coefficients(lam, tau, b, e, ad, pb, pe, pr):
+    """Fill the step coefficients for duration ``tau`` [s].
+
+    ad = exp(λτ); pb = τφ1(λτ)·b (held command); pe = τφ1(λτ)·e (held
+    friction); pr = τφ2(λτ)·e (friction ramping from 0 to 1 over the step).
+    """
+    for i in range(lam.shape[0]):
+        x = lam[i] * tau
+        ex, phi1, phi2 = phi12(x)
+        ad[i] = ex
+        pb[i] = tau * phi1 * b[i]
+        pe[i] = tau * phi1 * e[i]
+        pr[i] = tau * phi2 * e[i]
 
 
 @njit(cache=True)
@@ -251,24 +283,154 @@ def _outputs(C, z, d_out, u, stuck, bit_out, out):
 
 
 @njit(cache=True, fastmath=_FAST)
-def advance(
-    n_steps, h, t0, u,
-    zs, zk, sc,
-    ls, bs, es, ad_s, pb_s, pe_s, pr_s, s2_h, qb_s, qte_s, Vs, ws, Ws, Cs,
-    lk, bk, ad_k, pb_k, qte_k, Vk, wk, Wk, Ck,
-    d_out, bit_out, cb, bf, cbe, te_cmd,
-    ts, tc, decay, dv,
-    rec_every, rec_state, Y, F, S, rec_pos, events, n_events, y_now, limits, diag,
-):
+def _end_friction_newton(wf, w1, f1, f0, sigma, s2, e_ref, fric, max_newton, diag):
+    """The implicit end friction by Newton on the exact law, from the estimate (w1, f1): returns (ω_b, T_f)
+    at the end of the interval; an unconverged solve keeps its last iterate and counts diag[DIAG_NEWTON]."""
+    ts, tc, decay, _ = fric
+    for _ in range(max_newton):
+        val, slope, _ = _sliding_near(sigma * w1, sigma * wf, e_ref, ts, tc, decay)
+        dw = -(w1 - wf - s2 * (sigma * val - f0)) / (1.0 - s2 * slope)
+        w1 += dw
+        f1 = sigma * val + slope * dw  # T_c at the updated speed, to first order in dw
+        # Newton converges quadratically: after a correction below 1e-7 the next is ~1e-14.
+        if abs(dw) <= 1e-7 * (1.0 + abs(w1)):
+            return w1, f1
+    diag[DIAG_NEWTON] += 1
+    return w1, f1
+
+
+@njit(cache=True, fastmath=_FAST)
+def _slip_into_band(remaining, t_here, u, f0, f1, a_s, bu_s, p_e, p_r, state, slip, stick, bit, fric, work, log):
+    """A slipping interval whose end speed falls into the stick band |ω_b| <= D_v: the bit sticks again
+    (just broken away, or reaching the band inside the interval, located by regula falsi) or keeps slipping.
+    Returns the time [s] of the interval that remains."""
+    zs, zk, sc = state
+    ls, bs, es, qb_s, qte_s, Vs, ws, Ws = slip[0], slip[1], slip[2], slip[7], slip[8], slip[9], slip[10], slip[11]
+    Wk = stick[7]
+    cb, bf, cbe, te_cmd = bit[2], bit[3], bit[4], bit[5]
+    ts, tc, decay, dv = fric
+    zf, tmp_s, x, max_root, diag = work
+    events, n_events = log
+    sigma = sc[1]
+    for i in range(zs.shape[0]):
+        zf[i] = a_s[i] * zs[i] + bu_s[i] + p_e[i] * f0
+    w0 = _re_dot(qb_s, zs)  # ω_b at the start of the interval
+    if sigma * w0 <= dv:
+        # Just broken away and not yet out of the band: it sticks again if |T_e| <= T_s.
+        for i in range(zs.shape[0]):
+            zs[i] = zf[i] + p_r[i] * (f1 - f0)
+        sc[2] = f1
+        te = _re_dot(qte_s, zs) + te_cmd * u
+        if abs(te) <= ts:
+            _to_state(Vs, ws, zs, x)
+            _project(x, cb, bf, cbe)
+            _from_state(Wk, x, zk)
+            sc[0] = STICK
+            sc[2] = te
+            _log_event(events, n_events, t_here + remaining, EVENT_STICK)
+        return 0.0
+    # The bit reaches the stick band within the interval: friction ramps to σ·T_s there.
+    f_end = sigma * ts
+    _propagate(zs, remaining, u, f0, f_end, ls, bs, es, tmp_s)
+    g_hi = -(sigma * _re_dot(qb_s, tmp_s) - dv)
+    if g_hi < 0.0:
+        for i in range(zs.shape[0]):
+            zs[i] = tmp_s[i]
+        w_end = _re_dot(qb_s, zs)
+        val, slope, _ = _sliding(sigma * w_end, ts, tc, decay)
+        sc[2] = sigma * val
+        return 0.0
+    g_lo = -(sigma * w0 - dv)
+    tau = _root(zs, remaining, u, f0, f_end, ls, bs, es, qb_s, -sigma * dv, -sigma, g_lo, g_hi, tmp_s,
+                max_root, diag)
+    _propagate(zs, tau, u, f0, f_end, ls, bs, es, tmp_s)
+    _to_state(Vs, ws, tmp_s, x)
+    _project(x, cb, bf, cbe)
+    _from_state(Ws, x, zs)
+    te = _re_dot(qte_s, zs) + te_cmd * u
+    if abs(te) <= ts:
+        _from_state(Wk, x, zk)
+        sc[0] = STICK
+        sc[2] = te
+        _log_event(events, n_events, t_here + tau, EVENT_STICK)
+    else:
+        sc[1] = 1.0 if te > 0.0 else -1.0
+        sc[2] = sc[1] * ts
+    return remaining - tau
+
+
+@njit(cache=True, fastmath=_FAST)
+def _break_away(remaining, t_here, u, te, state, slip, stick, bit, fric, work, log):
+    """A stuck interval whose end constraint torque exceeds T_s: locate the break-away inside it
+    (regula falsi) and switch to slipping there. Returns the time [s] of the interval that remains."""
+    zs, zk, sc = state
+    Ws = slip[11]
+    lk, bk, qte_k, Vk, wk = stick[0], stick[1], stick[4], stick[5], stick[6]
+    cb, bf, cbe, te_cmd = bit[2], bit[3], bit[4], bit[5]
+    ts = fric[0]
+    tmp_k, zero_e, x, max_root, diag = work
+    events, n_events = log
+    sigma = 1.0 if te > 0.0 else -1.0
+    te0 = _re_dot(qte_k, zk) + te_cmd * u
+    tau = _root(zk, remaining, u, 0.0, 0.0, lk, bk, zero_e, qte_k, te_cmd * u - sigma * ts, sigma,
+                sigma * te0 - ts, sigma * te - ts, tmp_k, max_root, diag)
+    _propagate(zk, tau, u, 0.0, 0.0, lk, bk, zero_e, tmp_k)
+    _to_state(Vk, wk, tmp_k, x)
+    _project(x, cb, bf, cbe)
+    _from_state(Ws, x, zs)
+    sc[0] = SLIP
+    sc[1] = sigma
+    sc[2] = sigma * ts
+    _log_event(events, n_events, t_here + tau, EVENT_SLIP)
+    return remaining - tau
+
+
+@njit(cache=True)
+def _record(row, u, state, slip, stick, bit, rec):
+    """Write the outputs, friction torque and stuck flag at record ``row``; returns the outputs' sum
+    (non-finite if any output is)."""
+    zs, zk, sc = state
+    d_out, bit_out = bit[0], bit[1]
+    Y, F, S = rec[2], rec[3], rec[4]
+    if sc[0] == STICK:
+        total = _outputs(stick[8], zk, d_out, u, True, bit_out, Y[row])
+        S[row] = 1.0
+    else:
+        total = _outputs(slip[12], zs, d_out, u, False, bit_out, Y[row])
+        S[row] = 0.0
+    F[row] = sc[2]
+    return total
+
+
+@njit(cache=True, fastmath=_FAST)
+def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, diag):
     """Advance ``n_steps`` steps of ``h`` [s] from time ``t0`` with command ``u`` held.
 
-    State: ``zs``/``zk`` slip/stick modal coordinates, ``sc`` = [mode, σ, T_f].
-    Records every ``rec_every`` steps (``rec_state[0]`` counts steps since the
-    last record) into Y (outputs), F (friction torque) and S (stuck flag) at row
-    ``rec_pos[0]``; events (time, kind) into ``events``. ``limits`` = :data:`LIMITS`;
-    unconverged iterations are counted in ``diag``. Returns a status and the time it refers to
-    (STATUS_SUBSTEPS: the step starting then needed more transitions than allowed and stops there).
+    Arguments are grouped in tuples (see :class:`workbench.sim.modal_engine.ModalEngine`):
+
+    - ``state`` = (zs, zk, sc): slip/stick modal coordinates, sc = [mode, σ, T_f];
+    - ``slip`` = (λ, b, e, a, p_b, p_e, p_r, q_b, q_te, V, w, W, C): the slipping modal form, its step
+      coefficients for ``h``, the bit-speed and constraint-torque rows and the (weighted) output rows;
+    - ``stick`` = (λ, b, a, p_b, q_te, V, w, W, C): the same for the stuck bit;
+    - ``bit`` = (d_out, bit_out, c_b, B_f, c_b·B_f, te_command): feedthrough, index of ω_b, the rows
+      that hold the bit;
+    - ``fric`` = (T_s, T_c, γ, D_v): the Karnopp–Stribeck law;
+    - ``rec`` = (rec_every, rec_state, Y, F, S, rec_pos, y_now): every ``rec_every`` steps
+      (``rec_state[0]`` counts steps since the last record) the outputs into Y, the friction torque
+      into F and the stuck flag into S at row ``rec_pos[0]``; the outputs at the end into ``y_now``;
+    - ``log`` = (events, n_events): events (time, kind);
+    - ``limits`` = :data:`LIMITS`; unconverged iterations are counted in ``diag``.
+
+    Returns a status and the time it refers to (STATUS_SUBSTEPS: the step starting then needed
+    more transitions than allowed and stops there).
     """
+    zs, zk, sc = state
+    ls, bs, es, ad_s, pb_s, pe_s, pr_s, qb_s, qte_s, Vs, ws, Ws, Cs = slip
+    lk, bk, ad_k, pb_k, qte_k, Vk, wk, Wk, Ck = stick
+    d_out, bit_out, cb, bf, cbe, te_cmd = bit
+    ts, tc, decay, dv = fric
+    rec_every, rec_state, Y, F, S, rec_pos, y_now = rec
+    events, n_events = log
     max_sub, max_root, max_newton = limits[0], limits[1], limits[2]
     ms = zs.shape[0]
     mk = zk.shape[0]
@@ -280,6 +442,8 @@ def advance(
     x = np.empty(n)
     c_pe_k = np.empty(mk, dtype=np.complex128)
     c_pr_k = np.empty(mk, dtype=np.complex128)
+    slip_work = (zf, tmp_s, x, max_root, diag)
+    stick_work = (tmp_k, zero_e, x, max_root, diag)
     # The loop always reads the coefficients from a_*/p_* (no array rebinding in the hot
     # path); after a transition they are recomputed for the rest of the step, then restored.
     a_s, p_b, p_e, p_r = ad_s.copy(), pb_s.copy(), pe_s.copy(), pr_s.copy()
@@ -336,18 +500,7 @@ def advance(
                     f1 = sigma * val + slope * d1 + 0.5 * sigma * curv * d1 * d1
                     quick = sigma * w1 > 0.0  # the law's kink at zero speed is not crossed
                 if not quick:
-                    converged = False
-                    for _ in range(max_newton):
-                        val, slope, _ = _sliding_near(sigma * w1, sigma * wf, e_ref, ts, tc, decay)
-                        dw = -(w1 - wf - s2 * (sigma * val - f0)) / (1.0 - s2 * slope)
-                        w1 += dw
-                        f1 = sigma * val + slope * dw  # T_c at the updated speed, to first order in dw
-                        # Newton converges quadratically: after a correction below 1e-7 the next is ~1e-14.
-                        if abs(dw) <= 1e-7 * (1.0 + abs(w1)):
-                            converged = True
-                            break
-                    if not converged:
-                        diag[DIAG_NEWTON] += 1
+                    w1, f1 = _end_friction_newton(wf, w1, f1, f0, sigma, s2, e_ref, fric, max_newton, diag)
                 if sigma * w1 > dv:  # the common case: still slipping at the end of the step
                     # and the next step's Re(q∘a·z), in the same pass (its f1 part apart)
                     wa = _slip_update(zs, a_s, bu_s, pep_s, p_r, f0, f1, qa_s) + c_qpr * f1
@@ -355,53 +508,8 @@ def advance(
                     sc[2] = f1
                     remaining = 0.0
                     continue
-                for i in range(ms):
-                    zf[i] = a_s[i] * zs[i] + bu_s[i] + p_e[i] * f0
-                w0 = _re_dot(qb_s, zs)  # ω_b at the start of the interval
-                if sigma * w0 <= dv:
-                    # Just broken away and not yet out of the band: it sticks again if |T_e| <= T_s.
-                    for i in range(ms):
-                        zs[i] = zf[i] + p_r[i] * (f1 - f0)
-                    sc[2] = f1
-                    te = _re_dot(qte_s, zs) + te_cmd * u
-                    if abs(te) <= ts:
-                        _to_state(Vs, ws, zs, x)
-                        _project(x, cb, bf, cbe)
-                        _from_state(Wk, x, zk)
-                        sc[0] = STICK
-                        sc[2] = te
-                        _log_event(events, n_events, t_here + remaining, EVENT_STICK)
-                    remaining = 0.0
-                    continue
-                # The bit reaches the stick band within the interval: friction ramps to σ·T_s there.
-                f_end = sigma * ts
-                _propagate(zs, remaining, u, f0, f_end, ls, bs, es, tmp_s)
-                g_hi = -(sigma * _re_dot(qb_s, tmp_s) - dv)
-                if g_hi < 0.0:
-                    for i in range(ms):
-                        zs[i] = tmp_s[i]
-                    w_end = _re_dot(qb_s, zs)
-                    val, slope, _ = _sliding(sigma * w_end, ts, tc, decay)
-                    sc[2] = sigma * val
-                    remaining = 0.0
-                    continue
-                g_lo = -(sigma * w0 - dv)
-                tau = _root(zs, remaining, u, f0, f_end, ls, bs, es, qb_s, -sigma * dv, -sigma, g_lo, g_hi, tmp_s,
-                            max_root, diag)
-                _propagate(zs, tau, u, f0, f_end, ls, bs, es, tmp_s)
-                _to_state(Vs, ws, tmp_s, x)
-                _project(x, cb, bf, cbe)
-                _from_state(Ws, x, zs)
-                te = _re_dot(qte_s, zs) + te_cmd * u
-                if abs(te) <= ts:
-                    _from_state(Wk, x, zk)
-                    sc[0] = STICK
-                    sc[2] = te
-                    _log_event(events, n_events, t_here + tau, EVENT_STICK)
-                else:
-                    sc[1] = 1.0 if te > 0.0 else -1.0
-                    sc[2] = sc[1] * ts
-                remaining -= tau
+                remaining = _slip_into_band(remaining, t_here, u, f0, f1, a_s, bu_s, p_e, p_r, state, slip, stick,
+                                            bit, fric, slip_work, log)
             else:
                 if not use_carry:
                     wa = _re_dot(qa_k, zk)
@@ -414,19 +522,7 @@ def advance(
                     sc[2] = te
                     remaining = 0.0
                     continue
-                sigma = 1.0 if te > 0.0 else -1.0
-                te0 = _re_dot(qte_k, zk) + te_cmd * u
-                tau = _root(zk, remaining, u, 0.0, 0.0, lk, bk, zero_e, qte_k, te_cmd * u - sigma * ts, sigma,
-                            sigma * te0 - ts, sigma * te - ts, tmp_k, max_root, diag)
-                _propagate(zk, tau, u, 0.0, 0.0, lk, bk, zero_e, tmp_k)
-                _to_state(Vk, wk, tmp_k, x)
-                _project(x, cb, bf, cbe)
-                _from_state(Ws, x, zs)
-                sc[0] = SLIP
-                sc[1] = sigma
-                sc[2] = sigma * ts
-                _log_event(events, n_events, t_here + tau, EVENT_SLIP)
-                remaining -= tau
+                remaining = _break_away(remaining, t_here, u, te, state, slip, stick, bit, fric, stick_work, log)
         if replaced:  # coefficients were replaced after a transition: restore the step's
             a_s[:] = ad_s
             p_b[:] = pb_s
@@ -442,13 +538,7 @@ def advance(
             rec_state[0] = 0
             row = rec_pos[0]
             if row < Y.shape[0]:
-                if sc[0] == STICK:
-                    total = _outputs(Ck, zk, d_out, u, True, bit_out, Y[row])
-                    S[row] = 1.0
-                else:
-                    total = _outputs(Cs, zs, d_out, u, False, bit_out, Y[row])
-                    S[row] = 0.0
-                F[row] = sc[2]
+                total = _record(row, u, state, slip, stick, bit, rec)
                 rec_pos[0] = row + 1
                 # Every record also checks the state through all its outputs (the step itself
                 # checks only the bit-speed or constraint-torque row).

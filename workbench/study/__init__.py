@@ -14,10 +14,10 @@ import shutil
 import sys
 from pathlib import Path
 
-from workbench.study_plan import Case, plan, reference_label
-from workbench.study_report import collect, write_report
-from workbench.study_runner import run as _run_cases
-from workbench.study_spec import StudySpec, load_study
+from workbench.study.plan import Case, plan, reference_label
+from workbench.study.reporting import collect, write_report
+from workbench.study.runner import run as _run_cases
+from workbench.study.spec import StudySpec, load_study
 
 __all__ = ["load", "plan", "run", "collect", "report", "Case", "StudySpec"]
 

@@ -10,9 +10,11 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, replace
 
+from plants.equilibria import equilibria
 from plants.validation import ConfigError, read_toml, require_finite, require_positive
 
-__all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "get_scenario", "SCENARIO_KEYS", "apply_scenario_overrides", "RPM"]
+__all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "get_scenario", "SCENARIO_KEYS", "apply_scenario_overrides", "RPM",
+           "with_reference_speed"]
 
 #: One revolution per minute in rad/s.
 RPM = 2.0 * math.pi / 60.0
@@ -28,7 +30,7 @@ class Scenario:
     """An operating point. phase: 1 or 2 (the paper's plants depend on it) or None;
     omega_d [rad/s]: the desired speed (for a torque-driven open loop, the
     reference speed the metrics use; None with a ``torque``: derived per plant as the stable
-    steady sliding speed, :func:`workbench.linear.with_reference_speed`); wob [N]; duration [s];
+    steady sliding speed, :func:`with_reference_speed`); wob [N]; duration [s];
     torque [N·m] or None; omega_d_source: "given", or how omega_d was derived."""
 
     name: str
@@ -142,7 +144,7 @@ def load_scenario_file(path) -> Scenario:
     has_torque = "torque" in table or "torque_kNm" in table
     for pair in (("omega_d", "omega_rpm"), ("wob", "wob_kN")):
         if pair[0] == "omega_d" and has_torque:
-            continue  # derived from the torque, per plant (workbench.linear.with_reference_speed)
+            continue  # derived from the torque, per plant (with_reference_speed)
         if not any(k in table for k in pair):
             raise ConfigError(f"{path}: missing {pair[0]} (or {pair[1]}); allowed: {', '.join(_FILE_KEYS)}")
     try:
@@ -151,3 +153,31 @@ def load_scenario_file(path) -> Scenario:
         return apply_scenario_overrides(base, {k: v for k, v in table.items() if k in SCENARIO_KEYS})
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
+
+
+def with_reference_speed(plant, scenario):
+    """``scenario`` with its reference speed ω_D [rad/s]: as given, or — for a torque-driven top drive
+    run at the scenario's constant torque without one — the stable steady sliding speed there.
+
+    Several stable states: the fastest (the one the drill string is run for). None: a
+    :class:`ConfigError` listing the sliding states and why each does not qualify.
+    """
+    if scenario.omega_d is not None:
+        return scenario
+    if plant.top_drive.kind != "torque" or scenario.torque is None:
+        raise ConfigError(
+            f"scenario {scenario.name!r} has no omega_d: it is derived only for a torque-driven top drive at the "
+            f"scenario's torque (plant {plant.name!r} has top_drive.kind = {plant.top_drive.kind!r}); expected omega_d "
+            "(or omega_rpm) in the scenario")
+    states = equilibria(plant, scenario)
+    stable = [e for e in states if e.stable]
+    if not stable:
+        found = ", ".join(f"{e.omega_bit:.6g} rad/s (unstable)" for e in states) or "none"
+        raise ConfigError(
+            f"scenario {scenario.name!r}: omega_d not given and no stable steady sliding state exists for plant "
+            f"{plant.name!r} at torque = {scenario.torque:g} N·m, wob = {scenario.wob:g} N (sliding states: {found}); "
+            "expected omega_d (or omega_rpm) in the scenario")
+    speed = max(e.omega_bit for e in stable)
+    return replace(scenario, omega_d=speed, omega_d_source=(
+        f"derived: the stable steady sliding speed of plant {plant.name!r} at torque = {scenario.torque:g} N·m, "
+        f"wob = {scenario.wob:g} N"))

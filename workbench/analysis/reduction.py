@@ -8,7 +8,7 @@ from pathlib import Path
 import control
 import numpy as np
 
-from plants.rom import balanced_channels, channel_scales, hankel_singular_values
+from plants.rom import balanced_channels, channel_scales, hankel_singular_values, hankel_tail_bounds
 
 __all__ = ["CHANNELS", "hinf_error", "reduction_report", "write_reduction"]
 
@@ -69,7 +69,7 @@ def write_reduction(rom_plant, report: dict, out_dir: Path) -> list[Path]:
     r = report["order"]
     fig, ax = new_figure(figsize=(7, 4))
     ax.semilogy(np.arange(1, len(hsv) + 1), hsv, ".", color="tab:blue", label="Hankel singular values (per unit)")
-    tails = 2 * np.concatenate([np.cumsum(hsv[::-1])[::-1][1:], [0.0]])
+    tails = hankel_tail_bounds(hsv)
     ax.semilogy(np.arange(1, len(hsv)), tails[:-1], "-", color="tab:red", lw=0.9, label="bound $2\\sum_{i>r}\\sigma_i$")
     ax.axvline(r, color="0.3", ls="--", lw=0.8, label=f"order r = {r}")
     ax.set_xlabel("index / order r")

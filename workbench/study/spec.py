@@ -3,7 +3,7 @@
     name = "fidelity"
     description = "every controller on three fidelities"
     duration = 100.0            # s, each run
-    window = 40.0               # s, the analysis window at the end of each run
+    window = 40.0               # s, the analysis window at the end of each run (default: the metrics window)
     reference = "multi-dof"     # label of the plant mismatch is measured against (default: most states)
     scenarios = ["phase1-stick-slip", "scenario_files/heavy.toml"]
 
@@ -34,6 +34,7 @@ from pathlib import Path
 
 from controllers import CONTROLLERS
 from plants.validation import ConfigError, check_keys, read_toml, require_positive
+from workbench.analysis.metrics import DEFAULT_WINDOW
 
 __all__ = ["PlantEntry", "ControllerEntry", "StudySpec", "load_study"]
 
@@ -116,7 +117,7 @@ def _controller(path: Path, i: int, table: dict, labels: set) -> ControllerEntry
 
 
 def _scenario(path: Path, i: int, value) -> str:
-    from workbench.scenarios import SCENARIOS
+    from workbench.sim.scenarios import SCENARIOS
 
     value = str(value)
     if value.endswith(".toml"):
@@ -159,7 +160,7 @@ def load_study(path) -> StudySpec:
     scenarios = tuple(_scenario(path, i, s) for i, s in enumerate(table["scenarios"]))
     try:
         duration = require_positive("duration", table.get("duration", 100.0))
-        window = require_positive("window", table.get("window", 40.0))
+        window = require_positive("window", table.get("window", DEFAULT_WINDOW))
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
     if window > duration:

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.study_plan import Case, plan, plant_of, scenario_of
-from workbench.study_spec import StudySpec
+from workbench.study.plan import Case, plan, plant_of, scenario_of
+from workbench.study.spec import StudySpec
 
 __all__ = ["run_case", "run", "case_path", "SERIES_INTERVAL"]
 
@@ -52,9 +52,9 @@ def run_case(recipe: dict) -> dict:
 def _run_case(recipe: dict) -> dict:
     from controllers import build_controller
     from controllers.nmpc_setup import build_nmpc
-    from workbench.linear import with_reference_speed
-    from workbench.metrics import all_metrics
-    from workbench.simulate import simulate
+    from workbench.analysis.metrics import all_metrics
+    from workbench.sim.loop import simulate
+    from workbench.sim.scenarios import with_reference_speed
 
     start = time.perf_counter()
     try:

@@ -14,49 +14,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from scipy.linalg import null_space
 
 from plants.validation import ConfigError
 
-__all__ = ["ModalForm", "modal_form", "phi12", "phi_coefficients", "ModalPair", "modal_pair"]
+__all__ = ["ModalForm", "modal_form", "ModalPair", "modal_pair"]
 
 #: Eigenvector condition numbers above this make the modal step untrustworthy.
 MAX_EIGENVECTOR_CONDITION = 1e10
-
-
-@njit(cache=True)
-def phi12(x):
-    """exp(x), φ1(x) = (eˣ−1)/x and φ2(x) = (eˣ−1−x)/x² for complex x, accurate near 0."""
-    ex = np.exp(x)
-    if abs(x) < 0.5:
-        term = 1.0 + 0j
-        phi1 = 0j
-        phi2 = 0j
-        # eˣ = Σ xᵏ/k!: φ1 = Σ xᵏ/(k+1)!, φ2 = Σ xᵏ/(k+2)!; 0.5¹⁸/18! < 1e-20.
-        for k in range(18):
-            term_1 = term / (k + 1)
-            phi1 += term_1
-            phi2 += term_1 / (k + 2)
-            term = term * x / (k + 1)
-        return ex, phi1, phi2
-    return ex, (ex - 1.0) / x, (ex - 1.0 - x) / (x * x)
-
-
-@njit(cache=True)
-def phi_coefficients(lam, tau, b, e, ad, pb, pe, pr):
-    """Fill the step coefficients for duration ``tau`` [s].
-
-    ad = exp(λτ); pb = τφ1(λτ)·b (held command); pe = τφ1(λτ)·e (held
-    friction); pr = τφ2(λτ)·e (friction ramping from 0 to 1 over the step).
-    """
-    for i in range(lam.shape[0]):
-        x = lam[i] * tau
-        ex, phi1, phi2 = phi12(x)
-        ad[i] = ex
-        pb[i] = tau * phi1 * b[i]
-        pe[i] = tau * phi1 * e[i]
-        pr[i] = tau * phi2 * e[i]
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,8 @@ from scipy.linalg import expm
 from controllers.estimators import TrueState
 from controllers.linear import CONTROLLER_INPUTS
 from controllers.nmpc import Nmpc
+from plants.drive import Drive, DriveLimits
 from plants.validation import ConfigError
-from workbench.drive import Drive, DriveLimits
 
 __all__ = ["closed_loop", "nmpc_closed_loop", "stability_report"]
 

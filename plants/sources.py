@@ -16,9 +16,8 @@ from plants import PLANTS, build_plant, plant_defaults
 from plants.files import flatten_table, load_plant_file, read_plant_table
 from plants.rom import reduce_plant
 from plants.validation import ConfigError
-from workbench.scenarios import SCENARIO_KEYS
 
-__all__ = ["PlantSource", "ROM_KEYS", "plant_sources", "route_overrides"]
+__all__ = ["PlantSource", "ROM_KEYS", "plant_sources"]
 
 ROM_KEYS = ("rom.order", "rom.tolerance", "rom.channels", "rom.of")
 DEFAULT_ROM_OF = "multi-dof"
@@ -96,24 +95,3 @@ def plant_sources(names: list[str], files: list[str]) -> list[PlantSource]:
     if not sources:
         raise ConfigError("no plant given: expected --plant NAME or --plant-file FILE")
     return sources
-
-
-def route_overrides(overrides: dict, sources: list[PlantSource], phase) -> tuple[dict, list[dict]]:
-    """Split ``--set`` into scenario overrides and, per source, the keys it accepts.
-
-    A plant key applies to every source that accepts it and must belong to at least one.
-    """
-    scenario = {k: v for k, v in overrides.items() if k in SCENARIO_KEYS}
-    rom_of = overrides.get("rom.of")
-    accepted = [src.keys(phase, rom_of) for src in sources]
-    per_source = [{} for _ in sources]
-    for key, value in overrides.items():
-        if key in SCENARIO_KEYS:
-            continue
-        owners = [i for i, keys in enumerate(accepted) if key in keys]
-        if not owners:
-            valid = sorted(set(SCENARIO_KEYS).union(*accepted))
-            raise ConfigError(f"--set {key}: unknown key; valid: {', '.join(valid)}")
-        for i in owners:
-            per_source[i][key] = value
-    return scenario, per_source

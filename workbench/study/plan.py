@@ -14,10 +14,10 @@ import json
 from dataclasses import dataclass
 from functools import lru_cache
 
+from plants.sources import PlantSource
 from plants.validation import ConfigError
-from workbench.scenarios import SCENARIO_KEYS, apply_scenario_overrides, get_scenario, load_scenario_file
-from workbench.sources import PlantSource
-from workbench.study_spec import StudySpec
+from workbench.sim.scenarios import SCENARIO_KEYS, apply_scenario_overrides, get_scenario, load_scenario_file
+from workbench.study.spec import StudySpec
 from workbench.threads import one_blas_thread
 
 __all__ = ["Case", "plan", "scenario_of", "plant_of", "reference_label"]
@@ -83,7 +83,7 @@ def _most_states(spec: StudySpec) -> str:
 def plan(spec: StudySpec) -> list[Case]:
     """Every case of ``spec``, in a fixed order (plants, controllers, scenarios, grid).
 
-    Plants are built (and cached) on one BLAS thread, as :func:`workbench.study_runner.run_case`
+    Plants are built (and cached) on one BLAS thread, as :func:`workbench.study.runner.run_case`
     builds them, so a serial run reuses bit-identical plants."""
     with one_blas_thread():
         return _plan(spec)

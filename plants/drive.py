@@ -1,0 +1,137 @@
+"""The top-drive drive: actuator limits and, for a dc-motor, the current loop.
+
+Closed-loop controllers command the top-drive torque T* [N·m]. The drive
+rate-limits it [N·m/s], saturates it at ±torque_limit, and turns it into the
+plant's input: directly for a ``torque`` top drive; for a ``dc-motor`` by a
+current loop run at the controller's sample period,
+
+    I* = T*/(n·K_m),   V = K_m·n·ω_td + R·I* + (L/τ_c)·(I* − I),   |V| <= voltage_limit,
+
+which keeps the paper's armature dynamics (the current lags the command by
+about τ_c). A ``speed`` top drive takes no torque command.
+
+Without its limits the law is linear, u = g_T·T* + g_ω·ω_td + g_I·I (:func:`current_loop_gains`);
+:func:`drive_closed` substitutes it into a plant's linear part, giving the torque-commanded system
+every closed-loop controller drives (the simulator, the ROM's torque-channel balancing, the NMPC's
+prediction model and the stability analysis all use these two functions).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from plants.validation import ConfigError, require_positive
+
+__all__ = ["DriveLimits", "Drive", "DRIVE_KEYS", "current_loop_gains", "current_loop_row",
+           "drive_closed"]
+
+DRIVE_KEYS = ("torque_limit", "torque_rate_limit", "voltage_limit", "current_time_constant")
+
+
+@dataclass(frozen=True)
+class DriveLimits:
+    """torque_limit [N·m], torque_rate_limit [N·m/s], voltage_limit [V], current_time_constant τ_c [s]."""
+
+    torque_limit: float = 60e3
+    torque_rate_limit: float = 200e3
+    voltage_limit: float = 2000.0
+    current_time_constant: float = 0.02
+
+    def __post_init__(self) -> None:
+        for name in DRIVE_KEYS:
+            require_positive(f"drive.{name}", getattr(self, name))
+
+
+class Drive:
+    """Turns torque commands into the plant's input, one controller sample at a time."""
+
+    def __init__(self, plant, dt: float, limits: DriveLimits = DriveLimits()):
+        td = plant.top_drive
+        if td.kind == "speed":
+            raise ConfigError(
+                f"plant {plant.name!r} has a 'speed' top drive: a closed-loop controller needs a torque-commanded "
+                "top drive (top_drive.kind = dc-motor or torque)"
+            )
+        self.kind, self.dt, self.limits = td.kind, dt, limits
+        self.gain = td.gear_ratio * td.motor_constant if td.kind == "dc-motor" else 1.0
+        self.td = td
+        self.previous = 0.0
+
+    def reset(self) -> None:
+        self.previous = 0.0
+
+    def torque(self, command: float) -> float:
+        """The torque actually commanded after the rate and magnitude limits [N·m]."""
+        step = self.limits.torque_rate_limit * self.dt
+        limited = min(max(command, self.previous - step), self.previous + step)
+        limited = min(max(limited, -self.limits.torque_limit), self.limits.torque_limit)
+        self.previous = limited
+        return limited
+
+    def input(self, torque: float, y: dict) -> float:
+        """The plant input for a (limited) torque command, from the measured ω_td and current."""
+        if self.kind == "torque":
+            return torque
+        td = self.td
+        target = torque / self.gain
+        volts = self.gain * y["omega_td"] + td.resistance * target + td.inductance / self.limits.current_time_constant * (
+            target - y["current"])
+        return float(np.clip(volts, -self.limits.voltage_limit, self.limits.voltage_limit))
+
+    def linear_gains(self) -> dict:
+        """u = g_torque·T* + g_omega·ω_td + g_current·I, the drive without its limits."""
+        return current_loop_gains(self.td, self.limits.current_time_constant)
+
+
+def current_loop_gains(top_drive, current_time_constant: float) -> dict:
+    """{torque: g_T, omega_td: g_ω, current: g_I} of u = g_T·T* + g_ω·ω_td + g_I·I, the drive's law without
+    its limits (:meth:`Drive.input`): for a dc-motor g_T = (R + L/τ_c)/(n·K_m) [V/(N·m)], g_ω = n·K_m [V·s/rad],
+    g_I = −L/τ_c [V/A]; for a torque source u = T*. ``current_time_constant`` τ_c [s]."""
+    if top_drive.kind == "torque":
+        return {"torque": 1.0, "omega_td": 0.0, "current": 0.0}
+    if top_drive.kind != "dc-motor":
+        raise ConfigError(f"top_drive.kind = {top_drive.kind!r}: a speed source takes no torque command")
+    gain = top_drive.gear_ratio * top_drive.motor_constant
+    return {
+        "torque": (top_drive.resistance + top_drive.inductance / current_time_constant) / gain,
+        "omega_td": gain,
+        "current": -top_drive.inductance / current_time_constant,
+    }
+
+
+def current_loop_row(top_drive, C: np.ndarray, D: np.ndarray, output_names, limits: DriveLimits = DriveLimits()):
+    """(g_T, k): the current loop as u = g_T·T* + k·x on a linear part with output rows C, feedthrough D and
+    ``output_names`` (k = g_ω·c_ω + g_I·c_I; the rows it reads must have no command feedthrough)."""
+    gains = current_loop_gains(top_drive, limits.current_time_constant)
+    names = list(output_names)
+    k_x = np.zeros(C.shape[1])
+    for name in ("omega_td", "current"):
+        if gains[name] != 0.0:
+            if D[names.index(name), 0] != 0.0:
+                raise ConfigError(f"output {name} has a command feedthrough; the drive's current loop needs it "
+                                  "to be a function of the state")
+            k_x = k_x + gains[name] * C[names.index(name)]
+    return gains["torque"], k_x
+
+
+def drive_closed(plant, limits: DriveLimits = DriveLimits()) -> "control.StateSpace":
+    """``plant``'s linear part with the drive's current loop closed (no limits): inputs ``torque_cmd`` T* [N·m]
+    and ``torque_friction`` [N·m], the plant's outputs and states, named ``<plant>_drive_closed``.
+
+    With u = g_T·T* + k·y (k from :func:`current_loop_gains` on omega_td and current), ẋ = (A + b_u·k·C)·x +
+    b_u·g_T·T* + B_f·T_f and y = (C + d_u·k·C)·x + d_u·g_T·T* + d_f·T_f (the loop reads outputs without
+    command feedthrough; checked)."""
+    import control  # python-control loads scipy.signal: kept out of the command line's start-up
+
+    if plant.top_drive.kind == "speed":
+        raise ConfigError(f"plant {plant.name!r} has a 'speed' top drive: it takes no torque command "
+                          "(top_drive.kind = dc-motor or torque)")
+    sys = plant.linear_part()
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    g_t, k_x = current_loop_row(plant.top_drive, C, D, sys.output_labels, limits)
+    return control.ss(A + np.outer(B[:, 0], k_x), np.column_stack([B[:, 0] * g_t, B[:, 1]]),
+                      C + np.outer(D[:, 0], k_x), np.column_stack([D[:, 0] * g_t, D[:, 1]]),
+                      states=list(sys.state_labels), inputs=["torque_cmd", "torque_friction"], outputs=list(sys.output_labels),
+                      name=f"{plant.name}_drive_closed")

@@ -1,0 +1,197 @@
+"""The sampled-data loop: time, controller samples and holds, the drive, measurements, recording.
+
+Time is owned here. The plant advances in steps of ``dt`` through its engine
+(:mod:`workbench.sim.engine`; the modal-exact engine for every lumped plant); a controller with a
+sample period runs at that period and its command is held in between; a constant command (the
+open-loop drive) runs the whole duration in one call. A torque-commanding controller's command goes
+through the drive (:class:`plants.drive.Drive`), and it sees the rig's measurements
+(:mod:`workbench.sim.measurements`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, replace
+
+import numpy as np
+
+from controllers.base import Controller
+from controllers.open_loop import OpenLoop
+from plants.drive import Drive, DriveLimits
+from plants.validation import ConfigError, require_memory, require_positive
+from workbench.errors import SimulationError
+from workbench.sim.engine import Engine, engine_for
+from workbench.sim.measurements import Measurements, MeasurementSpec
+from workbench.sim.result import SimResult
+from workbench.sim.scenarios import with_reference_speed
+
+__all__ = ["simulate", "SimulationError"]
+
+
+def simulate(
+    plant,
+    scenario,
+    controller: Controller | None = None,
+    *,
+    dt: float = 1e-3,
+    record_interval: float = 0.01,
+    duration: float | None = None,
+    record_states: bool = False,
+    initial_state: np.ndarray | None = None,
+    drive_limits: DriveLimits | None = None,
+    measurement: MeasurementSpec | None = None,
+    reference=None,
+    engine: Engine | None = None,
+) -> SimResult:
+    """Simulate ``plant`` from rest with the bit stuck, under ``scenario``.
+
+    ``controller`` defaults to the paper's open-loop drive. ``dt`` is the
+    plant step [s], ``record_interval`` [s] a multiple of it, ``duration`` [s]
+    defaults to the scenario's. With ``record_states`` the full state of the
+    plant is kept too (``result.states``, one row per sample, labelled ``result.state_labels``;
+    costly for large N). ``initial_state`` (in the linear part's state coordinates, with the bit
+    slipping: |ω_b| > D_v) replaces the start from rest with the bit stuck.
+
+    A controller with ``commands_torque`` runs at its ``dt`` through the drive
+    (:mod:`plants.drive`; its torque limit is the controller's, the other
+    limits ``drive_limits``, which must agree with the limits the controller assumes, if it states
+    them; the drive's current loop runs every ``controller.drive_dt``) and sees the rig's
+    measurements (``measurement``: noise, MWD bit speed; with ``reads_truth`` also ``y["truth"]``, the
+    noise-free outputs and ``torque_friction``); its command is held between samples. ``reference``
+    (a function of time [s] → rad/s) replaces the scenario's constant ω_D as the
+    controller's speed reference. ``engine`` (an :class:`~workbench.sim.engine.Engine` built for this
+    plant, scenario and ``dt``) replaces the engine the plant names.
+    """
+    scenario = with_reference_speed(plant, scenario)
+    require_positive("dt", dt)
+    require_positive("record_interval", record_interval)
+    duration = scenario.duration if duration is None else require_positive("duration", duration)
+    engine = engine or engine_for(plant, scenario, dt)
+    rec_every = round(record_interval / dt)
+    if rec_every < 1 or abs(rec_every * dt - record_interval) > 1e-9 * record_interval:
+        raise ConfigError(f"record_interval = {record_interval!r}: expected a whole multiple of dt = {dt!r} s")
+    controller = controller or OpenLoop.from_plant(plant, scenario)
+    ctrl_every, drive_every = None, 1
+    if controller.dt is not None:
+        # A controller may run its drive (the current loop) faster than itself: every drive_dt [s].
+        drive_dt = controller.drive_dt
+        ctrl_every = round(drive_dt / dt)
+        if ctrl_every < 1 or abs(ctrl_every * dt - drive_dt) > 1e-9 * drive_dt:
+            name = "controller.dt" if drive_dt == controller.dt else "controller.drive_dt"
+            raise ConfigError(
+                f"{name} = {drive_dt!r}: expected a positive whole multiple of the simulation step dt = {dt!r} s"
+            )
+        drive_every = round(controller.dt / drive_dt)
+        if abs(drive_every * drive_dt - controller.dt) > 1e-9 * controller.dt or drive_every < 1:
+            raise ConfigError(f"controller.dt = {controller.dt!r}: expected a whole multiple of "
+                              f"controller.drive_dt = {drive_dt!r} s")
+    n_steps = round(duration / dt)
+    n_records = n_steps // rec_every + 1
+    columns = len(engine.output_names) + 3 + (engine.n_states if record_states else 0)
+    require_memory(f"duration = {duration:g} s recorded every {rec_every * dt:g} s ({n_records} samples)",
+                   16.0 * n_records * columns)  # the records and their copy into the result
+    loop = None
+    if controller.commands_torque:
+        limits = replace(drive_limits or DriveLimits(), torque_limit=controller.torque_limit)
+        _check_assumed_drive(controller, limits)
+        loop = (Drive(plant, ctrl_every * dt, limits), Measurements(measurement or MeasurementSpec(), controller.dt))
+    return _run(plant, scenario, controller, engine, n_steps, rec_every, n_records, ctrl_every, drive_every,
+                record_states, initial_state, loop, reference or (lambda t: scenario.omega_d))
+
+
+def _check_assumed_drive(controller, limits: DriveLimits) -> None:
+    """A controller that predicts the drive (the NMPC) must predict the one it runs on."""
+    assumed = controller.assumed_drive
+    if assumed is None:
+        return
+    simulated = asdict(limits)
+    for key, ours in asdict(assumed).items():
+        theirs = simulated[key]
+        if ours != theirs:
+            raise ConfigError(f"controller.{key} = {ours!r}: the controller assumes a drive other than the "
+                              f"simulated one (drive.{key} = {theirs!r}); expected the same value")
+
+
+class _Log:
+    """The controller's ``info`` at each sample: numbers (and flags) as arrays, text as lists."""
+
+    def __init__(self):
+        self.t: list[float] = []
+        self.entries: dict[str, list] = {}
+
+    def add(self, t: float, info: dict) -> None:
+        n = len(self.t)
+        self.t.append(t)
+        for key, value in info.items():
+            column = self.entries.setdefault(key, [None] * n)
+            column.append(value)
+        for column in self.entries.values():
+            if len(column) < n + 1:
+                column.append(None)
+
+    def arrays(self) -> dict:
+        out = {"t": np.array(self.t)}
+        for key, column in self.entries.items():
+            if all(isinstance(v, (bool, int, float, np.floating, np.integer)) or v is None for v in column):
+                out[key] = np.array([np.nan if v is None else float(v) for v in column])
+            else:
+                out[key] = list(column)
+        return out
+
+
+def _run(plant, scenario, controller, engine, n_steps, rec_every, n_records, ctrl_every, drive_every, record_states,
+         initial_state, loop, reference) -> SimResult:
+    dt = engine.dt
+    y = engine.start(n_records, rec_every, record_states, initial_state)
+    controller.reset()
+    if loop is not None:
+        drive, measure = loop
+        drive.reset()
+        measure.reset()
+    t = 0.0
+    first = True
+    chunk = n_steps if ctrl_every is None else ctrl_every
+    done = 0
+    k = 0
+    tick = 0
+    log = _Log()
+    while done < n_steps:
+        if tick % drive_every == 0:
+            seen = y if loop is None else measure(k, y)
+            if controller.reads_truth:
+                seen = {**seen, "truth": y}
+            command, info = controller.step(t, seen, reference(t))
+            if not math.isfinite(command):
+                raise SimulationError(
+                    f"controller {controller.name!r} returned a non-finite command {command!r} at t = {t:.6g} s")
+            log.add(t, info)
+            k += 1
+            u = command if loop is None else drive.input(drive.torque(command), seen)
+        else:  # a drive tick between controller samples: the current loop reads its own sensors
+            u = drive.input(drive.torque(command), y)
+        tick += 1
+        if first:  # the t = 0 sample sees the command just applied (feedthrough)
+            engine.record_start(u)
+            first = False
+        steps = min(chunk, n_steps - done)
+        y = engine.advance(steps, t, u)
+        done += steps
+        t = done * dt
+
+    record = engine.finish()
+    t_axis = np.arange(n_records) * rec_every * dt
+    signals = dict(record.outputs)
+    signals["torque_friction"] = record.torque_friction
+    signals["wob"] = np.full(n_records, scenario.wob)
+    signals["stuck"] = record.stuck
+    config = {
+        "plant": plant.config(),
+        "scenario": scenario.config(),
+        "controller": controller.config(),
+        "simulation": {"dt": dt, "record_interval": rec_every * dt, "duration": n_steps * dt},
+    }
+    if loop is not None:
+        config["drive"] = asdict(loop[0].limits)
+        config["measurement"] = asdict(loop[1].spec)
+    return SimResult(t_axis, signals, record.events, config, scenario.omega_d, states=record.states,
+                     log=log.arrays(), diagnostics=record.diagnostics, state_labels=record.state_labels)

@@ -1,0 +1,212 @@
+"""The modal-exact engine: every plant of the form linear string + Karnopp–Stribeck friction at the bit.
+
+The 2-DOF and N-DOF chains, plant files and reduced models all have a linear part
+ẋ = A·x + B_u·u + B_f·T_f with one nonlinearity, the bit's friction. The linear part is
+diagonalised once per plant (slip and stick forms, :mod:`workbench.sim.modal`) and stepped
+exactly by the compiled kernel (:mod:`workbench.sim.kernel`), the bit's transitions located
+inside the step. This module builds the kernel's grouped arguments and buffers and turns its
+status codes into errors.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from plants.friction import STRIBECK_SPEED
+from plants.validation import ConfigError
+from workbench.errors import SimulationError
+from workbench.sim import kernel
+from workbench.sim.modal import ModalPair, modal_pair
+from workbench.sim.result import EngineRecord
+
+__all__ = ["ModalEngine", "Discretization", "discretize", "max_time_step", "MAX_EVENTS"]
+
+#: Ratio of the bit's local period to the largest step that still resolves it.
+STEPS_PER_LOCAL_PERIOD = 20.0
+#: Largest allowed |∂ω_b(h)/∂T_f(h)|·|dT_c/dω| (the implicit end-friction solve must contract).
+MAX_FRICTION_COUPLING = 0.5
+#: Stick/slip events a run may log (a run with more stops with a SimulationError).
+MAX_EVENTS = 200_000
+
+
+@dataclass(frozen=True)
+class Discretization:
+    """A linear part diagonalised for one step ``dt`` [s], with its step coefficients."""
+
+    pair: ModalPair
+    dt: float
+    output_names: tuple[str, ...]
+    slip_coeffs: tuple[np.ndarray, ...]
+    stick_coeffs: tuple[np.ndarray, ...]
+    s2: float
+    local_frequency: float
+
+
+def _coefficients(lam, b, e, dt):
+    out = [np.empty(lam.shape[0], dtype=complex) for _ in range(4)]
+    kernel.phi_coefficients(lam, dt, b, e, *out)
+    return tuple(out)
+
+
+@lru_cache(maxsize=16)
+def _modal(plant) -> tuple[ModalPair, tuple[str, ...], float]:
+    """The plant's slip/stick modal forms, output names and the bit's local frequency [rad/s]."""
+    sys = plant.linear_part()
+    names = tuple(sys.output_labels)
+    pair = modal_pair(sys.A, sys.B, sys.C, sys.D, names.index("omega_bit"))
+    cb, bf = pair.bit_speed, pair.friction_column
+    # Local frequency of the bit on the string: ω_loc² = |c_b·A²·B_f| / |c_b·B_f| (Markov parameters).
+    local = math.sqrt(abs(cb @ sys.A @ sys.A @ bf) / abs(cb @ bf))
+    return pair, names, local
+
+
+@lru_cache(maxsize=32)
+def _discretize_cached(plant, dt: float) -> Discretization:
+    pair, names, local = _modal(plant)
+    slip = _coefficients(pair.slip.lam, pair.slip.b, pair.slip.e, dt)
+    stick = _coefficients(pair.stick.lam, pair.stick.b, pair.stick.e, dt)
+    qb = pair.slip.outputs[names.index("omega_bit")]
+    s2 = float(np.real(qb @ slip[3]))
+    return Discretization(pair, dt, names, slip, stick, s2, local)
+
+
+def discretize(plant, dt: float) -> Discretization:
+    """The plant's modal discretisation for step ``dt`` (cached per plant and step)."""
+    return _discretize_cached(plant, float(dt))
+
+
+def max_time_step(plant, wob: float, dt: float = 1e-3) -> float:
+    """Largest simulation step [s] the exact bit treatment admits at weight on bit ``wob`` [N].
+
+    Two bounds: the step resolves the bit's local oscillation on the string
+    (h <= 2π/(20·ω_loc), ω_loc² = |c_b·A²·B_f|/|c_b·B_f|), and the implicit
+    end-of-step friction is a contraction (|∂ω_b(h)/∂T_f(h)|·(T_s − R_b·W·μ_c)·γ_b
+    <= 0.5). The sensitivity ∂ω_b/∂T_f ≈ −h/(2·J_b) is proportional to h; it is
+    evaluated at step ``dt`` and scaled.
+    """
+    disc = discretize(plant, dt)
+    fr = plant.friction
+    slope = (fr.static_torque(plant.bit_radius, wob) - fr.coulomb_torque(plant.bit_radius, wob)) * fr.stribeck_decay / STRIBECK_SPEED
+    h_local = 2.0 * math.pi / (STEPS_PER_LOCAL_PERIOD * disc.local_frequency) if disc.local_frequency > 0 else math.inf
+    h_contract = MAX_FRICTION_COUPLING * dt / (abs(disc.s2) * slope) if slope > 0 else math.inf
+    return min(h_local, h_contract)
+
+
+class ModalEngine:
+    """The modal-exact engine for ``plant`` at the scenario's weight on bit, step ``dt`` [s]
+    (:class:`workbench.sim.engine.Engine`)."""
+
+    def __init__(self, plant, scenario, dt: float):
+        wob = scenario.wob
+        bound = max_time_step(plant, wob, dt)
+        if dt > bound:
+            raise ConfigError(
+                f"dt = {dt!r} s: too large for the exact bit treatment of plant {plant.name!r} at "
+                f"wob = {wob:g} N; expected dt <= {bound:.3g} s"
+            )
+        self.plant, self.dt = plant, dt
+        self.disc = disc = discretize(plant, dt)
+        self.output_names = disc.output_names
+        self.n_states = disc.pair.slip.V.shape[0]
+        fr = plant.friction
+        self.friction = (fr.static_torque(plant.bit_radius, wob), fr.coulomb_torque(plant.bit_radius, wob),
+                         fr.stribeck_decay / STRIBECK_SPEED, fr.velocity_threshold)
+        self._sliding = lambda w: float(fr.sliding_torque(w, plant.bit_radius, wob))
+
+    def start(self, n_records: int, rec_every: int, record_states: bool,
+              initial_state: np.ndarray | None) -> dict[str, float]:
+        disc, names = self.disc, self.output_names
+        pair = disc.pair
+        slip, stick = pair.slip, pair.stick
+        bit = names.index("omega_bit")
+        out_s, out_k, d_out = slip.outputs, stick.outputs, slip.feedthrough
+        if record_states:  # the identity as extra output rows
+            n = slip.V.shape[0]
+            out_s = np.vstack([out_s, slip.V * slip.weight])
+            out_k = np.vstack([out_k, stick.V * stick.weight])
+            d_out = np.concatenate([d_out, np.zeros(n)])
+        self.record_states, self.d_out, self.out_s = record_states, d_out, out_s
+        zs = np.zeros(slip.lam.shape[0], dtype=complex)
+        zk = np.zeros(stick.lam.shape[0], dtype=complex)
+        sc = np.array([kernel.STICK, 1.0, 0.0])
+        self.initial_state = initial_state
+        if initial_state is not None:
+            x0 = np.asarray(initial_state, dtype=float)
+            if x0.shape != (self.n_states,) or not np.all(np.isfinite(x0)):
+                raise ConfigError(f"initial_state: expected {self.n_states} finite values, got shape {x0.shape}")
+            w0 = float(pair.bit_speed @ x0)
+            if abs(w0) <= self.friction[3]:
+                raise ConfigError(f"initial_state: omega_bit = {w0!r}; expected a slipping bit, |omega_bit| > D_v")
+            sigma = 1.0 if w0 > 0 else -1.0
+            zs[:] = slip.W @ x0
+            sc[:] = (kernel.SLIP, sigma, sigma * self._sliding(w0))
+        self.Y = np.zeros((n_records, len(d_out)))
+        self.F = np.zeros(n_records)
+        self.S = np.zeros(n_records)
+        self.events = np.empty((MAX_EVENTS, 2))  # rows below n_events only: not zeroed (3.2 MB per call)
+        self.n_events = np.zeros(1, dtype=np.int64)
+        self.limits = np.array(kernel.LIMITS, dtype=np.int64)
+        self.diag = np.zeros(len(kernel.DIAGNOSTICS), dtype=np.int64)
+        self.y_now = np.zeros(len(d_out))
+        self.state = (zs, zk, sc)
+        qte_s = (pair.te_row @ slip.V) * slip.weight
+        qte_k = (pair.te_row @ stick.V) * stick.weight
+        self.slip = (slip.lam, slip.b, slip.e, *disc.slip_coeffs, slip.outputs[bit], qte_s,
+                     slip.V, slip.weight, slip.W, out_s)
+        self.stick = (stick.lam, stick.b, disc.stick_coeffs[0], disc.stick_coeffs[1], qte_k,
+                      stick.V, stick.weight, stick.W, out_k)
+        self.bit = (d_out, bit, pair.bit_speed, pair.friction_column, float(pair.bit_speed @ pair.friction_column),
+                    pair.te_command)
+        self.rec = (rec_every, np.zeros(1, dtype=np.int64), self.Y, self.F, self.S, np.ones(1, dtype=np.int64),
+                    self.y_now)
+        self.log = (self.events, self.n_events)
+        if initial_state is None:
+            y = dict(zip(names, self.y_now))
+        else:
+            y = dict(zip(names, np.real(out_s @ zs)[: len(names)]))
+        y["torque_friction"] = 0.0
+        return y
+
+    def record_start(self, u: float) -> None:
+        zs, _, sc = self.state
+        if self.initial_state is None:
+            self.Y[0] = self.d_out * u
+            self.Y[0, self.bit[1]] = 0.0
+            self.S[0] = 1.0
+        else:
+            self.Y[0] = np.real(self.out_s @ zs) + self.d_out * u
+            self.F[0] = sc[2]
+
+    def advance(self, n_steps: int, t0: float, u: float) -> dict[str, float]:
+        status, t_status = kernel.advance(n_steps, self.dt, t0, float(u), self.state, self.slip, self.stick, self.bit,
+                                          self.friction, self.rec, self.log, self.limits, self.diag)
+        zs, _, sc = self.state
+        if status == kernel.STATUS_NONFINITE:
+            raise SimulationError(f"the state of plant {self.plant.name!r} became non-finite at t = {t_status:.6g} s")
+        if status == kernel.STATUS_EVENTS:
+            raise SimulationError(f"more than {MAX_EVENTS} stick/slip events by t = {t_status:.6g} s")
+        if status == kernel.STATUS_SUBSTEPS:
+            stuck = sc[0] == kernel.STICK
+            speed = 0.0 if stuck else float(np.real(self.slip[7] @ zs))
+            raise SimulationError(
+                f"more than {kernel.LIMITS[0]} stick/slip transitions inside the step at t = {t_status:.9g} s "
+                f"(bit {'stuck' if stuck else 'slipping'}, omega_bit = {speed:.6g} rad/s, friction {sc[2]:.6g} N·m, "
+                f"command {u:.6g}); the step could not be completed: lower dt")
+        y = dict(zip(self.output_names, self.y_now))
+        y["torque_friction"] = float(sc[2])
+        return y
+
+    def finish(self) -> EngineRecord:
+        names = self.output_names
+        diagnostics = {name: int(v) for name, v in zip(kernel.DIAGNOSTICS, self.diag)}
+        diagnostics["transitions"] = int(self.n_events[0])
+        states, labels = None, ()
+        if self.record_states:
+            states = self.Y[:, len(names):].copy()
+            labels = tuple(self.plant.linear_part().state_labels)
+        return EngineRecord({name: self.Y[:, j].copy() for j, name in enumerate(names)}, self.F, self.S,
+                            self.events[: self.n_events[0]].copy(), diagnostics, states, labels)
