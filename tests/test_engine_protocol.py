@@ -21,7 +21,8 @@ from workbench.sim.scenarios import get_scenario
 
 
 class ToyRK4Engine:
-    """Fixed-step RK4 on ẋ = A·x + b_u·u + b_f·T_f; the bit held (T_f = T_e) while stuck."""
+    """Fixed-step RK4 on ẋ = A·x + b_u·u + b_f·T_f; the bit held (T_f = T_e) while stuck, Karnopp's band
+    D_v around zero speed while slipping."""
 
     def __init__(self, plant, scenario, dt):
         sys = plant.linear_part()
@@ -29,13 +30,16 @@ class ToyRK4Engine:
         self.output_names, self.n_states, self.dt = tuple(sys.output_labels), self.A.shape[0], dt
         self.cb = self.C[self.output_names.index("omega_bit")]
         fr, radius, wob = plant.friction, plant.bit_radius, scenario.wob
-        self.t_static = fr.static_torque(radius, wob)
-        self.law = lambda w: float(np.sign(w) * fr.sliding_torque(w, radius, wob))
+        self.t_static, self.dv = fr.static_torque(radius, wob), fr.velocity_threshold
+        self.law = lambda w: float(fr.sliding_torque(w, radius, wob))
 
     def _friction(self, x, u):
-        if self.stuck:  # the torque that keeps dω_b/dt = 0
-            return -float(self.cb @ (self.A @ x + self.B[:, 0] * u)) / float(self.cb @ self.B[:, 1])
-        return self.law(float(self.cb @ x))
+        hold = -float(self.cb @ (self.A @ x + self.B[:, 0] * u)) / float(self.cb @ self.B[:, 1])  # dω_b/dt = 0
+        if self.stuck:
+            return hold
+        w = float(self.cb @ x)
+        # Karnopp: inside the band |ω_b| <= D_v the friction holds the bit as far as T_s allows.
+        return float(np.clip(hold, -self.t_static, self.t_static)) if abs(w) <= self.dv else np.sign(w) * self.law(w)
 
     def _rate(self, x, u):
         return self.A @ x + self.B[:, 0] * u + self.B[:, 1] * self._friction(x, u)
@@ -52,21 +56,29 @@ class ToyRK4Engine:
     def record_start(self, u):
         self.rows.append((*self._outputs(u).values(), 1.0))
 
+    def _rk4(self, x, u, h):
+        k1 = self._rate(x, u)
+        k2 = self._rate(x + 0.5 * h * k1, u)
+        k3 = self._rate(x + 0.5 * h * k2, u)
+        k4 = self._rate(x + h * k3, u)
+        return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
     def advance(self, n_steps, t0, u):
         h = self.dt
         for step in range(n_steps):
-            if self.stuck and abs(self._friction(self.x, u)) > self.t_static:
-                self.stuck = False  # break-away, located to the step
-                self.events.append((t0 + step * h, 2.0))
-            w0 = float(self.cb @ self.x)
-            k1 = self._rate(self.x, u)
-            k2 = self._rate(self.x + 0.5 * h * k1, u)
-            k3 = self._rate(self.x + 0.5 * h * k2, u)
-            k4 = self._rate(self.x + h * k3, u)
-            self.x = self.x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            if not self.stuck and w0 * float(self.cb @ self.x) <= 0.0:  # the bit speed crossed zero: it sticks
+            x = self._rk4(self.x, u, h)
+            if self.stuck:
+                held, needed = abs(self._friction(self.x, u)), abs(self._friction(x, u))
+                if needed > self.t_static:  # break-away inside the step: |T_e| interpolated linearly
+                    theta = (self.t_static - held) / (needed - held)
+                    x = self._rk4(self.x, u, theta * h)  # stuck up to the break-away, slipping after it
+                    self.stuck = False
+                    x = self._rk4(x, u, (1.0 - theta) * h)
+                    self.events.append((t0 + (step + theta) * h, 2.0))
+            elif float(self.cb @ self.x) * float(self.cb @ x) <= 0.0:  # ω_b crossed zero: stuck from the step's end
                 self.stuck = True
                 self.events.append((t0 + (step + 1) * h, 1.0))
+            self.x = x
             self.f = self._friction(self.x, u)
             self.count += 1
             if self.count % self.rec_every == 0:
@@ -86,8 +98,9 @@ DURATION = 20.0
 
 
 def _runs(h):
+    """The modal engine and the toy, each at step h [s], under soft-speed through the same loop."""
     controller = build_controller("soft-speed", PLANT, SCENARIO, {})
-    exact = simulate(PLANT, SCENARIO, controller, duration=DURATION)
+    exact = simulate(PLANT, SCENARIO, controller, duration=DURATION, dt=h)
     toy = simulate(PLANT, SCENARIO, controller, duration=DURATION, dt=h, engine=ToyRK4Engine(PLANT, SCENARIO, h))
     return exact, toy
 
@@ -96,26 +109,23 @@ def _error(exact, toy, name):
     return float(np.max(np.abs(exact[name] - toy[name])))
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(240)
 def test_a_toy_engine_runs_through_the_loop_and_matches_the_modal_engine():
-    exact, toy = _runs(2.5e-4)
+    """The two engines agree to the modal engine's own step error: it steps the linear part exactly but
+    holds the friction first-order over a step (second order in h), while the toy's RK4 is fourth order
+    with the break-away interpolated. Measured (toy − modal, max over the run): ω_b 2.80e-6 rad/s at
+    h = 1 ms and 7.0e-7 at 0.5 ms (ratio 4.0); against a modal run at 0.125 ms the toy is within 5e-8
+    at either step. Tolerances: twice the measured; a loop that mis-held the command or mis-timed the
+    controller by one sample would differ by ~1e-1 rad/s."""
+    (exact, toy), (exact_half, toy_half) = _runs(1e-3), _runs(5e-4)
     assert toy.t.shape == exact.t.shape and toy.names == exact.names
     assert toy.config["controller"] == exact.config["controller"] and "drive" in toy.config
     assert len(toy.log["t"]) == len(exact.log["t"]) == round(DURATION / 0.01)
     # Both break away once at start-up and never stick again (phase 2, smooth under soft-speed).
     assert [k for _, k in exact.events] == [2.0] and [k for _, k in toy.events] == [2.0]
-    assert abs(toy.events[0, 0] - exact.events[0, 0]) <= 2.5e-4
-    # Measured: omega_bit 4.7e-4 rad/s, omega_td 4.9e-5 rad/s, torque_surface 1.5 N·m (of ~10 kN·m) at
-    # h = 0.25 ms; tolerances twice that. A loop that mis-held the command or mis-timed the
-    # controller by one sample would differ by ~1e-1 rad/s.
-    assert _error(exact, toy, "omega_bit") < 1e-3
-    assert _error(exact, toy, "omega_td") < 1e-4
-    assert _error(exact, toy, "torque_surface") < 3.0
-
-
-@pytest.mark.timeout(200)
-def test_the_toy_engine_converges_to_the_modal_engine_at_first_order():
-    errors = [_error(*_runs(h), "omega_bit") for h in (5e-4, 2.5e-4)]
-    # Halving the step halves the error (measured ratio 2.0); an engine the loop drove wrongly
-    # would not converge at all.
-    assert 1.6 < errors[0] / errors[1] < 2.6
+    assert abs(toy.events[0, 0] - exact.events[0, 0]) < 1e-7  # at 2.0467200 s (measured difference 1.3e-8 s)
+    errors = [_error(exact, toy, "omega_bit"), _error(exact_half, toy_half, "omega_bit")]
+    assert errors[0] < 5.6e-6 and errors[1] < 1.4e-6
+    assert 3.2 < errors[0] / errors[1] < 4.8  # second order: the modal engine's friction hold
+    assert _error(exact_half, toy_half, "omega_td") < 2e-7  # measured 9.8e-8 rad/s
+    assert _error(exact_half, toy_half, "torque_surface") < 5e-4  # measured 2.4e-4 N·m of ~8 kN·m

@@ -180,6 +180,8 @@ def _stick_update(z, a, bu, qa):
 def _root(z, tau_hi, u, f0, f1_fixed, lam, b, e, q, offset, sign, g_lo, g_hi, tmp, max_iter, diag):
     """τ in (0, τ_hi] where sign·(q·z(τ) + offset) crosses 0, g_lo < 0 <= g_hi given.
 
+    Converged when the residual is within 1e-12·(1 + |offset|) (that iterate is returned, whichever
+    side it lies on) or the bracket is narrower than 1e-13·τ_hi (its upper end is returned).
     ``f1_fixed`` is the friction at the end of the candidate interval. After ``max_iter``
     iterations without convergence the bracket's upper end is returned and diag[DIAG_ROOT] counted.
     """
@@ -201,7 +203,9 @@ def _root(z, tau_hi, u, f0, f1_fixed, lam, b, e, q, offset, sign, g_lo, g_hi, tm
             if side == -1:
                 g_hi *= 0.5
             side = -1
-        if hi - lo <= 1e-13 * tau_hi or abs(g) <= 1e-12 * (1.0 + abs(offset)):
+        if abs(g) <= 1e-12 * (1.0 + abs(offset)):
+            return tau  # the crossing, to the residual tolerance (on either side of it)
+        if hi - lo <= 1e-13 * tau_hi:
             return hi
     diag[DIAG_ROOT] += 1
     return hi
