@@ -15,6 +15,7 @@ from typing import ClassVar
 import numpy as np
 
 from plants.chain import Chain
+from plants.drive import DriveLimits, drive_closed
 from plants.friction import FrictionLaw
 from plants.topdrive import TopDrive
 from plants.validation import require_dense_states, require_nonnegative, require_positive
@@ -125,6 +126,10 @@ class LumpedPlant:
         term J_td·dω_td/dt vanishes between command steps).
         """
         return _assemble(self)
+
+    def drive_closed(self, limits: DriveLimits = DriveLimits()) -> "control.StateSpace":
+        """The linear part with the drive's current loop closed: torque-commanded (:func:`plants.drive.drive_closed`)."""
+        return drive_closed(self, limits)
 
 
 def _hashable(value):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Protocol
 
+from plants.drive import DriveLimits
 from plants.friction import FrictionLaw
 from plants.topdrive import TopDrive
 
@@ -31,6 +32,10 @@ class Plant(Protocol):
 
     def linear_part(self) -> "control.StateSpace":
         """The string and top drive as a StateSpace: inputs (command, torque_friction), outputs MODEL.md §6."""
+        ...
+
+    def drive_closed(self, limits: DriveLimits = ...) -> "control.StateSpace":
+        """The linear part with the drive's current loop closed, inputs (torque_cmd, torque_friction)."""
         ...
 
     def config(self) -> dict:

@@ -197,6 +197,10 @@ class RomPlant:
     def linear_part(self) -> control.StateSpace:
         return _reduced(self.full, self.order, self.channels)
 
+    def drive_closed(self, limits: DriveLimits = DriveLimits()) -> control.StateSpace:
+        """The reduced linear part with the drive's current loop closed (:func:`plants.drive.drive_closed`)."""
+        return drive_closed(self, limits)
+
     def error_bound(self) -> float:
         """The a-priori bound 2·Σ_{i>r} σ_i of the per-unit H∞ error (in its ``channels``)."""
         return float(hankel_tail_bounds(hankel_singular_values(self.full, self.channels))[self.order - 1])

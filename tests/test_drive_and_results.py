@@ -8,6 +8,7 @@ import pytest
 import plants
 from controllers import build_controller
 from plants.drive import Drive, DriveLimits, drive_closed
+from plants.rom import reduce_plant
 from plants.validation import ConfigError
 from workbench.sim.loop import simulate
 from workbench.sim.result import BREAK_AWAY, STICK_ONSET
@@ -16,14 +17,21 @@ from workbench.sim.scenarios import get_scenario
 SCENARIO = get_scenario("phase2-stick-slip")
 
 
+def _plant(name, overrides):
+    if name == "rom":  # a reduced model offers the same, in its balanced coordinates
+        return reduce_plant(plants.build_plant("multi-dof", 2, {"n_dof": 20}), 12, channels="torque")
+    return plants.build_plant(name, 2, overrides)
+
+
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize("name, overrides", [("two-dof", {}), ("multi-dof", {"n_dof": 5}),
-                                             ("two-dof", {"top_drive.kind": "torque"})])
+                                             ("two-dof", {"top_drive.kind": "torque"}), ("rom", {})])
 def test_drive_closed_is_the_runtime_drive_law_substituted(name, overrides):
     """ẋ of the drive-closed system at a random state and torque command equals the plant's ẋ under the
     command :class:`Drive` computes there (limits out of reach)."""
-    plant = plants.build_plant(name, 2, overrides)
-    closed, sys = drive_closed(plant), plant.linear_part()
+    plant = _plant(name, overrides)
+    closed, sys = plant.drive_closed(), plant.linear_part()
+    assert np.array_equal(closed.A, drive_closed(plant).A)
     assert closed.name == f"{plant.name}_drive_closed"
     assert list(closed.input_labels) == ["torque_cmd", "torque_friction"]
     assert list(closed.output_labels) == list(sys.output_labels)
