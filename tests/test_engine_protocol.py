@@ -1,11 +1,11 @@
 """An engine plugs into the sampled-data loop without touching it.
 
 A toy engine — a plain fixed-step RK4 integrator of the 2-DOF plant's linear part with a
-stuck/slipping bit (stuck: the friction holds ω_b at 0 while |T_e| <= T_s; slipping: the
-Karnopp–Stribeck law), a few dozen lines written here from the plant's matrices alone — runs
-through ``simulate`` with a closed-loop controller, the drive and the measurements, and must
-reproduce the modal-exact engine to the toy's own accuracy (its error is first order in its step,
-from locating the break-away only to a step; measured below).
+stuck/slipping bit (stuck: the friction holds ω_b at 0 while |T_e| <= T_s, the break-away
+interpolated inside the step; slipping: the Karnopp–Stribeck law with its band D_v), some
+seventy lines written here from the plant's matrices alone — runs through ``simulate`` with a
+closed-loop controller, the drive and the measurements, and must reproduce the modal-exact
+engine to the accuracy of the two (measured below).
 """
 
 from __future__ import annotations
