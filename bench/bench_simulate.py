@@ -16,8 +16,8 @@ from solve_ivp_baseline import simulate_solve_ivp
 
 import plants
 from workbench.analysis import metrics
-from workbench.sim import loop as simulate_module
-from workbench.sim.loop import discretize, simulate
+from workbench.sim import modal_engine
+from workbench.sim.loop import simulate
 from workbench.sim.scenarios import PAPER_SCENARIOS, get_scenario
 
 DT = 1e-3
@@ -61,11 +61,11 @@ def scaling_table() -> None:
           "| transitions | smooth: wall per simulated s [s] | per step per state [ns] |")
     print("|---|---|---|---|---|---|---|---|")
     for n_dof in (50, 100, 200, 500, 1000):
-        simulate_module._modal.cache_clear()
-        simulate_module._discretize_cached.cache_clear()
+        modal_engine._modal.cache_clear()
+        modal_engine._discretize_cached.cache_clear()
         plant = plants.build_plant("multi-dof", 2, {"n_dof": n_dof})
         start = time.perf_counter()
-        discretize(plant, DT)
+        modal_engine.discretize(plant, DT)
         setup = time.perf_counter() - start
         n_states = 2 * n_dof
         cells = []
