@@ -389,23 +389,6 @@ def _break_away(remaining, t_here, u, te, state, slip, stick, bit, fric, work, l
     return remaining - tau
 
 
-@njit(cache=True)
-def _record(row, u, state, slip, stick, bit, rec):
-    """Write the outputs, friction torque and stuck flag at record ``row``; returns the outputs' sum
-    (non-finite if any output is)."""
-    zs, zk, sc = state
-    d_out, bit_out = bit[0], bit[1]
-    Y, F, S = rec[2], rec[3], rec[4]
-    if sc[0] == STICK:
-        total = _outputs(stick[8], zk, d_out, u, True, bit_out, Y[row])
-        S[row] = 1.0
-    else:
-        total = _outputs(slip[12], zs, d_out, u, False, bit_out, Y[row])
-        S[row] = 0.0
-    F[row] = sc[2]
-    return total
-
-
 @njit(cache=True, fastmath=_FAST)
 def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, diag):
     """Advance ``n_steps`` steps of ``h`` [s] from time ``t0`` with command ``u`` held.
@@ -542,7 +525,13 @@ def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, 
             rec_state[0] = 0
             row = rec_pos[0]
             if row < Y.shape[0]:
-                total = _record(row, u, state, slip, stick, bit, rec)
+                if sc[0] == STICK:
+                    total = _outputs(Ck, zk, d_out, u, True, bit_out, Y[row])
+                    S[row] = 1.0
+                else:
+                    total = _outputs(Cs, zs, d_out, u, False, bit_out, Y[row])
+                    S[row] = 0.0
+                F[row] = sc[2]
                 rec_pos[0] = row + 1
                 # Every record also checks the state through all its outputs (the step itself
                 # checks only the bit-speed or constraint-torque row).
