@@ -81,14 +81,10 @@ def _hold_matrices(A: np.ndarray, b_torque: np.ndarray, b_friction: np.ndarray, 
 def _drive_closed(plant, limits: DriveLimits):
     """(A_d, b_T, b_f, {output: (row, torque feed)}, {output: friction feed}) with the drive substituted
     (:func:`plants.drive.drive_closed`)."""
-    if plant.top_drive.kind == "speed":
-        raise ConfigError(
-            f"controller.model: plant {plant.name!r} has a 'speed' top drive; the NMPC commands torque "
-            "(top_drive.kind = dc-motor or torque)")
     try:
         sys = drive_closed(plant, limits)
     except ConfigError as error:
-        raise ConfigError(f"controller.model: plant {plant.name!r}: {error}") from None
+        raise ConfigError(f"controller.model: {error}") from None
     names = list(sys.output_labels)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
     outputs = {n: (C[i], D[i, 0]) for i, n in enumerate(names)}

@@ -24,7 +24,7 @@ import numpy as np
 
 from plants.validation import ConfigError, require_positive
 
-__all__ = ["DriveLimits", "Drive", "DRIVE_KEYS", "current_loop_gains", "current_loop_row",
+__all__ = ["DriveLimits", "Drive", "DRIVE_KEYS", "current_loop_gains", "current_loop_outputs",
            "drive_closed"]
 
 DRIVE_KEYS = ("torque_limit", "torque_rate_limit", "voltage_limit", "current_time_constant")
@@ -101,19 +101,12 @@ def current_loop_gains(top_drive, current_time_constant: float) -> dict:
     }
 
 
-def current_loop_row(top_drive, C: np.ndarray, D: np.ndarray, output_names, limits: DriveLimits = DriveLimits()):
-    """(g_T, k): the current loop as u = g_T·T* + k·x on a linear part with output rows C, feedthrough D and
-    ``output_names`` (k = g_ω·c_ω + g_I·c_I; the rows it reads must have no command feedthrough)."""
+def current_loop_outputs(top_drive, output_names, limits: DriveLimits = DriveLimits()) -> tuple[float, np.ndarray]:
+    """(g_T, κ): the current loop as u = g_T·T* + κ·y on outputs y named ``output_names`` (κ holds g_ω at
+    omega_td, g_I at current and 0 elsewhere; :func:`current_loop_gains`)."""
     gains = current_loop_gains(top_drive, limits.current_time_constant)
-    names = list(output_names)
-    k_x = np.zeros(C.shape[1])
-    for name in ("omega_td", "current"):
-        if gains[name] != 0.0:
-            if D[names.index(name), 0] != 0.0:
-                raise ConfigError(f"output {name} has a command feedthrough; the drive's current loop needs it "
-                                  "to be a function of the state")
-            k_x = k_x + gains[name] * C[names.index(name)]
-    return gains["torque"], k_x
+    kappa = np.array([gains[n] if n in ("omega_td", "current") else 0.0 for n in output_names])
+    return gains["torque"], kappa
 
 
 def drive_closed(plant, limits: DriveLimits = DriveLimits()) -> "control.StateSpace":
@@ -130,7 +123,13 @@ def drive_closed(plant, limits: DriveLimits = DriveLimits()) -> "control.StateSp
                           "(top_drive.kind = dc-motor or torque)")
     sys = plant.linear_part()
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    g_t, k_x = current_loop_row(plant.top_drive, C, D, sys.output_labels, limits)
+    g_t, kappa = current_loop_outputs(plant.top_drive, sys.output_labels, limits)
+    k_x = np.zeros(C.shape[1])
+    for row in np.flatnonzero(kappa):
+        if D[row, 0] != 0.0:
+            raise ConfigError(f"plant {plant.name!r}: output {sys.output_labels[row]} has a command feedthrough; "
+                              "the drive's current loop needs it to be a function of the state")
+        k_x = k_x + kappa[row] * C[row]
     return control.ss(A + np.outer(B[:, 0], k_x), np.column_stack([B[:, 0] * g_t, B[:, 1]]),
                       C + np.outer(D[:, 0], k_x), np.column_stack([D[:, 0] * g_t, D[:, 1]]),
                       states=list(sys.state_labels), inputs=["torque_cmd", "torque_friction"], outputs=list(sys.output_labels),

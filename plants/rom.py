@@ -28,7 +28,7 @@ from typing import ClassVar
 import control
 import numpy as np
 
-from plants.drive import DriveLimits, current_loop_gains, drive_closed
+from plants.drive import DriveLimits, current_loop_outputs, drive_closed
 from plants.validation import ConfigError, require_positive
 
 __all__ = [
@@ -72,14 +72,6 @@ def _stable_linear_part(plant) -> control.StateSpace:
     return sys
 
 
-def _drive_loop(plant, sys: control.StateSpace) -> tuple[float, np.ndarray]:
-    """(g_T, κ): the drive's current loop (:func:`plants.drive.current_loop_gains`, default τ_c) as
-    u = g_T·T* + κ·y on the outputs y of ``sys``."""
-    gains = current_loop_gains(plant.top_drive, DriveLimits.current_time_constant)
-    kappa = np.array([gains[n] if n in ("omega_td", "current") else 0.0 for n in sys.output_labels])
-    return gains["torque"], kappa
-
-
 def _in_channels(plant, channels: str):
     """(the system to balance, its channel scales, (g_T, κ) or None)."""
     if channels not in CHANNELS:
@@ -93,7 +85,7 @@ def _in_channels(plant, channels: str):
     if worst >= 0.0:
         raise ConfigError(f"plant {plant.name!r}: with the drive closed the linear part has a pole at "
                           f"Re = {worst:.3g} >= 0; balanced truncation needs it stable")
-    return closed, (np.array([NOMINAL_TORQUE, NOMINAL_TORQUE]), scales[1]), _drive_loop(plant, sys)
+    return closed, (np.array([NOMINAL_TORQUE, NOMINAL_TORQUE]), scales[1]), current_loop_outputs(plant.top_drive, sys.output_labels)
 
 
 @lru_cache(maxsize=8)
