@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["LinearController", "CONTROLLER_INPUTS"]
+__all__ = ["LinearController", "CONTROLLER_INPUTS", "linear_step"]
 
 CONTROLLER_INPUTS = ("omega_ref", "omega_td", "torque_surface", "torque_td")
 
@@ -57,20 +57,19 @@ class LinearController:
 
     def step(self, t: float, y: dict, r: float) -> tuple[float, dict]:
         v = np.array([r, y["omega_td"], y["torque_surface"], y["torque_td"]])
-        command = float(self.C @ self.x + self.D @ v)
-        x_next = self.A @ self.x + self.B @ v
-        if self.correction_row is not None:  # the speed correction c, limited to ±correction_limit·|ω_ref|
-            c = float(self.correction_row @ self.x + self.correction_feed @ v)
-            bound = self.correction_limit * abs(r)
-            excess = c - min(max(c, -bound), bound)
-            command += self.gains["kp"] * excess
-            x_next[0] += self.dt * excess
-        limited = min(max(command, -self.torque_limit), self.torque_limit)
-        saturated = limited != command
-        if saturated and (x_next[0] - self.x[0]) * math.copysign(1.0, command) * self.C[0] > 0.0:
-            x_next[0] = self.x[0]  # anti-windup: hold the integrator while it would push further into the limit
+        x_next = np.empty_like(self.x)
+        limited, saturated = linear_step(*self.law(), self.x, v, x_next)
         self.x = x_next
         return limited, {"success": True, "saturated": saturated, "integrator": float(self.x[0])}
+
+    def law(self) -> tuple:
+        """The arguments of :func:`linear_step` before the state: (A, B, C, D, correction row and feed
+        (zeros without a correction), has_correction, correction_limit, K_p, dt [s], torque_limit [N·m])."""
+        has = self.correction_row is not None
+        row = self.correction_row if has else np.zeros(self.A.shape[0])
+        feed = self.correction_feed if has else np.zeros(len(CONTROLLER_INPUTS))
+        return (self.A, self.B, self.C, self.D, row, feed, has, float(self.correction_limit),
+                float(self.gains.get("kp", 0.0)), float(self.dt), float(self.torque_limit))
 
     def linear(self) -> "control.StateSpace":
         """The controller without its limit, as a discrete StateSpace (inputs CONTROLLER_INPUTS)."""
@@ -81,3 +80,46 @@ class LinearController:
 
     def config(self) -> dict:
         return {"name": self.name, "dt": self.dt, "torque_limit": self.torque_limit, **self.gains}
+
+
+def linear_step(A, B, C, D, correction_row, correction_feed, has_correction, correction_limit, kp, dt, torque_limit,
+                x, v, x_next):
+    """One sample of the law: returns (T* [N·m] after the limit, saturated) and writes x⁺ into ``x_next``.
+
+    Plain loops in a fixed order, so that CPython (:meth:`LinearController.step`) and the compiled
+    closed loop (:mod:`workbench.sim.compiled_loop`, which compiles this function) do the same
+    arithmetic and give the same bits. v = (ω_ref, ω_td, torque_surface, torque_td).
+    """
+    n, m = A.shape[0], v.shape[0]
+    command = 0.0
+    for i in range(n):
+        command += C[i] * x[i]
+    feed = 0.0
+    for j in range(m):
+        feed += D[j] * v[j]
+    command += feed
+    for i in range(n):
+        ax = 0.0
+        for j in range(n):
+            ax += A[i, j] * x[j]
+        bv = 0.0
+        for j in range(m):
+            bv += B[i, j] * v[j]
+        x_next[i] = ax + bv
+    if has_correction:  # the speed correction c, limited to ±correction_limit·|ω_ref|
+        c = 0.0
+        for i in range(n):
+            c += correction_row[i] * x[i]
+        cf = 0.0
+        for j in range(m):
+            cf += correction_feed[j] * v[j]
+        c += cf
+        bound = correction_limit * abs(v[0])
+        excess = c - min(max(c, -bound), bound)
+        command += kp * excess
+        x_next[0] += dt * excess
+    limited = min(max(command, -torque_limit), torque_limit)
+    saturated = limited != command
+    if saturated and (x_next[0] - x[0]) * math.copysign(1.0, command) * C[0] > 0.0:
+        x_next[0] = x[0]  # anti-windup: hold the integrator while it would push further into the limit
+    return limited, saturated

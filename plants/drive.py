@@ -24,7 +24,7 @@ import numpy as np
 
 from plants.validation import ConfigError, require_positive
 
-__all__ = ["DriveLimits", "Drive", "DRIVE_KEYS", "current_loop_gains", "current_loop_outputs",
+__all__ = ["DriveLimits", "Drive", "DRIVE_KEYS", "limited_torque", "drive_voltage", "current_loop_gains", "current_loop_outputs",
            "drive_closed"]
 
 DRIVE_KEYS = ("torque_limit", "torque_rate_limit", "voltage_limit", "current_time_constant")
@@ -64,25 +64,42 @@ class Drive:
 
     def torque(self, command: float) -> float:
         """The torque actually commanded after the rate and magnitude limits [N·m]."""
-        step = self.limits.torque_rate_limit * self.dt
-        limited = min(max(command, self.previous - step), self.previous + step)
-        limited = min(max(limited, -self.limits.torque_limit), self.limits.torque_limit)
-        self.previous = limited
-        return limited
+        self.previous = limited_torque(command, self.previous, self.limits.torque_rate_limit * self.dt,
+                                       self.limits.torque_limit)
+        return self.previous
 
     def input(self, torque: float, y: dict) -> float:
         """The plant input for a (limited) torque command, from the measured ω_td and current."""
         if self.kind == "torque":
             return torque
+        return drive_voltage(torque, y["omega_td"], y["current"], *self.voltage_law())
+
+    def voltage_law(self) -> tuple[float, float, float, float, float]:
+        """The constants of :func:`drive_voltage` after ω_td and I: (n·K_m [V·s/rad], R [Ω], L [H],
+        τ_c [s], voltage limit [V]) (a dc-motor)."""
         td = self.td
-        target = torque / self.gain
-        volts = self.gain * y["omega_td"] + td.resistance * target + td.inductance / self.limits.current_time_constant * (
-            target - y["current"])
-        return float(np.clip(volts, -self.limits.voltage_limit, self.limits.voltage_limit))
+        return (self.gain, td.resistance, td.inductance, self.limits.current_time_constant, self.limits.voltage_limit)
 
     def linear_gains(self) -> dict:
         """u = g_torque·T* + g_omega·ω_td + g_current·I, the drive without its limits."""
         return current_loop_gains(self.td, self.limits.current_time_constant)
+
+
+def limited_torque(command: float, previous: float, max_step: float, torque_limit: float) -> float:
+    """``command`` [N·m] limited to ``previous`` ± ``max_step`` (the rate limit over one drive tick) and then
+    to ±``torque_limit``. Plain arithmetic: the compiled closed loop compiles this same function."""
+    limited = min(max(command, previous - max_step), previous + max_step)
+    return min(max(limited, -torque_limit), torque_limit)
+
+
+def drive_voltage(torque: float, omega_td: float, current: float, gain: float, resistance: float, inductance: float,
+                  current_time_constant: float, voltage_limit: float) -> float:
+    """The dc-motor's armature voltage [V] for torque ``torque`` [N·m] from the measured ``omega_td`` [rad/s] and
+    ``current`` [A]: the back-emf, the resistive drop of the target current I* = T/(n·K_m) and the current loop
+    L/τ_c·(I* − I), clamped to ±``voltage_limit``. Plain arithmetic: the compiled closed loop compiles it too."""
+    target = torque / gain
+    volts = gain * omega_td + resistance * target + inductance / current_time_constant * (target - current)
+    return min(max(volts, -voltage_limit), voltage_limit)
 
 
 def current_loop_gains(top_drive, current_time_constant: float) -> dict:

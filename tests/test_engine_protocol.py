@@ -24,6 +24,8 @@ class ToyRK4Engine:
     """Fixed-step RK4 on ẋ = A·x + b_u·u + b_f·T_f; the bit held (T_f = T_e) while stuck, Karnopp's band
     D_v around zero speed while slipping."""
 
+    compiles_loops = False
+
     def __init__(self, plant, scenario, dt):
         sys = plant.linear_part()
         self.A, self.B, self.C, self.D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))

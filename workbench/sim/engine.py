@@ -15,6 +15,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from plants.validation import ConfigError
+from workbench.sim.compiled_loop import LoopProgram
 from workbench.sim.modal_engine import ModalEngine
 from workbench.sim.result import EngineRecord
 
@@ -31,6 +32,9 @@ class Engine(Protocol):
     output_names: tuple[str, ...]
     n_states: int
     dt: float
+    #: Whether :meth:`run_compiled` runs a linear controller's closed loop inside the engine's compiled step
+    #: (else the loop runs the controller in Python, calling :meth:`advance` once per sample).
+    compiles_loops: bool
 
     def start(self, n_records: int, rec_every: int, record_states: bool,
               initial_state: np.ndarray | None) -> dict[str, float]:
@@ -46,6 +50,12 @@ class Engine(Protocol):
         """Advance ``n_steps`` steps from time ``t0`` [s] at the held command ``u`` (the plant's input
         unit), recording; returns the outputs and ``torque_friction`` at the end. Raises
         :class:`workbench.errors.SimulationError` when the state cannot be advanced."""
+        ...
+
+    def run_compiled(self, n_steps: int, ctrl_every: int, program: "LoopProgram") -> None:
+        """With :attr:`compiles_loops`: from the start, record 0 included, ``n_steps`` steps under the
+        program's controller, drive and measurements, sampled every ``ctrl_every`` steps
+        (:mod:`workbench.sim.compiled_loop`); raises as :meth:`advance` does."""
         ...
 
     def finish(self) -> EngineRecord:

@@ -16,7 +16,9 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["advance", "phi12", "phi_coefficients", "SLIP", "STICK", "STATUS_OK", "STATUS_NONFINITE", "STATUS_EVENTS", "STATUS_SUBSTEPS",
+from workbench.sim.compiled_loop import sample
+
+__all__ = ["advance", "advance_in", "record_start", "phi12", "phi_coefficients", "SLIP", "STICK", "STATUS_OK", "STATUS_NONFINITE", "STATUS_EVENTS", "STATUS_SUBSTEPS", "STATUS_COMMAND",
            "DIAG_ROOT", "DIAG_NEWTON", "DIAGNOSTICS", "LIMITS"]
 
 SLIP = 0.0
@@ -25,6 +27,7 @@ STATUS_OK = 0
 STATUS_NONFINITE = 1
 STATUS_EVENTS = 2
 STATUS_SUBSTEPS = 3  # more transitions inside one step than the limit: the step could not be completed
+STATUS_COMMAND = 4  # a compiled controller's command was not finite
 #: Counters of the ``diag`` array: root searches and end-friction Newton solves that hit their
 #: iteration limit (their last iterate is used; the simulator reports the counts).
 DIAG_ROOT = 0
@@ -270,7 +273,7 @@ def _log_event(events, n_events, time, kind):
         n_events[0] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def _outputs(C, z, d_out, u, stuck, bit_out, out):
     """out = Re(C·z) + d·u; the bit speed is exactly zero while stuck. Returns the sum of
     the outputs before that (plain arithmetic: non-finite if any output is)."""
@@ -284,6 +287,33 @@ def _outputs(C, z, d_out, u, stuck, bit_out, out):
     if stuck:
         out[bit_out] = 0.0
     return total
+
+
+@njit(cache=True, fastmath=_FAST)
+def _current_outputs(state, slip, stick, bit, u, out):
+    """The outputs now, at the held command ``u``, into ``out``."""
+    zs, zk, sc = state
+    if sc[0] == STICK:
+        _outputs(stick[8], zk, bit[0], u, True, bit[1], out)
+    else:
+        _outputs(slip[12], zs, bit[0], u, False, bit[1], out)
+
+
+@njit(cache=True, fastmath=_FAST)
+def record_start(u, state, slip, stick, bit, rec):
+    """Write record 0 seeing the first command ``u`` through the feedthrough: from rest (the bit stuck) the
+    feedthrough alone with ω_b = 0, else the outputs of the slipping state; (``advance``'s tuples)."""
+    zs, _, sc = state
+    d_out, bit_out = bit[0], bit[1]
+    Y, F, S = rec[2], rec[3], rec[4]
+    if sc[0] == STICK:
+        for j in range(d_out.shape[0]):
+            Y[0, j] = d_out[j] * u
+        Y[0, bit_out] = 0.0
+        S[0] = 1.0
+    else:
+        _outputs(slip[12], zs, d_out, u, False, bit_out, Y[0])
+        F[0] = sc[2]
 
 
 @njit(cache=True, fastmath=_FAST)
@@ -411,6 +441,31 @@ def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, 
     Returns a status and the time it refers to (STATUS_SUBSTEPS: the step starting then needed
     more transitions than allowed and stops there).
     """
+    status, t_status, _ = advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, diag, None)
+    return status, t_status
+
+
+@njit(cache=True)
+def work_for(state, slip, stick):
+    """The scratch arrays of :func:`advance_in` for these modal forms: the step coefficients the loop reads
+    (copies of the step's, replaced after a transition for the rest of the step and restored at its end)
+    and work vectors."""
+    zs, zk, _ = state
+    ms, mk, n = zs.shape[0], zk.shape[0], slip[9].shape[0]
+    c = np.complex128
+    return (np.zeros(mk, dtype=c), np.empty(ms, dtype=c), np.empty(ms, dtype=c), np.empty(mk, dtype=c), np.empty(n),
+            np.empty(mk, dtype=c), np.empty(mk, dtype=c), slip[3].copy(), slip[4].copy(), slip[5].copy(),
+            slip[6].copy(), stick[2].copy(), stick[3].copy(), np.empty(ms, c), np.empty(ms, c), np.empty(ms, c),
+            np.empty(mk, c), np.empty(mk, c), np.empty(mk, c))
+
+
+@njit(cache=True, fastmath=_FAST)
+def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, diag, program):
+    """:func:`advance` with a compiled controller: ``program`` None holds ``u``; else
+    (:meth:`workbench.sim.compiled_loop.LoopProgram.args`) every ``program[0]`` steps from step 0 the controller samples the outputs and sets ``u``
+    (:func:`workbench.sim.compiled_loop.sample`; record 0 is written at the first), each sample's
+    steps done exactly as one :func:`advance` call of the Python loop (t0 = 0 then). Returns
+    :func:`advance`'s status and time, and the input then held."""
     zs, zk, sc = state
     ls, bs, es, ad_s, pb_s, pe_s, pr_s, qb_s, qte_s, Vs, ws, Ws, Cs = slip
     lk, bk, ad_k, pb_k, qte_k, Vk, wk, Wk, Ck = stick
@@ -419,37 +474,46 @@ def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, 
     rec_every, rec_state, Y, F, S, rec_pos, y_now = rec
     events, n_events = log
     max_sub, max_root, max_newton = limits[0], limits[1], limits[2]
-    ms = zs.shape[0]
-    mk = zk.shape[0]
-    n = Vs.shape[0]
-    zero_e = np.zeros(mk, dtype=np.complex128)
-    zf = np.empty(ms, dtype=np.complex128)
-    tmp_s = np.empty(ms, dtype=np.complex128)
-    tmp_k = np.empty(mk, dtype=np.complex128)
-    x = np.empty(n)
-    c_pe_k = np.empty(mk, dtype=np.complex128)
-    c_pr_k = np.empty(mk, dtype=np.complex128)
-    slip_work = (zf, tmp_s, x, max_root, diag)
-    stick_work = (tmp_k, zero_e, x, max_root, diag)
     # The loop always reads the coefficients from a_*/p_* (no array rebinding in the hot
     # path); after a transition they are recomputed for the rest of the step, then restored.
-    a_s, p_b, p_e, p_r = ad_s.copy(), pb_s.copy(), pe_s.copy(), pr_s.copy()
-    a_k, p_bk = ad_k.copy(), pb_k.copy()
-    qa_s, bu_s, pep_s = np.empty(ms, np.complex128), np.empty(ms, np.complex128), np.empty(ms, np.complex128)
-    qa_k, bu_k, pep_k = np.empty(mk, np.complex128), np.empty(mk, np.complex128), np.empty(mk, np.complex128)
+    # (allocated here, not passed in: the loop ran 10-15 % slower on the 2-DOF with its scratch arrays
+    # coming from the caller)
+    (zero_e, zf, tmp_s, tmp_k, x, c_pe_k, c_pr_k, a_s, p_b, p_e, p_r, a_k, p_bk, qa_s, bu_s, pep_s, qa_k, bu_k,
+     pep_k) = work_for(state, slip, stick)
+    slip_work = (zf, tmp_s, x, max_root, diag)
+    stick_work = (tmp_k, zero_e, x, max_root, diag)
     c_bu, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
     c_bu_k, _, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
     replaced = False
     carried = False  # wa holds Re Σ (q∘a)·z of the current mode's state and step coefficients
     wa = 0.0
+    next_sample = n_steps if program is None else 0  # the step at which the controller samples next
+    t_call = t0  # where the current hold of u began (a sample), and its step
+    first = 0
     for step in range(n_steps):
-        t_step = t0 + step * h
+        if step == next_sample and program is not None:
+            next_sample += program[0]
+            if step > 0:  # what the Python loop's advance call for the previous sample ends with
+                _current_outputs(state, slip, stick, bit, u, y_now)
+                if n_events[0] >= events.shape[0]:
+                    return STATUS_EVENTS, t0 + step * h, u
+            u, finite = sample(step // program[0], y_now, program)
+            if not finite:
+                return STATUS_COMMAND, t0 + step * h, u
+            if step == 0:
+                record_start(u, state, slip, stick, bit, rec)
+            c_bu, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
+            c_bu_k, _, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
+            carried = False
+            t_call = t0 + step * h
+            first = step
+        t_step = t_call + (step - first) * h
         remaining = h
         for sub in range(max_sub + 1):
             if remaining <= 1e-12 * h:
                 break
             if sub == max_sub:
-                return STATUS_SUBSTEPS, t_step
+                return STATUS_SUBSTEPS, t_step, u
             t_here = t_step + (h - remaining)
             use_carry = carried and sub == 0
             carried = False
@@ -467,7 +531,7 @@ def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, 
                     wa = _re_dot(qa_s, zs)
                 wf = wa + c_bu + c_pe * f0
                 if not math.isfinite(wf):
-                    return STATUS_NONFINITE, t_here
+                    return STATUS_NONFINITE, t_here, u
                 # Implicit end friction: ω1 = wf + s2·(σ·T_c(σ·ω1) − f0). With Δ = ω1 − wf and
                 # T_c'' = −γ·T_c' (exponential law), to second order in Δ:
                 # Δ·(1 − s2·T_c') = s2·(σ·T_c − f0) + s2·σ·T_c''·Δ²/2, solved by one fixed-point
@@ -502,7 +566,7 @@ def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, 
                     wa = _re_dot(qa_k, zk)
                 te = wa + c_bu_k + te_cmd * u  # T_e at the end of the interval
                 if not math.isfinite(te):
-                    return STATUS_NONFINITE, t_here
+                    return STATUS_NONFINITE, t_here, u
                 if abs(te) <= ts:
                     wa = _stick_update(zk, a_k, bu_k, qa_k)  # and the next step's Re(q∘a·z)
                     carried = sub == 0
@@ -536,11 +600,8 @@ def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, 
                 # Every record also checks the state through all its outputs (the step itself
                 # checks only the bit-speed or constraint-torque row).
                 if not math.isfinite(total):
-                    return STATUS_NONFINITE, t_step
-    if sc[0] == STICK:
-        _outputs(Ck, zk, d_out, u, True, bit_out, y_now)
-    else:
-        _outputs(Cs, zs, d_out, u, False, bit_out, y_now)
+                    return STATUS_NONFINITE, t_step, u
+    _current_outputs(state, slip, stick, bit, u, y_now)
     if n_events[0] >= events.shape[0]:
-        return STATUS_EVENTS, t0 + n_steps * h
-    return STATUS_OK, t0 + n_steps * h
+        return STATUS_EVENTS, t0 + n_steps * h, u
+    return STATUS_OK, t0 + n_steps * h, u

@@ -16,16 +16,18 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from controllers.base import Controller
+from controllers.linear import LinearController
 from controllers.open_loop import OpenLoop
 from plants.drive import Drive, DriveLimits
 from plants.validation import ConfigError, require_memory, require_positive
 from workbench.errors import SimulationError
+from workbench.sim.compiled_loop import program_for
 from workbench.sim.engine import Engine, engine_for
 from workbench.sim.measurements import Measurements, MeasurementSpec
 from workbench.sim.result import SimResult
 from workbench.sim.scenarios import with_reference_speed
 
-__all__ = ["simulate", "SimulationError"]
+__all__ = ["simulate", "SimulationError", "LOOPS"]
 
 
 def simulate(
@@ -42,6 +44,7 @@ def simulate(
     measurement: MeasurementSpec | None = None,
     reference=None,
     engine: Engine | None = None,
+    loop: str = "auto",
 ) -> SimResult:
     """Simulate ``plant`` from rest with the bit stuck, under ``scenario``.
 
@@ -61,7 +64,15 @@ def simulate(
     (a function of time [s] → rad/s) replaces the scenario's constant ω_D as the
     controller's speed reference. ``engine`` (an :class:`~workbench.sim.engine.Engine` built for this
     plant, scenario and ``dt``) replaces the engine the plant names.
+
+    ``loop``: ``auto`` runs a linear controller (:class:`controllers.linear.LinearController`) inside the
+    engine's compiled step when the engine can (:mod:`workbench.sim.compiled_loop`; the same results as the
+    Python loop), any other controller in the Python loop; ``compiled`` insists on the former, ``python``
+    on the latter. The loop that ran is ``result.config["simulation"]["loop"]`` (``compiled``, ``python``, or
+    ``constant`` for a constant command).
     """
+    if loop not in LOOPS:
+        raise ConfigError(f"loop = {loop!r}: expected one of {', '.join(LOOPS)}")
     scenario = with_reference_speed(plant, scenario)
     require_positive("dt", dt)
     require_positive("record_interval", record_interval)
@@ -90,13 +101,40 @@ def simulate(
     columns = len(engine.output_names) + 3 + (engine.n_states if record_states else 0)
     require_memory(f"duration = {duration:g} s recorded every {rec_every * dt:g} s ({n_records} samples)",
                    16.0 * n_records * columns)  # the records and their copy into the result
-    loop = None
+    rig = None
     if controller.commands_torque:
         limits = replace(drive_limits or DriveLimits(), torque_limit=controller.torque_limit)
         _check_assumed_drive(controller, limits)
-        loop = (Drive(plant, ctrl_every * dt, limits), Measurements(measurement or MeasurementSpec(), controller.dt))
-    return _run(plant, scenario, controller, engine, n_steps, rec_every, n_records, ctrl_every, drive_every,
-                record_states, initial_state, loop, reference or (lambda t: scenario.omega_d))
+        rig = (Drive(plant, ctrl_every * dt, limits), Measurements(measurement or MeasurementSpec(), controller.dt))
+    kind = _loop_kind(loop, controller, engine, rig)
+    reference = reference or (lambda t: scenario.omega_d)
+    if kind == "compiled":
+        run = _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_records, record_states,
+                            initial_state, reference)
+    else:
+        run = _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_every, record_states,
+                   initial_state, rig, reference)
+    return _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_records, kind, *run)
+
+
+#: The ``loop`` choices of :func:`simulate`.
+LOOPS = ("auto", "compiled", "python")
+
+
+def _loop_kind(asked: str, controller, engine, rig) -> str:
+    """Which loop runs: ``constant``, ``compiled`` or ``python`` (``asked``: one of :data:`LOOPS`)."""
+    if controller.dt is None:
+        return "constant"
+    why_not = None
+    if type(controller) is not LinearController:  # a subclass may step otherwise than linear_step
+        why_not = f"controller {controller.name!r} has no compiled form (only linear controllers do)"
+    elif not engine.compiles_loops:
+        why_not = f"the plant's engine ({type(engine).__name__}) runs no compiled loops"
+    elif rig is None:
+        why_not = "the controller does not command torque through the drive"
+    if asked == "compiled" and why_not:
+        raise ConfigError(f"loop = 'compiled': {why_not}; expected loop = 'auto' or 'python'")
+    return "python" if asked == "python" or why_not else "compiled"
 
 
 def _check_assumed_drive(controller, limits: DriveLimits) -> None:
@@ -139,13 +177,14 @@ class _Log:
         return out
 
 
-def _run(plant, scenario, controller, engine, n_steps, rec_every, n_records, ctrl_every, drive_every, record_states,
-         initial_state, loop, reference) -> SimResult:
+def _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_every, record_states, initial_state,
+         rig, reference) -> tuple:
+    """The Python loop: (the engine's record, the controller's log)."""
     dt = engine.dt
     y = engine.start(n_records, rec_every, record_states, initial_state)
     controller.reset()
-    if loop is not None:
-        drive, measure = loop
+    if rig is not None:
+        drive, measure = rig
         drive.reset()
         measure.reset()
     t = 0.0
@@ -157,7 +196,7 @@ def _run(plant, scenario, controller, engine, n_steps, rec_every, n_records, ctr
     log = _Log()
     while done < n_steps:
         if tick % drive_every == 0:
-            seen = y if loop is None else measure(k, y)
+            seen = y if rig is None else measure(k, y)
             if controller.reads_truth:
                 seen = {**seen, "truth": y}
             command, info = controller.step(t, seen, reference(t))
@@ -166,7 +205,7 @@ def _run(plant, scenario, controller, engine, n_steps, rec_every, n_records, ctr
                     f"controller {controller.name!r} returned a non-finite command {command!r} at t = {t:.6g} s")
             log.add(t, info)
             k += 1
-            u = command if loop is None else drive.input(drive.torque(command), seen)
+            u = command if rig is None else drive.input(drive.torque(command), seen)
         else:  # a drive tick between controller samples: the current loop reads its own sensors
             u = drive.input(drive.torque(command), y)
         tick += 1
@@ -177,8 +216,27 @@ def _run(plant, scenario, controller, engine, n_steps, rec_every, n_records, ctr
         y = engine.advance(steps, t, u)
         done += steps
         t = done * dt
+    return engine.finish(), log.arrays()
 
-    record = engine.finish()
+
+def _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_records, record_states, initial_state,
+                  reference) -> tuple:
+    """The compiled loop (:mod:`workbench.sim.compiled_loop`): (the engine's record, the controller's log, as
+    the Python loop's)."""
+    drive, measure = rig
+    engine.start(n_records, rec_every, record_states, initial_state)
+    drive.reset()
+    n_samples = -(-n_steps // ctrl_every)
+    times = np.arange(n_samples) * ctrl_every * engine.dt
+    program = program_for(controller, drive, measure, engine.output_names, n_samples, times, reference)
+    engine.run_compiled(n_steps, ctrl_every, program)
+    log = {"t": times, "success": np.ones(n_samples), "saturated": program.saturated,
+           "integrator": program.integrator}
+    return engine.finish(), log
+
+
+def _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_records, kind, record, log) -> SimResult:
+    dt = engine.dt
     t_axis = np.arange(n_records) * rec_every * dt
     signals = dict(record.outputs)
     signals["torque_friction"] = record.torque_friction
@@ -188,10 +246,10 @@ def _run(plant, scenario, controller, engine, n_steps, rec_every, n_records, ctr
         "plant": plant.config(),
         "scenario": scenario.config(),
         "controller": controller.config(),
-        "simulation": {"dt": dt, "record_interval": rec_every * dt, "duration": n_steps * dt},
+        "simulation": {"dt": dt, "record_interval": rec_every * dt, "duration": n_steps * dt, "loop": kind},
     }
-    if loop is not None:
-        config["drive"] = asdict(loop[0].limits)
-        config["measurement"] = asdict(loop[1].spec)
+    if rig is not None:
+        config["drive"] = asdict(rig[0].limits)
+        config["measurement"] = asdict(rig[1].spec)
     return SimResult(t_axis, signals, record.events, config, scenario.omega_d, states=record.states,
-                     log=log.arrays(), diagnostics=record.diagnostics, state_labels=record.state_labels)
+                     log=log, diagnostics=record.diagnostics, state_labels=record.state_labels)

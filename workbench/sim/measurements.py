@@ -59,6 +59,11 @@ class Measurements:
         self.mwd_value = 0.0
         self.mwd_time = float("nan")
 
+    def noise_plan(self, channels) -> list[tuple[str, float]]:
+        """(channel, standard deviation) of the noisy channels among ``channels``, in the order they draw from
+        the generator: one standard normal each per sample."""
+        return [(c, std) for c, std in self.spec.noise.items() if std > 0.0 and c in channels]
+
     def __call__(self, k: int, outputs: dict) -> dict:
         """Measurements at sample k (time k·dt) from the plant's outputs there."""
         y = dict(outputs)
@@ -73,7 +78,6 @@ class Measurements:
             y["omega_bit_mwd_time"] = self.mwd_time
             for old in [i for i in self.history if i < newest]:
                 del self.history[old]
-        for channel, std in spec.noise.items():
-            if std > 0.0 and channel in y:
-                y[channel] = y[channel] + std * float(self.rng.standard_normal())
+        for channel, std in self.noise_plan(y):
+            y[channel] = y[channel] + std * float(self.rng.standard_normal())
         return y

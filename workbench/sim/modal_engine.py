@@ -20,6 +20,7 @@ from plants.friction import STRIBECK_SPEED
 from plants.validation import ConfigError
 from workbench.errors import SimulationError
 from workbench.sim import kernel
+from workbench.sim.compiled_loop import LoopProgram
 from workbench.sim.modal import ModalPair, modal_pair
 from workbench.sim.result import EngineRecord
 
@@ -98,7 +99,9 @@ def max_time_step(plant, wob: float, dt: float = 1e-3) -> float:
 
 class ModalEngine:
     """The modal-exact engine for ``plant`` at the scenario's weight on bit, step ``dt`` [s]
-    (:class:`workbench.sim.engine.Engine`)."""
+    (:class:`workbench.sim.engine.Engine`); it runs linear controllers' closed loops compiled."""
+
+    compiles_loops = True
 
     def __init__(self, plant, scenario, dt: float):
         wob = scenario.wob
@@ -129,11 +132,10 @@ class ModalEngine:
             out_s = np.vstack([out_s, slip.V * slip.weight])
             out_k = np.vstack([out_k, stick.V * stick.weight])
             d_out = np.concatenate([d_out, np.zeros(n)])
-        self.record_states, self.d_out, self.out_s = record_states, d_out, out_s
+        self.record_states = record_states
         zs = np.zeros(slip.lam.shape[0], dtype=complex)
         zk = np.zeros(stick.lam.shape[0], dtype=complex)
         sc = np.array([kernel.STICK, 1.0, 0.0])
-        self.initial_state = initial_state
         if initial_state is not None:
             x0 = np.asarray(initial_state, dtype=float)
             if x0.shape != (self.n_states,) or not np.all(np.isfinite(x0)):
@@ -164,26 +166,33 @@ class ModalEngine:
         self.rec = (rec_every, np.zeros(1, dtype=np.int64), self.Y, self.F, self.S, np.ones(1, dtype=np.int64),
                     self.y_now)
         self.log = (self.events, self.n_events)
-        if initial_state is None:
-            y = dict(zip(names, self.y_now))
-        else:
-            y = dict(zip(names, np.real(out_s @ zs)[: len(names)]))
+        if initial_state is not None:
+            self.y_now[:] = np.real(out_s @ zs)
+        y = dict(zip(names, self.y_now))
         y["torque_friction"] = 0.0
         return y
 
     def record_start(self, u: float) -> None:
-        zs, _, sc = self.state
-        if self.initial_state is None:
-            self.Y[0] = self.d_out * u
-            self.Y[0, self.bit[1]] = 0.0
-            self.S[0] = 1.0
-        else:
-            self.Y[0] = np.real(self.out_s @ zs) + self.d_out * u
-            self.F[0] = sc[2]
+        kernel.record_start(float(u), self.state, self.slip, self.stick, self.bit, self.rec)
 
     def advance(self, n_steps: int, t0: float, u: float) -> dict[str, float]:
         status, t_status = kernel.advance(n_steps, self.dt, t0, float(u), self.state, self.slip, self.stick, self.bit,
                                           self.friction, self.rec, self.log, self.limits, self.diag)
+        self._check(status, t_status, u)
+        y = dict(zip(self.output_names, self.y_now))
+        y["torque_friction"] = float(self.state[2][2])
+        return y
+
+    def run_compiled(self, n_steps: int, ctrl_every: int, program: LoopProgram) -> None:
+        status, t_status, u = kernel.advance_in(n_steps, self.dt, 0.0, 0.0, self.state, self.slip, self.stick, self.bit,
+                                                self.friction, self.rec, self.log, self.limits, self.diag,
+                                                program.args(ctrl_every))
+        if status == kernel.STATUS_COMMAND:
+            raise SimulationError(f"the compiled controller returned a non-finite command at t = {t_status:.6g} s")
+        self._check(status, t_status, u)
+
+    def _check(self, status: int, t_status: float, u: float) -> None:
+        """Raise the error a kernel status means."""
         zs, _, sc = self.state
         if status == kernel.STATUS_NONFINITE:
             raise SimulationError(f"the state of plant {self.plant.name!r} became non-finite at t = {t_status:.6g} s")
@@ -196,9 +205,6 @@ class ModalEngine:
                 f"more than {kernel.LIMITS[0]} stick/slip transitions inside the step at t = {t_status:.9g} s "
                 f"(bit {'stuck' if stuck else 'slipping'}, omega_bit = {speed:.6g} rad/s, friction {sc[2]:.6g} N·m, "
                 f"command {u:.6g}); the step could not be completed: lower dt")
-        y = dict(zip(self.output_names, self.y_now))
-        y["torque_friction"] = float(sc[2])
-        return y
 
     def finish(self) -> EngineRecord:
         names = self.output_names
