@@ -4,7 +4,8 @@ Each finished case is written at once to ``OUT/cases/<id>/metrics.json`` through
 temporary file and an atomic rename, so an interrupted run leaves only whole
 results. Each result records the workbench version, the fingerprint of the code
 that computed it and the numerical stack (:mod:`workbench.provenance`). A rerun
-skips the cases whose file exists and was computed by the current code; a case
+skips the cases whose file exists and was computed by the current code (light cases go to a worker
+in small batches, :func:`batches`; each is still written as soon as its batch returns); a case
 computed by other code (an upgrade, a fix in the kernel) is recomputed and counted
 as ``stale``; ``force`` recomputes every case. A case that raises is recorded as
 failed, with its error, and the others go on. Results do not depend on where a case ran.
@@ -23,11 +24,13 @@ import numpy as np
 from workbench.study.plan import Case, plan, plant_of, scenario_of
 from workbench.study.spec import StudySpec
 
-__all__ = ["run_case", "run", "case_path", "SERIES_INTERVAL"]
+__all__ = ["run_case", "run_cases", "batches", "run", "case_path", "SERIES_INTERVAL", "MAX_BATCH"]
 
 #: Sampling of the time histories kept for the report's overlays [s].
 SERIES_INTERVAL = 0.1
 _SERIES = ("omega_bit", "omega_td", "torque_surface")
+#: Most light cases per worker call (a batch in flight when a run is interrupted is recomputed).
+MAX_BATCH = 16
 
 
 def case_path(out: Path, case_id: str) -> Path:
@@ -47,6 +50,21 @@ def run_case(recipe: dict) -> dict:
     with one_blas_thread():
         record = _run_case(recipe)
     return {**record, **provenance()}  # the code that ran the case, wherever it ran
+
+
+def run_cases(recipes: list[dict]) -> list[dict]:
+    """:func:`run_case` for each recipe in turn: one worker call for a batch of light cases."""
+    return [run_case(recipe) for recipe in recipes]
+
+
+def batches(cases: list[Case], jobs: int) -> list[list[Case]]:
+    """The cases in worker calls: each NMPC case alone (seconds to minutes each), first; the others (tens of
+    milliseconds each on a small plant) in batches of up to :data:`MAX_BATCH`, at least 4 per worker so
+    the load stays balanced."""
+    heavy = [[c] for c in cases if c.controller == "nmpc"]
+    light = [c for c in cases if c.controller != "nmpc"]
+    size = max(1, min(MAX_BATCH, len(light) // (4 * jobs)))
+    return heavy + [light[i:i + size] for i in range(0, len(light), size)]
 
 
 def _run_case(recipe: dict) -> dict:
@@ -70,7 +88,8 @@ def _run_case(recipe: dict) -> dict:
         every = max(1, round(SERIES_INTERVAL / (result.t[1] - result.t[0])))
         series = {"t": result.t[::every].tolist(), **{k: result[k][::every].tolist() for k in _SERIES}}
         metrics = all_metrics(result, recipe["window"])
-        return {"status": "ok", "metrics": metrics, "diagnostics": result.diagnostics, "omega_d": scenario.omega_d,
+        return {"status": "ok", "metrics": metrics, "diagnostics": result.diagnostics,
+                "loop": result.config["simulation"]["loop"], "omega_d": scenario.omega_d,
                 "omega_d_source": scenario.omega_d_source, "series": series,
                 "wall_time": time.perf_counter() - start}
     except Exception as error:  # noqa: BLE001 - a failed case is recorded and the study goes on
@@ -151,9 +170,10 @@ def run(spec: StudySpec, out, *, jobs: int | None = None, scheduler: str | None 
         elif todo:
             submit, as_completed, close = _executor(jobs, scheduler)
             try:
-                futures = {submit(run_case, c.recipe): c for c in todo}
+                futures = {submit(run_cases, [c.recipe for c in batch]): batch for batch in batches(todo, jobs)}
                 for future in as_completed(list(futures)):
-                    finished(futures[future], future.result())
+                    for case, record in zip(futures[future], future.result()):
+                        finished(case, record)
             finally:
                 close()
     finally:
