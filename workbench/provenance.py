@@ -25,6 +25,7 @@ _PACKAGES = ("plants", "controllers", "workbench")
 STACK = ("numpy", "scipy", "numba", "llvmlite", "casadi", "control", "slycot", "threadpoolctl")
 
 
+@lru_cache(maxsize=1)
 def workbench_version() -> str:
     try:
         return metadata.version("stickslip-workbench")

@@ -31,19 +31,21 @@ class _CasadiOpenBLAS(threadpoolctl.OpenBLASController):
 
 
 @lru_cache(maxsize=1)
-def _prepare() -> None:
+def _prepare() -> threadpoolctl.ThreadpoolController:
+    """Load the four BLAS copies and return a controller of them all (finding them scans the process's
+    libraries, about 6 ms: done once)."""
     threadpoolctl.register(_CasadiOpenBLAS)
     import casadi
     import scipy.linalg  # noqa: F401 - loads scipy's OpenBLAS
     import slycot  # noqa: F401 - loads slycot's OpenBLAS (balanced truncation)
 
     casadi.load_nlpsol("ipopt")  # loads libcasadi-tp-openblas
+    return threadpoolctl.ThreadpoolController()
 
 
-def one_blas_thread() -> threadpoolctl.threadpool_limits:
+def one_blas_thread():
     """A context manager (``with one_blas_thread(): ...``) running every BLAS of the process on one thread."""
-    _prepare()
-    return threadpoolctl.threadpool_limits(limits=1)
+    return _prepare().limit(limits=1)
 
 
 def blas_threads() -> dict[str, int]:

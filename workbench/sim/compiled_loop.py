@@ -71,9 +71,9 @@ class LoopProgram:
 
 
 def program_for(controller: LinearController, drive: Drive, measurements: Measurements, output_names, n_samples: int,
-                sample_times: np.ndarray, reference) -> LoopProgram:
-    """The compiled form of ``controller`` driving ``drive`` through ``measurements`` over ``n_samples`` samples
-    at ``sample_times`` [s] (``reference``: ω_ref [rad/s] as a function of time)."""
+                reference: np.ndarray) -> LoopProgram:
+    """The compiled form of ``controller`` driving ``drive`` through ``measurements`` over ``n_samples`` samples,
+    with the speed reference ω_ref [rad/s] at each sample ``reference``."""
     names = list(output_names)
     channels = [*names, "torque_friction"]
     if measurements.spec.mwd_period is not None:
@@ -90,7 +90,7 @@ def program_for(controller: LinearController, drive: Drive, measurements: Measur
     controller.reset()
     return LoopProgram(controller.law(), controller.x, drive_args, slots, noise_slot,
                        np.array([std for _, std in plan], dtype=float), noise,
-                       np.array([float(reference(t)) for t in sample_times]), np.zeros(n_samples),
+                       np.asarray(reference, dtype=float), np.zeros(n_samples),
                        np.zeros(n_samples))
 
 

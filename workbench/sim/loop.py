@@ -107,13 +107,12 @@ def simulate(
         _check_assumed_drive(controller, limits)
         rig = (Drive(plant, ctrl_every * dt, limits), Measurements(measurement or MeasurementSpec(), controller.dt))
     kind = _loop_kind(loop, controller, engine, rig)
-    reference = reference or (lambda t: scenario.omega_d)
     if kind == "compiled":
         run = _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_records, record_states,
-                            initial_state, reference)
+                            initial_state, reference, scenario.omega_d)
     else:
         run = _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_every, record_states,
-                   initial_state, rig, reference)
+                   initial_state, rig, reference or (lambda t: scenario.omega_d))
     return _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_records, kind, *run)
 
 
@@ -220,15 +219,16 @@ def _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_ev
 
 
 def _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_records, record_states, initial_state,
-                  reference) -> tuple:
+                  reference, omega_d) -> tuple:
     """The compiled loop (:mod:`workbench.sim.compiled_loop`): (the engine's record, the controller's log, as
-    the Python loop's)."""
+    the Python loop's). ``reference`` None: the constant ``omega_d`` [rad/s]."""
     drive, measure = rig
     engine.start(n_records, rec_every, record_states, initial_state)
     drive.reset()
     n_samples = -(-n_steps // ctrl_every)
     times = np.arange(n_samples) * ctrl_every * engine.dt
-    program = program_for(controller, drive, measure, engine.output_names, n_samples, times, reference)
+    speeds = np.full(n_samples, float(omega_d)) if reference is None else np.array([float(reference(t)) for t in times])
+    program = program_for(controller, drive, measure, engine.output_names, n_samples, speeds)
     engine.run_compiled(n_steps, ctrl_every, program)
     log = {"t": times, "success": np.ones(n_samples), "saturated": program.saturated,
            "integrator": program.integrator}
