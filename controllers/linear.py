@@ -92,11 +92,15 @@ def linear_step(A, B, C, D, correction_row, correction_feed, has_correction, cor
     """
     n, m = A.shape[0], v.shape[0]
     command = 0.0
+    c = 0.0  # the speed correction's state part (zero rows without a correction)
     for i in range(n):
         command += C[i] * x[i]
+        c += correction_row[i] * x[i]
     feed = 0.0
+    c_feed = 0.0
     for j in range(m):
         feed += D[j] * v[j]
+        c_feed += correction_feed[j] * v[j]
     command += feed
     for i in range(n):
         ax = 0.0
@@ -107,13 +111,7 @@ def linear_step(A, B, C, D, correction_row, correction_feed, has_correction, cor
             bv += B[i, j] * v[j]
         x_next[i] = ax + bv
     if has_correction:  # the speed correction c, limited to ±correction_limit·|ω_ref|
-        c = 0.0
-        for i in range(n):
-            c += correction_row[i] * x[i]
-        cf = 0.0
-        for j in range(m):
-            cf += correction_feed[j] * v[j]
-        c += cf
+        c += c_feed
         bound = correction_limit * abs(v[0])
         excess = c - min(max(c, -bound), bound)
         command += kp * excess
