@@ -73,6 +73,23 @@ def test_cases_are_the_product_with_stable_hashes(tmp_path):
     assert wob == {60: 60e3, 100: 100e3}  # grid values resolved into SI
 
 
+def test_light_cases_are_batched_and_nmpc_cases_go_alone_first(tmp_path):
+    from workbench.study.runner import MAX_BATCH, batches
+
+    text = STUDY.format(duration=10.0, n_dof=10) + '\n[[controllers]]\nname = "nmpc"\ndesign = "two-dof"\n'
+    (tmp_path / "mixed.toml").write_text(text)
+    cases = study.plan(study.load(tmp_path / "mixed.toml"))
+    nmpc = [c for c in cases if c.recipe["controller"] == "nmpc"]
+    assert len(nmpc) == 8 and all(c.controller != "nmpc" for c in nmpc)  # labelled by design, not by name
+    for jobs in (1, 2, 8):
+        groups = batches(cases, jobs)
+        assert [g for g in groups[:8]] == [[c] for c in nmpc]
+        assert sorted(c.id for g in groups for c in g) == sorted(c.id for c in cases)  # each case once
+        light = groups[8:]
+        assert all(1 <= len(g) <= MAX_BATCH for g in light)
+        assert len(light) >= min(16, 4 * jobs)  # 16 light cases: at least 4 batches per worker while they last
+
+
 def test_jobs_and_dask_give_the_same_cases_csv(reference, tmp_path):
     from distributed import LocalCluster
 

@@ -61,8 +61,8 @@ def batches(cases: list[Case], jobs: int) -> list[list[Case]]:
     """The cases in worker calls: each NMPC case alone (seconds to minutes each), first; the others (tens of
     milliseconds each on a small plant) in batches of up to :data:`MAX_BATCH`, at least 4 per worker so
     the load stays balanced."""
-    heavy = [[c] for c in cases if c.controller == "nmpc"]
-    light = [c for c in cases if c.controller != "nmpc"]
+    heavy = [[c] for c in cases if c.recipe["controller"] == "nmpc"]  # (c.controller is the study's label)
+    light = [c for c in cases if c.recipe["controller"] != "nmpc"]
     size = max(1, min(MAX_BATCH, len(light) // (4 * jobs)))
     return heavy + [light[i:i + size] for i in range(0, len(light), size)]
 
