@@ -462,8 +462,9 @@ def work_for(state, slip, stick):
 @njit(cache=True, fastmath=_FAST)
 def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, diag, program):
     """:func:`advance` with a compiled controller: ``program`` None holds ``u``; else
-    (:meth:`workbench.sim.compiled_loop.LoopProgram.args`) every ``program[0]`` steps from step 0 the controller samples the outputs and sets ``u``
-    (:func:`workbench.sim.compiled_loop.sample`; record 0 is written at the first), each sample's
+    (:meth:`workbench.sim.compiled_loop.LoopProgram.args`) every ``program[0]`` steps from step 0 the
+    controller samples the outputs and sets ``u`` (:func:`workbench.sim.compiled_loop.sample`; record 0
+    is written at the first; the program's drive state starts from zero torque), each sample's
     steps done exactly as one :func:`advance` call of the Python loop (t0 = 0 then). Returns
     :func:`advance`'s status and time, and the input then held."""
     zs, zk, sc = state

@@ -224,7 +224,6 @@ def _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_rec
     the Python loop's). ``reference`` None: the constant ``omega_d`` [rad/s]."""
     drive, measure = rig
     engine.start(n_records, rec_every, record_states, initial_state)
-    drive.reset()
     n_samples = -(-n_steps // ctrl_every)
     times = np.arange(n_samples) * ctrl_every * engine.dt
     speeds = np.full(n_samples, float(omega_d)) if reference is None else np.array([float(reference(t)) for t in times])
