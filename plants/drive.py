@@ -24,10 +24,16 @@ import numpy as np
 
 from plants.validation import ConfigError, require_positive
 
-__all__ = ["DriveLimits", "Drive", "DRIVE_KEYS", "limited_torque", "drive_voltage", "current_loop_gains", "current_loop_outputs",
-           "drive_closed"]
+__all__ = ["DriveLimits", "Drive", "DRIVE_KEYS", "LIMIT_FLAGS", "AT_LIMIT", "at_limit", "limited_torque", "drive_voltage",
+           "current_loop_gains", "current_loop_outputs", "drive_closed"]
 
 DRIVE_KEYS = ("torque_limit", "torque_rate_limit", "voltage_limit", "current_time_constant")
+#: What the drive records at each tick (1 where the limit is reached, else 0): the torque moved by the
+#: whole rate-limit step, the torque at ±torque_limit, the dc-motor's voltage at ±voltage_limit.
+LIMIT_FLAGS = ("rate_limited", "torque_limited", "voltage_limited")
+#: A limit counts as reached within this relative margin: a controller that limits its own command to
+#: the drive's limits (the NMPC) lands on them up to rounding.
+AT_LIMIT = 1e-9
 
 
 @dataclass(frozen=True)
@@ -58,21 +64,35 @@ class Drive:
         self.gain = td.gear_ratio * td.motor_constant if td.kind == "dc-motor" else 1.0
         self.td = td
         self.previous = 0.0
+        self.flags: list[list[float]] = []
 
     def reset(self) -> None:
         self.previous = 0.0
+        self.flags = []
 
     def torque(self, command: float) -> float:
-        """The torque actually commanded after the rate and magnitude limits [N·m]."""
-        self.previous = limited_torque(command, self.previous, self.limits.torque_rate_limit * self.dt,
-                                       self.limits.torque_limit)
-        return self.previous
+        """The torque actually commanded after the rate and magnitude limits [N·m]; one tick of
+        :attr:`flags` (:data:`LIMIT_FLAGS`) recorded."""
+        max_step, torque_limit = self.limits.torque_rate_limit * self.dt, self.limits.torque_limit
+        torque = limited_torque(command, self.previous, max_step, torque_limit)
+        self.flags.append([at_limit(torque - self.previous, max_step), at_limit(torque, torque_limit), 0.0])
+        self.previous = torque
+        return torque
 
     def input(self, torque: float, y: dict) -> float:
-        """The plant input for a (limited) torque command, from the measured ω_td and current."""
+        """The plant input for a (limited) torque command, from the measured ω_td and current (call after
+        :meth:`torque`: the tick's voltage flag is set here)."""
         if self.kind == "torque":
             return torque
-        return drive_voltage(torque, y["omega_td"], y["current"], *self.voltage_law())
+        law = self.voltage_law()
+        volts = drive_voltage(torque, y["omega_td"], y["current"], *law)
+        self.flags[-1][2] = at_limit(volts, law[-1])
+        return volts
+
+    def limit_record(self) -> dict:
+        """{``t``: tick times [s], and per :data:`LIMIT_FLAGS` name an array of 0/1 per tick} since the reset."""
+        flags = np.array(self.flags, dtype=float).reshape(-1, len(LIMIT_FLAGS))
+        return {"t": np.arange(len(flags)) * self.dt, **{name: flags[:, j] for j, name in enumerate(LIMIT_FLAGS)}}
 
     def voltage_law(self) -> tuple[float, float, float, float, float]:
         """The constants of :func:`drive_voltage` after ω_td and I: (n·K_m [V·s/rad], R [Ω], L [H],
@@ -83,6 +103,12 @@ class Drive:
     def linear_gains(self) -> dict:
         """u = g_torque·T* + g_omega·ω_td + g_current·I, the drive without its limits."""
         return current_loop_gains(self.td, self.limits.current_time_constant)
+
+
+def at_limit(value: float, limit: float) -> float:
+    """1.0 where |``value``| has reached ``limit`` (within :data:`AT_LIMIT`), else 0.0. Plain arithmetic: the
+    compiled closed loop compiles this same function."""
+    return 1.0 if abs(value) >= limit * (1.0 - AT_LIMIT) else 0.0
 
 
 def limited_torque(command: float, previous: float, max_step: float, torque_limit: float) -> float:

@@ -136,7 +136,8 @@ def test_good_run_writes_the_files(tmp_path, capsys):
         assert {"voltage", "torque_friction"} <= set(header)
         data = json.loads((tmp_path / name / "metrics.json").read_text())
         assert set(data["metrics"]) == {"ssi", "stick_fraction", "omega_bit_peak_ratio", "period",
-                                        "torque_surface_range", "tracking_rms", "settling_time", "energy_in"}
+                                        "torque_surface_range", "tracking_rms", "settling_time", "energy_in",
+                                        "tracking_rms_relative", "omega_td_oscillation", "torque_oscillation"}
         assert data["config"]["scenario"]["omega_d"] == pytest.approx(40 * 2 * np.pi / 60)
     assert json.loads((tmp_path / "multi-dof" / "metrics.json").read_text())["config"]["plant"]["n_disks"] == 20
     for png in ("torque_bit.png", "torque_friction.png", "speeds.png", "bit_speed_vs_twist.png"):

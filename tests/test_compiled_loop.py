@@ -18,6 +18,7 @@ import pytest
 import plants
 from controllers import build_controller
 from controllers.nmpc_setup import build_nmpc
+from plants.drive import LIMIT_FLAGS, DriveLimits
 from plants.rom import reduce_plant
 from plants.validation import ConfigError
 from workbench.sim.loop import simulate
@@ -49,6 +50,9 @@ def _assert_same(python, compiled):
     assert python.log.keys() == compiled.log.keys()
     for key in python.log:
         assert np.array_equal(np.asarray(python.log[key]), np.asarray(compiled.log[key])), f"log {key}"
+    assert python.drive_limits.keys() == compiled.drive_limits.keys() == {"t", *LIMIT_FLAGS}
+    for key in python.drive_limits:
+        assert np.array_equal(python.drive_limits[key], compiled.drive_limits[key]), f"drive {key}"
 
 
 #: The four laws as tuned, and the stiff PI with its torque limit lowered to 18 kN·m, which the start-up
@@ -70,6 +74,18 @@ def test_compiled_loop_equals_python_loop(plant_name, measurement):
         _assert_same(python, compiled)
         assert len(compiled.events) >= 1  # the break-away at least (stick–slip: several)
     assert 0.0 < np.mean(compiled.log["saturated"]) < 0.9
+    assert 0.0 < np.mean(compiled.drive_limits["torque_limited"]) < 0.9  # the flags are exercised, not all zero
+
+
+@pytest.mark.timeout(120)
+def test_voltage_limit_is_recorded_alike():
+    """The dc-motor's voltage clamp, reached: 570 V against the ~560 V the 2-DOF's PI run needs at speed
+    (measured: 582 V peak at the 2000 V default)."""
+    plant = PLANTS["two-dof"]
+    runs = [simulate(plant, SCENARIO, build_controller("pi", plant, SCENARIO, {}), loop=loop,
+                     drive_limits=DriveLimits(voltage_limit=570.0)) for loop in ("python", "compiled")]
+    _assert_same(*runs)
+    assert 0.0 < np.mean(runs[1].drive_limits["voltage_limited"]) < 0.9
 
 
 @pytest.mark.timeout(120)

@@ -141,6 +141,44 @@ def test_report_numbers_match_the_case_files(reference):
     assert (out / "report.html").read_text().count("data:image/png;base64,") >= 2  # maps embedded
 
 
+def test_cases_csv_carries_each_cases_whole_rig_verdict(reference, tmp_path):
+    """One column per criterion and the verdict, as the verdict functions give them from each case's
+    metrics.json; a study's [verdict] thresholds change them without recomputing a case."""
+    import csv
+    import json
+
+    from workbench.analysis.verdict import CRITERIA, Thresholds, failures, verdict
+    from workbench.study.findings import criterion_column
+
+    path, _ = reference
+    out = path.parent / "serial"
+    rows = list(csv.DictReader((out / "cases.csv").open()))
+    seen = set()
+    for row in rows:
+        metrics = json.loads((out / "cases" / row["id"] / "metrics.json").read_text())["metrics"]
+        assert row["verdict"] == verdict(metrics)
+        for c in CRITERIA:
+            expected = "" if c.metric not in metrics else str(c.name in failures(metrics))
+            assert row[criterion_column(c)] == expected, (c.name, row)
+        seen.add(row["verdict"])
+    assert len(seen) >= 3  # the tiny study's 5 s windows (10 s runs) fail different sets of criteria
+    assert "pass" not in seen
+    lenient = path.parent / "lenient.toml"
+    limits = {c.metric: 1e9 for c in CRITERIA}
+    lenient.write_text(path.read_text() + "\n[verdict]\n" + "".join(f"{k} = 1e9\n" for k in limits))
+    spec = study.load(lenient)
+    assert spec.verdict == Thresholds(**limits)
+    copy = tmp_path / "copy"
+    import shutil
+
+    shutil.copytree(out / "cases", copy / "cases")
+    study.report(copy, spec)
+    judged = list(csv.DictReader((copy / "cases.csv").open()))
+    assert all(r["verdict"] == "pass" for r in judged)
+    report = (copy / "report.md").read_text()
+    assert "## Verdict matrix" in report and "## Findings" in report and "| 1e+09 |" in report
+
+
 def test_a_failing_case_is_recorded_and_the_rest_complete(tmp_path):
     path = tmp_path / "fails.toml"
     path.write_text("""
@@ -183,6 +221,10 @@ BAD = [
      '[grid]\nbogus = [1, 2]\n', ["grid.bogus", "scenario key"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
      'duration = 10.0\nwindow = 20.0\n', ["window", "20", "duration"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
+     '[verdict]\nssi_max = 0.2\n', ["verdict", "ssi_max", "unknown key", "omega_td_oscillation"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
+     '[verdict]\nssi = -0.2\n', ["verdict.ssi", "-0.2", "> 0"]),
 ]
 
 

@@ -43,6 +43,7 @@ def _names(text: str | None) -> list[str]:
 
 
 def _cmd_simulate(args) -> int:
+    from workbench.analysis.verdict import verdict
     from workbench.runs import simulate_and_write
 
     runs = simulate_and_write(
@@ -56,6 +57,7 @@ def _cmd_simulate(args) -> int:
         if scenario["omega_d_source"] != "given":
             print(f"{name}: omega_d = {scenario['omega_d']:.6g} rad/s, {scenario['omega_d_source']}")
         print(f"{name}: {summary}")
+        print(f"{name}: verdict {verdict(metrics)} (the whole rig at the default thresholds, docs/metrics.md)")
     print(f"results in {args.out}/")
     return 0
 

@@ -1,7 +1,7 @@
-"""Stick–slip metrics (MODEL.md §7): pure functions of a result.
+"""Stick–slip and whole-rig metrics (MODEL.md §7, docs/metrics.md): pure functions of a result.
 
 Every metric but ``settling_time`` is evaluated over an analysis window, by
-default the last 40 s of the run. Units: rad/s, s, N·m, J.
+default the last 40 s of the run. Units: rad/s, s, N·m, J; ratios and fractions are dimensionless.
 """
 
 from __future__ import annotations
@@ -21,6 +21,10 @@ __all__ = [
     "period",
     "torque_surface_range",
     "tracking_rms",
+    "tracking_rms_relative",
+    "omega_td_oscillation",
+    "torque_oscillation",
+    "drive_metrics",
     "settling_time",
     "energy_in",
     "solver_metrics",
@@ -81,6 +85,44 @@ def tracking_rms(result, window: float = DEFAULT_WINDOW) -> float:
     return float(np.sqrt(np.mean((w - result.omega_d) ** 2)))
 
 
+def tracking_rms_relative(result, window: float = DEFAULT_WINDOW) -> float:
+    """:func:`tracking_rms` over |ω_D|: the bit's speed error as a fraction of the set-point."""
+    return tracking_rms(result, window) / abs(result.omega_d) if result.omega_d != 0.0 else math.inf
+
+
+def _half_range_over_mean(w: np.ndarray) -> float:
+    spread = float(np.max(w) - np.min(w))
+    if spread == 0.0:
+        return 0.0
+    mean = abs(float(np.mean(w)))
+    return spread / (2.0 * mean) if mean != 0.0 else math.inf
+
+
+def omega_td_oscillation(result, window: float = DEFAULT_WINDOW) -> float:
+    """The top drive's speed oscillation (max ω_td − min ω_td)/(2·|mean ω_td|) over the window: the bit's
+    ``ssi`` formula on the surface speed (0 for a constant speed; inf if it swings about a zero mean)."""
+    return _half_range_over_mean(result["omega_td"][window_mask(result, window)])
+
+
+def torque_oscillation(result, window: float = DEFAULT_WINDOW) -> float:
+    """The surface torque's oscillation (max − min)/(2·|mean|) of ``torque_surface`` over the window
+    (:func:`torque_surface_range` relative to twice the mean torque)."""
+    return _half_range_over_mean(result["torque_surface"][window_mask(result, window)])
+
+
+def drive_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
+    """For a run through the drive (``result.drive_limits`` holds its ticks): ``saturation_fraction``, the
+    fraction of the window's drive ticks at the torque limit or the dc-motor's voltage limit, and
+    ``rate_limit_fraction``, the fraction at the torque-rate limit. Empty for a run without a drive."""
+    ticks = result.drive_limits
+    if not ticks:
+        return {}
+    mask = np.asarray(ticks["t"]) >= result.t[-1] - window - 1e-9
+    at_limit = np.maximum(ticks["torque_limited"][mask], ticks["voltage_limited"][mask])
+    return {"saturation_fraction": float(np.mean(at_limit)),
+            "rate_limit_fraction": float(np.mean(ticks["rate_limited"][mask]))}
+
+
 def settling_time(result, tolerance: float = 0.05) -> float:
     """First time after which |ω_bit − ω_D| <= tolerance·ω_D for the rest of the run [s] (inf if never)."""
     outside = np.abs(result["omega_bit"] - result.omega_d) > tolerance * abs(result.omega_d)
@@ -99,29 +141,36 @@ def energy_in(result, window: float = DEFAULT_WINDOW) -> float:
 
 def solver_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
     """For a model-predictive controller (its log has ``solve_time``): solve time median, p95 and max [s]
-    over the whole run, ``nmpc_failures`` (samples whose solve did not succeed), and, when the
-    controller logs ``omega_bit_est``, ``estimator_rms_omega_bit``: the RMS of the estimate's error
-    against the simulated bit speed over the window [rad/s]. Empty for other controllers."""
+    over the whole run, ``nmpc_failures`` (samples whose solve did not succeed, whole run); over the
+    window, ``nmpc_failure_fraction`` (the fraction of samples whose solve failed) and ``fallback_fraction``
+    (the fraction whose command came from the fallback controller or was held, not from an optimised
+    plan); and, when the controller logs ``omega_bit_est``, ``estimator_rms_omega_bit``: the RMS of the
+    estimate's error against the simulated bit speed over the window [rad/s]. Empty for other controllers."""
     log = result.log
     if "solve_time" not in log:
         return {}
     times = np.asarray(log["solve_time"], dtype=float)
+    t = np.asarray(log["t"])
+    mask = t >= result.t[-1] - window - 1e-9
+    failed = np.asarray(log["success"]) == 0.0
+    fallback = np.array([str(s).startswith("fallback") or s == "hold" for s in log["source"]], dtype=bool)
     out = {
         "solve_time_median": float(np.median(times)),
         "solve_time_p95": float(np.percentile(times, 95)),
         "solve_time_max": float(np.max(times)),
-        "nmpc_failures": int(np.sum(np.asarray(log["success"]) == 0.0)),
+        "nmpc_failures": int(np.sum(failed)),
+        "nmpc_failure_fraction": float(np.mean(failed[mask])),
+        "fallback_fraction": float(np.mean(fallback[mask])),
     }
     if "omega_bit_est" in log:
-        t = np.asarray(log["t"])
-        mask = t >= result.t[-1] - window - 1e-9
         truth = np.interp(t[mask], result.t, result["omega_bit"])
         out["estimator_rms_omega_bit"] = float(np.sqrt(np.mean((np.asarray(log["omega_bit_est"])[mask] - truth) ** 2)))
     return out
 
 
 def all_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
-    """Every metric of MODEL.md §7 by name (and :func:`solver_metrics` for an NMPC run)."""
+    """Every metric of MODEL.md §7 and docs/metrics.md by name (with :func:`drive_metrics` for a run through
+    the drive and :func:`solver_metrics` for an NMPC run)."""
     return {
         "ssi": ssi(result, window),
         "stick_fraction": stick_fraction(result, window),
@@ -129,7 +178,11 @@ def all_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
         "period": period(result, window),
         "torque_surface_range": torque_surface_range(result, window),
         "tracking_rms": tracking_rms(result, window),
+        "tracking_rms_relative": tracking_rms_relative(result, window),
+        "omega_td_oscillation": omega_td_oscillation(result, window),
+        "torque_oscillation": torque_oscillation(result, window),
         "settling_time": settling_time(result),
         "energy_in": energy_in(result, window),
+        **drive_metrics(result, window),
         **solver_metrics(result, window),
     }

@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from controllers.linear import LinearController, linear_step
-from plants.drive import Drive, drive_voltage, limited_torque
+from plants.drive import LIMIT_FLAGS, Drive, at_limit, drive_voltage, limited_torque
 from workbench.sim.measurements import Measurements
 
 __all__ = ["LoopProgram", "program_for", "sample", "MEASURED"]
@@ -36,6 +36,7 @@ MEASURED = ("omega_td", "torque_surface", "torque_td", "current")
 _law_step = njit(cache=True, fastmath=False)(linear_step)
 _limited = njit(cache=True, fastmath=False)(limited_torque)
 _volts = njit(cache=True, fastmath=False)(drive_voltage)
+_at = njit(cache=True, fastmath=False)(at_limit)
 
 
 @dataclass(frozen=True)
@@ -47,7 +48,8 @@ class LoopProgram:
     ``slots``: the engine output index of each :data:`MEASURED` channel (-1: absent); ``noise_slot``,
     ``noise_std``, ``noise``: each noisy channel's slot, standard deviation and its pre-drawn standard
     normals (one row per sample); ``reference``: ω_ref [rad/s] at each sample; ``saturated``,
-    ``integrator``: the controller's log per sample (filled by the run).
+    ``integrator``: the controller's log per sample, ``limits``: the drive's :data:`plants.drive.LIMIT_FLAGS`
+    per sample (one drive tick per sample), filled by the run.
     """
 
     law: tuple
@@ -60,6 +62,7 @@ class LoopProgram:
     reference: np.ndarray
     saturated: np.ndarray
     integrator: np.ndarray
+    limits: np.ndarray
 
     def args(self, ctrl_every: int) -> tuple:
         """The argument of :func:`sample` (and of the engine's compiled step) for a controller sampled every
@@ -67,7 +70,7 @@ class LoopProgram:
         the measured slots."""
         return (ctrl_every, self.law, self.x, np.empty_like(self.x), self.drive, self.slots, self.noise_slot,
                 self.noise_std, self.noise, self.reference, self.saturated, self.integrator, np.empty(4), np.zeros(1),
-                np.zeros(len(MEASURED) + 1))
+                np.zeros(len(MEASURED) + 1), self.limits)
 
 
 def program_for(controller: LinearController, drive: Drive, measurements: Measurements, output_names, n_samples: int,
@@ -91,7 +94,7 @@ def program_for(controller: LinearController, drive: Drive, measurements: Measur
     return LoopProgram(controller.law(), controller.x, drive_args, slots, noise_slot,
                        np.array([std for _, std in plan], dtype=float), noise,
                        np.asarray(reference, dtype=float), np.zeros(n_samples),
-                       np.zeros(n_samples))
+                       np.zeros(n_samples), np.zeros((n_samples, len(LIMIT_FLAGS))))
 
 
 @njit(cache=True, fastmath=False)
@@ -99,7 +102,7 @@ def sample(k, y_now, program):
     """The plant input for controller sample ``k`` from the engine's outputs ``y_now`` (measure, run the law,
     limit, drive; ``program``: :meth:`LoopProgram.args`). Returns (input, whether the command is finite)."""
     (_, law, x, x_next, drive, slots, noise_slot, noise_std, noise, reference, saturated, integrator, v, previous,
-     seen) = program
+     seen, limits) = program
     for i in range(slots.shape[0]):
         seen[i] = y_now[slots[i]] if slots[i] >= 0 else 0.0
     for j in range(noise_slot.shape[0]):
@@ -117,7 +120,11 @@ def sample(k, y_now, program):
         return 0.0, False
     dc, max_step, torque_limit, gain, resistance, inductance, tau, v_limit = drive
     torque = _limited(limited, previous[0], max_step, torque_limit)
+    limits[k, 0] = _at(torque - previous[0], max_step)
+    limits[k, 1] = _at(torque, torque_limit)
     previous[0] = torque
     if not dc:
         return torque, True
-    return _volts(torque, seen[0], seen[3], gain, resistance, inductance, tau, v_limit), True
+    volts = _volts(torque, seen[0], seen[3], gain, resistance, inductance, tau, v_limit)
+    limits[k, 2] = _at(volts, v_limit)
+    return volts, True

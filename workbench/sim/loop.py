@@ -18,7 +18,7 @@ import numpy as np
 from controllers.base import Controller
 from controllers.linear import LinearController
 from controllers.open_loop import OpenLoop
-from plants.drive import Drive, DriveLimits
+from plants.drive import LIMIT_FLAGS, Drive, DriveLimits
 from plants.validation import ConfigError, require_memory, require_positive
 from workbench.errors import SimulationError
 from workbench.sim.compiled_loop import program_for
@@ -178,7 +178,7 @@ class _Log:
 
 def _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_every, record_states, initial_state,
          rig, reference) -> tuple:
-    """The Python loop: (the engine's record, the controller's log)."""
+    """The Python loop: (the engine's record, the controller's log, the drive's limit record or {})."""
     dt = engine.dt
     y = engine.start(n_records, rec_every, record_states, initial_state)
     controller.reset()
@@ -215,13 +215,13 @@ def _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_ev
         y = engine.advance(steps, t, u)
         done += steps
         t = done * dt
-    return engine.finish(), log.arrays()
+    return engine.finish(), log.arrays(), {} if rig is None else rig[0].limit_record()
 
 
 def _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_records, record_states, initial_state,
                   reference, omega_d) -> tuple:
-    """The compiled loop (:mod:`workbench.sim.compiled_loop`): (the engine's record, the controller's log, as
-    the Python loop's). ``reference`` None: the constant ``omega_d`` [rad/s]."""
+    """The compiled loop (:mod:`workbench.sim.compiled_loop`): (the engine's record, the controller's log and
+    the drive's limit record, as the Python loop's). ``reference`` None: the constant ``omega_d`` [rad/s]."""
     drive, measure = rig
     engine.start(n_records, rec_every, record_states, initial_state)
     n_samples = -(-n_steps // ctrl_every)
@@ -231,10 +231,12 @@ def _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_rec
     engine.run_compiled(n_steps, ctrl_every, program)
     log = {"t": times, "success": np.ones(n_samples), "saturated": program.saturated,
            "integrator": program.integrator}
-    return engine.finish(), log
+    limits = {"t": times, **{name: program.limits[:, j] for j, name in enumerate(LIMIT_FLAGS)}}
+    return engine.finish(), log, limits
 
 
-def _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_records, kind, record, log) -> SimResult:
+def _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_records, kind, record, log,
+            limits) -> SimResult:
     dt = engine.dt
     t_axis = np.arange(n_records) * rec_every * dt
     signals = dict(record.outputs)
@@ -251,4 +253,4 @@ def _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_reco
         config["drive"] = asdict(rig[0].limits)
         config["measurement"] = asdict(rig[1].spec)
     return SimResult(t_axis, signals, record.events, config, scenario.omega_d, states=record.states,
-                     log=log, diagnostics=record.diagnostics, state_labels=record.state_labels)
+                     log=log, diagnostics=record.diagnostics, state_labels=record.state_labels, drive_limits=limits)

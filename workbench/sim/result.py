@@ -71,7 +71,8 @@ class SimResult:
     arrays, text as lists). ``diagnostics`` counts what the engine's iterations
     did not resolve to their tolerance (:data:`workbench.sim.kernel.DIAGNOSTICS`) and the
     number of stick/slip transitions. ``states`` (with ``record_states``) has one row per sample,
-    its columns named by ``state_labels``.
+    its columns named by ``state_labels``. ``drive_limits`` (a run through the drive, else empty) holds the
+    drive's ticks: ``t`` [s] and, per :data:`plants.drive.LIMIT_FLAGS` name, 1 where that limit was reached.
     """
 
     t: np.ndarray
@@ -83,6 +84,7 @@ class SimResult:
     log: dict = field(default_factory=dict)
     diagnostics: dict = field(default_factory=dict)
     state_labels: tuple[str, ...] = ()
+    drive_limits: dict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "t":

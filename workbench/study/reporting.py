@@ -1,34 +1,48 @@
 """A study's report: ``cases.csv``, ``report.md`` and a self-contained ``report.html``.
 
-Verdict: a run is called stick–slip when ``ssi`` >= :data:`STICK_SLIP_SSI`
-over the analysis window (the mitigation criterion the tests use). The
-fidelity-mismatch table compares every plant with the study's reference
-plant, case by case (same controller, scenario and grid point); relative
-differences are shown where the reference value is at least
-:data:`RELATIVE_FLOOR`.
+Verdict: each case is judged over the whole rig (:mod:`workbench.analysis.verdict`: the bit, the top
+drive, the string, the actuator and the controller), with the thresholds of the study file's
+``[verdict]`` table; ``cases.csv`` has the verdict and one column per criterion. The report opens with
+the verdict matrix (controllers × scenarios, a cell per plant, marked where a plant's verdict differs
+from the reference plant's) and the findings generated from the data (:mod:`workbench.study.findings`).
+The fidelity-mismatch table compares every plant with the study's reference plant, case by case (same
+controller, scenario and grid point); relative differences are shown where the reference value is at
+least :data:`RELATIVE_FLOOR`.
 """
 
 from __future__ import annotations
 
-import base64
-import html
 import json
 import math
-import platform
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["collect", "write_report", "STICK_SLIP_SSI", "METRICS", "TIMINGS"]
+from workbench.analysis.verdict import CRITERIA, PASS
+from workbench.study import report_html as web
+from workbench.study.findings import findings, grid_columns, judge, verdict_matrix
 
-STICK_SLIP_SSI = 0.15
+__all__ = ["collect", "write_report", "METRICS", "TIMINGS", "CASE_COLUMNS"]
+
 #: A relative difference is shown only where the reference value is at least this (metrics are O(1)).
 RELATIVE_FLOOR = 0.01
 #: Metrics shown in the mismatch table (all metrics are in cases.csv).
-METRICS = ("ssi", "stick_fraction", "omega_bit_peak_ratio", "tracking_rms")
+METRICS = ("ssi", "stick_fraction", "omega_bit_peak_ratio", "tracking_rms", "omega_td_oscillation",
+           "torque_oscillation")
+#: The report's case table: (metric, header with unit, scale from the metric's SI value).
+CASE_COLUMNS = (
+    ("ssi", "ssi [–]", 1.0),
+    ("stick_fraction", "stick fraction [–]", 1.0),
+    ("tracking_rms_relative", "bit tracking RMS [% of ω_D]", 100.0),
+    ("omega_td_oscillation", "ω_td oscillation [–]", 1.0),
+    ("torque_oscillation", "torque oscillation [–]", 1.0),
+    ("torque_surface_range", "surface torque range [kN·m]", 1e-3),
+    ("saturation_fraction", "at torque/voltage limit [% of window]", 100.0),
+    ("rate_limit_fraction", "at rate limit [% of window]", 100.0),
+    ("nmpc_failure_fraction", "NMPC failed solves [% of samples]", 100.0),
+    ("fallback_fraction", "on fallback [% of samples]", 100.0),
+)
 _ID = ("id", "plant", "controller", "design", "scenario")
-#: Verdict differences named in the summary, per plant (the table marks them all).
-_LISTED = 8
 #: Measurements of the machine, not of the case: in timings.csv, not in cases.csv (which is then
 #: identical wherever the cases ran).
 TIMINGS = ("wall_time", "solve_time_median", "solve_time_p95", "solve_time_max")
@@ -72,14 +86,10 @@ def _percent(ratio) -> str:
     return "–" if math.isnan(ratio) else f"{100 * ratio:.1f} %"
 
 
-def _verdict(ssi) -> str:
-    return "stick–slip" if ssi >= STICK_SLIP_SSI else "smooth"
-
-
-def _mismatch_rows(frame, reference):
+def _mismatch_rows(judged, reference):
     """Per (controller, scenario, grid point): every plant's metrics next to the reference's."""
-    grid = [c for c in frame.columns if c.startswith("grid.")]
-    ok = frame[frame.status == "ok"]
+    grid = grid_columns(judged)
+    ok = judged[judged.status == "ok"]
     rows = []
     for key, group in ok.groupby(["controller", "scenario", *grid], sort=True, dropna=False):
         ref = group[group.plant == reference]
@@ -88,42 +98,15 @@ def _mismatch_rows(frame, reference):
         ref = ref.iloc[0]
         for _, r in group.iterrows():
             cells = {"controller": key[0], "scenario": key[1], "grid": ", ".join(f"{g[5:]}={r[g]}" for g in grid),
-                     "plant": r.plant, "differs": _verdict(r.ssi) != _verdict(ref.ssi), "verdict": _verdict(r.ssi)}
+                     "plant": r.plant, "differs": (r.verdict == PASS) != (ref.verdict == PASS), "verdict": r.verdict,
+                     "id": r.id}
             for m in METRICS:
-                value, base = float(r[m]), float(ref[m])
+                value, base = float(r.get(m, math.nan)), float(ref.get(m, math.nan))
                 cells[m] = value
                 cells[f"d_{m}"] = value - base
                 cells[f"r_{m}"] = (value - base) / abs(base) if abs(base) >= RELATIVE_FLOOR else math.nan
             rows.append(cells)
     return rows
-
-
-def _summary(frame, reference, rows) -> list[str]:
-    ok = frame[frame.status == "ok"]
-    lines = []
-    for controller, group in ok.groupby("controller", sort=True):
-        parts = []
-        for plant, g in group.groupby("plant", sort=True):
-            good = int((g.ssi < STICK_SLIP_SSI).sum())
-            parts.append(f"{plant} {good}/{len(g)}")
-        lines.append(f"**{controller}** runs smooth (ssi < {STICK_SLIP_SSI}) in " + ", ".join(parts) + " cases.")
-    wrong = [r for r in rows if r["differs"]]
-    if wrong:
-        by_plant = {}
-        for r in wrong:
-            by_plant.setdefault(r["plant"], []).append(r)
-        for plant, items in sorted(by_plant.items()):
-            examples = "; ".join(f"{r['controller']} on {r['scenario']}{' (' + r['grid'] + ')' if r['grid'] else ''}: "
-                                 f"{r['verdict']}, reference says otherwise" for r in items[:_LISTED])
-            more = f"; and {len(items) - _LISTED} more" if len(items) > _LISTED else ""
-            lines.append(f"The verdict of **{plant}** differs from {reference}'s in {len(items)} case(s) — "
-                         f"{examples}{more}.")
-    else:
-        lines.append(f"Every plant's verdict agrees with the reference ({reference}) in every compared case.")
-    failed = frame[frame.status != "ok"]
-    if len(failed):
-        lines.append(f"{len(failed)} case(s) failed; their errors are in cases.csv.")
-    return lines
 
 
 def _save(fig, out, kind: str, controller: str, scenario: str) -> str:
@@ -134,19 +117,20 @@ def _save(fig, out, kind: str, controller: str, scenario: str) -> str:
     return name
 
 
-def _figure_overlays(frame, out, figures: dict) -> None:
+def _figure_overlays(judged, out, figures: dict) -> None:
     from workbench.plotting import new_figure
 
-    ok = frame[frame.status == "ok"]
+    ok = judged[judged.status == "ok"]
     for (controller, scenario), group in ok.groupby(["controller", "scenario"], sort=True):
         fig, axes = new_figure(3, 1, figsize=(8, 6.5), sharex=True)
         for _, r in group.iterrows():
             s = _series(out, r.id)
             if not s:
                 continue
-            axes[0].plot(s["t"], s["omega_bit"], lw=0.9, label=r.plant)
-            axes[1].plot(s["t"], s["omega_td"], lw=0.9, label=r.plant)
-            axes[2].plot(s["t"], np.asarray(s["torque_surface"]) / 1e3, lw=0.9, label=r.plant)
+            label = f"{r.plant}: {r.verdict}"
+            axes[0].plot(s["t"], s["omega_bit"], lw=0.9, label=label)
+            axes[1].plot(s["t"], s["omega_td"], lw=0.9, label=label)
+            axes[2].plot(s["t"], np.asarray(s["torque_surface"]) / 1e3, lw=0.9, label=label)
         axes[0].set_ylabel("ω_bit [rad/s]")
         axes[1].set_ylabel("ω_td [rad/s]")
         axes[2].set_ylabel("surface torque [kN·m]")
@@ -155,25 +139,28 @@ def _figure_overlays(frame, out, figures: dict) -> None:
         axes[0].set_title(f"{controller} — {scenario}")
         for ax in axes:
             ax.grid(alpha=0.3)
-        figures[f"{controller} — {scenario}"] = _save(fig, out, "overlay", controller, scenario)
+        figures[(controller, scenario)] = ("overlay", f"{controller} — {scenario}",
+                                           _save(fig, out, "overlay", controller, scenario))
 
 
 def _map_axes(frame):
     """(x key, y key) of a grid with a speed and a WOB axis, or None."""
-    grid = [c for c in frame.columns if c.startswith("grid.")]
+    grid = grid_columns(frame)
     speed = next((g for g in grid if g[5:] in ("omega_rpm", "omega_d")), None)
     wob = next((g for g in grid if g[5:] in ("wob_kN", "wob")), None)
     return (speed, wob) if speed and wob else None
 
 
-def _figure_maps(frame, out, figures: dict) -> None:
+def _figure_maps(judged, out, figures: dict, ssi_threshold: float) -> None:
+    """Per (controller, scenario): each plant's ssi over the WOB × speed grid, with its ssi threshold
+    contour and a cross where the whole-rig verdict fails, and the plants' contours overlaid."""
     from workbench.plotting import new_figure
 
-    axes_keys = _map_axes(frame)
+    axes_keys = _map_axes(judged)
     if axes_keys is None:
         return
     xk, yk = axes_keys
-    ok = frame[frame.status == "ok"]
+    ok = judged[judged.status == "ok"]
     for (controller, scenario), group in ok.groupby(["controller", "scenario"], sort=True):
         plants = sorted(group.plant.unique())
         fig, axes = new_figure(1, len(plants) + 1, figsize=(4.2 * (len(plants) + 1), 3.8), squeeze=False)
@@ -187,23 +174,28 @@ def _figure_maps(frame, out, figures: dict) -> None:
             ax = axes[0, i]
             mesh = ax.pcolormesh(xs, ys, np.clip(z, 0, 2), shading="nearest", cmap="magma_r", vmin=0, vmax=2)
             if len(xs) > 1 and len(ys) > 1:
-                ax.contour(xs, ys, z, levels=[STICK_SLIP_SSI], colors="cyan", linewidths=1.5)
-                overlay.contour(xs, ys, z, levels=[STICK_SLIP_SSI], colors=[f"C{i}"], linewidths=1.5)
+                ax.contour(xs, ys, z, levels=[ssi_threshold], colors="cyan", linewidths=1.5)
+                overlay.contour(xs, ys, z, levels=[ssi_threshold], colors=[f"C{i}"], linewidths=1.5)
+            failing = g[g.verdict != PASS]
+            ax.scatter(failing[xk], failing[yk], marker="x", s=14, c="tab:green", linewidths=0.9,
+                       label="verdict fails")
             overlay.plot([], [], color=f"C{i}", label=plant)
-            ax.set_title(f"{plant}: ssi", fontsize=9)
+            ax.set_title(f"{plant}: ssi (× verdict fails)", fontsize=9)
             ax.set_xlabel(xk[5:])
             ax.set_ylabel(yk[5:])
             fig.colorbar(mesh, ax=ax, fraction=0.05)
-        overlay.set_title(f"ssi = {STICK_SLIP_SSI} boundaries", fontsize=9)
+        overlay.set_title(f"ssi = {ssi_threshold:g} boundaries", fontsize=9)
         overlay.set_xlabel(xk[5:])
         overlay.legend(fontsize=8)
         fig.suptitle(f"{controller} — {scenario}", fontsize=10)
-        figures[f"{controller} — {scenario} (map)"] = _save(fig, out, "map", controller, scenario)
+        figures[(controller, scenario)] = ("map", f"{controller} — {scenario} (map)",
+                                           _save(fig, out, "map", controller, scenario))
 
 
-def _design_matrix(frame):
-    """{controller name: (designs, plants, {(design, plant): ssi})} for controllers run with several designs."""
-    ok = frame[frame.status == "ok"].copy()
+def _design_matrix(judged):
+    """{controller name: (designs, plants, {(design, plant): "passed/total, worst ssi"})} for controllers
+    run with several designs."""
+    ok = judged[judged.status == "ok"].copy()
     ok["name"] = ok.controller.str.split("@").str[0]
     out = {}
     for name, group in ok.groupby("name", sort=True):
@@ -211,10 +203,11 @@ def _design_matrix(frame):
             continue
         cells = {}
         for _, r in group.iterrows():
-            cells.setdefault((r.design or "own plant", r.plant), []).append(float(r.ssi))
+            cells.setdefault((r.design or "own plant", r.plant), []).append((r.verdict == PASS, float(r.ssi)))
         designs = sorted({d for d, _ in cells})
         plants = sorted({p for _, p in cells})
-        out[name] = (designs, plants, {k: max(v) for k, v in cells.items()})
+        out[name] = (designs, plants, {k: f"{sum(ok for ok, _ in v)}/{len(v)} pass, ssi ≤ {_fmt(max(x for _, x in v))}"
+                                       for k, v in cells.items()})
     return out
 
 
@@ -225,36 +218,93 @@ def _versions() -> str:
     return f"workbench {workbench_version()} (code {code_fingerprint()}); {stack}"
 
 
+
+
+def _order(judged, spec) -> tuple[list[str], list[str], list[str]]:
+    """(controllers, scenarios, plants) in the study file's order (cases' scenario names as they ran)."""
+    controllers = [c.label for c in spec.controllers if (judged.controller == c.label).any()]
+    scenarios = list(dict.fromkeys(judged.scenario))
+    plants = [p.label for p in spec.plants if (judged.plant == p.label).any()]
+    return controllers, scenarios, plants
+
+
+def _md_matrix(matrix, controllers, scenarios, reference) -> list[str]:
+    lines = ["| controller | " + " | ".join(scenarios) + " |", "|---|" + "---|" * len(scenarios)]
+    for controller in controllers:
+        cells = []
+        for scenario in scenarios:
+            parts = []
+            for c in matrix.get((controller, scenario), []):
+                if c.total == 0:
+                    continue
+                text = web.codes(c.verdict) if c.total == 1 else f"{c.passed}/{c.total - c.failed_runs}"
+                mark = " ≠" if c.disagree else ""
+                parts.append(f"{c.plant} {text}{mark}")
+            cells.append(" · ".join(parts))
+        lines.append(f"| {controller} | " + " | ".join(cells) + " |")
+    lines += ["", "✓ passes every criterion; codes name the failed criteria ("
+              + ", ".join(f"{code} {name}" for name, code in web.CODES.items())
+              + f"); k/n: grid points passing; ≠ the verdict differs from {reference}'s on the same case."]
+    return lines
+
+
+def _thresholds_md(thresholds) -> list[str]:
+    lines = ["| criterion | judges | fails when | threshold |", "|---|---|---|---|"]
+    for c in CRITERIA:
+        lines.append(f"| {c.name} | {c.part} | `{c.metric}` >= | {getattr(thresholds, c.metric):g} |")
+    return lines
+
+
 def write_report(spec, out, reference: str, command: str) -> Path:
     """Write cases.csv, figures, report.md and report.html into ``out``; returns the HTML path."""
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     frame = collect(out)
-    frame.to_csv(out / "cases.csv", index=False, float_format="%.10g")
+    judged = judge(frame, spec.verdict) if not frame.empty else frame
+    judged.to_csv(out / "cases.csv", index=False, float_format="%.10g")
     timed = collect(out, timings=True)
     if not timed.empty:
         columns = ["id", "plant", "controller", "scenario", *[c for c in TIMINGS if c in timed.columns]]
         timed[columns].to_csv(out / "timings.csv", index=False, float_format="%.6g")
-    rows = _mismatch_rows(frame, reference) if not frame.empty else []
+    if judged.empty:
+        md = [f"# Study: {spec.name}", "", spec.description, "", "No case has finished yet."]
+        (out / "report.md").write_text("\n".join(md))
+        (out / "report.html").write_text(web.page(spec.name, [f"<h1>Study: {spec.name}</h1><p>No case has finished yet.</p>"]))
+        return out / "report.html"
+    controllers, scenarios, plants = _order(judged, spec)
     figures: dict = {}
-    if not frame.empty:
-        if _map_axes(frame) is None:
-            _figure_overlays(frame, out, figures)
-        _figure_maps(frame, out, figures)
-    summary = _summary(frame, reference, rows) if not frame.empty else ["No case has finished yet."]
-    matrix = _design_matrix(frame) if not frame.empty else {}
+    if _map_axes(judged) is None:
+        _figure_overlays(judged, out, figures)
+    _figure_maps(judged, out, figures, spec.verdict.ssi)
+    matrix = verdict_matrix(judged, reference, plants)
+    found = findings(judged, reference, plants)
+    rows = _mismatch_rows(judged, reference)
+    designs = _design_matrix(judged)
+    n_ok = int((judged.status == "ok").sum())
+    lede = (f"{len(judged)} cases ({n_ok} ran); reference plant **{reference}**; each case judged over the whole "
+            f"rig (the bit, the top drive, the string, the actuator, the controller) over the last {spec.window:g} s "
+            f"of {spec.duration:g} s; ssi = (max ω_bit − min ω_bit)/(2·mean ω_bit).")
+    md = _markdown(spec, judged, reference, command, lede, controllers, scenarios, matrix, found, rows, designs,
+                   figures)
+    (out / "report.md").write_text("\n".join(md))
+    (out / "report.html").write_text(_html(spec, judged, reference, command, lede, controllers, scenarios, plants,
+                                           matrix, found, rows, designs, figures, out))
+    return out / "report.html"
 
-    md = [f"# Study: {spec.name}", "", spec.description, "",
-          f"{len(frame)} cases ({int((frame.status == 'ok').sum()) if len(frame) else 0} ok); reference plant "
-          f"**{reference}**; verdict stick–slip when ssi >= {STICK_SLIP_SSI} over the last {spec.window:g} s of "
-          f"{spec.duration:g} s.", "", "## Summary", ""] + [f"- {line}" for line in summary] + [""]
-    if matrix:
-        md += ["## Design versus evaluation (worst ssi over the study's scenarios)", ""]
-        for name, (designs, plants, cells) in matrix.items():
+
+def _markdown(spec, judged, reference, command, lede, controllers, scenarios, matrix, found, rows, designs,
+              figures) -> list[str]:
+    md = [f"# Study: {spec.name}", "", spec.description, "", lede, "", "## Verdict matrix", ""]
+    md += _md_matrix(matrix, controllers, scenarios, reference)
+    md += ["", "## Findings", ""] + [f"- {line}" for line in found] + [""]
+    md += ["## Criteria", ""] + _thresholds_md(spec.verdict) + [""]
+    if designs:
+        md += ["## Design versus evaluation (verdicts over the study's scenarios)", ""]
+        for name, (design_labels, plants, cells) in designs.items():
             md += [f"**{name}**", "", "| designed on \\ run on | " + " | ".join(plants) + " |",
                    "|---|" + "---|" * len(plants)]
-            for d in designs:
-                md.append(f"| {d} | " + " | ".join(_fmt(cells.get((d, p))) for p in plants) + " |")
+            for d in design_labels:
+                md.append(f"| {d} | " + " | ".join(cells.get((d, p), "–") for p in plants) + " |")
             md.append("")
     has_grid = any(r["grid"] for r in rows)
     header = "| controller | scenario |" + (" grid |" if has_grid else "") + " plant | " \
@@ -263,74 +313,90 @@ def write_report(spec, out, reference: str, command: str) -> Path:
            "|" + "---|" * (4 + has_grid + 3 * len(METRICS))]
     for r in rows:
         cells = " | ".join(f"{_fmt(r[m])} | {_fmt(r['d_' + m])} | {_percent(r['r_' + m])}" for m in METRICS)
-        mark = " ⚠ differs" if r["differs"] else ""
+        mark = " ≠ reference" if r["differs"] else ""
         grid = f" {r['grid']} |" if has_grid else ""
         md.append(f"| {r['controller']} | {r['scenario']} |{grid} {r['plant']} | {cells} | {r['verdict']}{mark} |")
-    md += ["", "## Figures", ""] + [f"### {title}\n\n![{title}](figures/{name})\n" for title, name in figures.items()]
-    failed = frame[frame.status != "ok"] if len(frame) else frame
+    md += ["", "## Figures", ""] + [f"### {title}\n\n![{title}](figures/{name})\n" for _, title, name in figures.values()]
+    failed = judged[judged.status != "ok"]
     if len(failed):
-        md += ["## Failed cases", ""] + [f"- {r.plant} / {r.controller} / {r.scenario}: {r.error}" for _, r in failed.iterrows()]
-    produced = sorted({str(c) for c in frame.get("code_fingerprint", [])}) if len(frame) else []
-    md += ["", "## Provenance", "", f"Command: `{command}`", "", f"Report written by: {_versions()}", "",
-           "Cases computed by code " + ", ".join(f"`{c}`" for c in produced) + " (each case's metrics.json "
-           "names its code fingerprint and the versions of the numerical stack)." if produced else "", ""]
-    (out / "report.md").write_text("\n".join(md))
-    (out / "report.html").write_text(_html(md, out))
-    return out / "report.html"
+        md += ["## Failed cases", ""] + [f"- {r.plant} / {r.controller} / {r.scenario}: {r.error}"
+                                         for _, r in failed.iterrows()]
+    md += ["", "## Provenance", ""] + _provenance(judged, command)
+    return md
 
 
-def _html(md_lines: list[str], out: Path) -> str:
-    """A self-contained HTML rendering of the Markdown report (tables, headings, lists, embedded PNGs)."""
-    body, in_table, in_list = [], False, False
-    for line in md_lines:
-        for piece in line.split("\n"):
-            if piece.startswith("|"):
-                if set(piece.replace("|", "").strip()) <= {"-"}:
-                    continue
-                cells = [html.escape(c.strip()) for c in piece.strip("|").split("|")]
-                if not in_table:
-                    body.append("<table><tr>" + "".join(f"<th>{c}</th>" for c in cells) + "</tr>")
-                    in_table = True
-                else:
-                    cls = ' class="differs"' if "⚠" in piece else ""
-                    body.append(f"<tr{cls}>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-                continue
-            if in_table:
-                body.append("</table>")
-                in_table = False
-            if piece.startswith("- "):
-                if not in_list:
-                    body.append("<ul>")
-                    in_list = True
-                body.append(f"<li>{_inline(piece[2:])}</li>")
-                continue
-            if in_list:
-                body.append("</ul>")
-                in_list = False
-            if piece.startswith("#"):
-                level = len(piece) - len(piece.lstrip("#"))
-                body.append(f"<h{level}>{html.escape(piece[level:].strip())}</h{level}>")
-            elif piece.startswith("!["):
-                name = piece[piece.rindex("](") + 2: piece.rindex(")")]
-                data = base64.b64encode((out / name).read_bytes()).decode()
-                body.append(f'<p><img alt="{html.escape(name)}" src="data:image/png;base64,{data}"></p>')
-            elif piece.strip():
-                body.append(f"<p>{_inline(piece)}</p>")
-    if in_table:
-        body.append("</table>")
-    if in_list:
-        body.append("</ul>")
-    style = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;color:#222}"
-             "table{border-collapse:collapse;font-size:12px;margin:1em 0}td,th{border:1px solid #ccc;padding:2px 6px;"
-             "text-align:right}th{background:#eee}tr.differs td{background:#fde2e2}img{max-width:100%}")
-    return f"<!doctype html><html><head><meta charset='utf-8'><title>report</title><style>{style}</style></head><body>" \
-        + "\n".join(body) + "</body></html>"
+def _provenance(judged, command) -> list[str]:
+    produced = sorted({str(c) for c in judged.get("code_fingerprint", [])})
+    lines = [f"Command: `{command}`", "", f"Report written by: {_versions()}", ""]
+    if produced:
+        lines += ["Cases computed by code " + ", ".join(f"`{c}`" for c in produced) + " (each case's metrics.json "
+                  "names its code fingerprint and the versions of the numerical stack).", ""]
+    return lines
 
 
-def _inline(text: str) -> str:
-    """Escape, then **bold** and `code`."""
-    text = html.escape(text)
-    parts = text.split("**")
-    text = "".join(f"<b>{p}</b>" if i % 2 else p for i, p in enumerate(parts))
-    parts = text.split("`")
-    return "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
+def _case_rows(judged) -> tuple[list[str], list[list]]:
+    grid = grid_columns(judged)
+    columns = ["controller", "scenario", *[g[5:] for g in grid], "plant", "verdict",
+               *[header for metric, header, _ in CASE_COLUMNS if metric in judged.columns], "case"]
+    rows = []
+    for _, r in judged.iterrows():
+        values = [r.controller, r.scenario, *[r[g] for g in grid], r.plant, r.verdict]
+        for metric, _, scale in CASE_COLUMNS:
+            if metric in judged.columns:
+                value = r[metric]
+                values.append(None if value is None or (isinstance(value, float) and math.isnan(value))
+                              else float(value) * scale)
+        values.append(r.id)
+        rows.append(values)
+    return columns, rows
+
+
+def _mismatch_table(rows) -> tuple[list[str], list[list]]:
+    has_grid = any(r["grid"] for r in rows)
+    columns = ["controller", "scenario", *(["grid"] if has_grid else []), "plant"]
+    for m in METRICS:
+        columns += [m, f"Δ {m}", f"Δ {m} [%]"]
+    columns += ["verdict", "differs from reference"]
+    out = []
+    for r in rows:
+        values = [r["controller"], r["scenario"], *([r["grid"]] if has_grid else []), r["plant"]]
+        for m in METRICS:
+            values += [r[m], r["d_" + m], 100 * r["r_" + m]]
+        values += [r["verdict"], "≠" if r["differs"] else ""]
+        out.append(values)
+    return columns, out
+
+
+def _html(spec, judged, reference, command, lede, controllers, scenarios, plants, matrix, found, rows, designs,
+          figures, out) -> str:
+    links = {key: web.anchor("fig", kind, *key) for key, (kind, _, _) in figures.items()}
+    body = [f"<h1>Study: {web.inline(spec.name)}</h1>", f'<p class="lede">{web.inline(lede)}</p>',
+            '<div class="first"><div class="m"><h2>Verdict matrix</h2>'
+            + web.matrix(matrix, controllers, scenarios, plants, reference, links)
+            + '</div><div class="f"><h2>Findings</h2><ul class="findings">'
+            + "".join(f"<li>{web.inline(line)}</li>" for line in found) + "</ul></div></div>"]
+    if spec.description:
+        body.append(f"<p>{web.inline(spec.description)}</p>")
+    criteria = [[c.name, c.part, c.metric, f"{getattr(spec.verdict, c.metric):g}"] for c in CRITERIA]
+    body.append("<h2>Criteria</h2>" + web.table("criteria", ["criterion", "judges", "fails when metric ≥",
+                                                             "threshold [–]"], criteria, "Thresholds of this study"))
+    columns, case_rows = _case_rows(judged)
+    body.append("<h2>Cases</h2>" + web.table("cases", columns, case_rows, "Every case, judged"))
+    for name, (design_labels, design_plants, cells) in designs.items():
+        table_rows = [[d, *[cells.get((d, p), "–") for p in design_plants]] for d in design_labels]
+        body.append(f"<h2>Design versus evaluation: {web.inline(name)}</h2>"
+                    + web.table(web.anchor("design", name), ["designed on \\ run on", *design_plants], table_rows,
+                                "Verdicts over the study's scenarios"))
+    columns, mismatch = _mismatch_table(rows)
+    body.append("<h2>Fidelity mismatch</h2>" + web.table("mismatch", columns, mismatch,
+                                                         f"Each plant against {reference}, case by case"))
+    body.append("<h2>Figures</h2>" + "".join(web.figure(title, links[key], out / "figures" / name)
+                                             for key, (_, title, name) in figures.items()))
+    failed = judged[judged.status != "ok"]
+    if len(failed):
+        body.append("<h2>Failed cases</h2>" + web.table("failed", ["plant", "controller", "scenario", "error"],
+                                                        [[r.plant, r.controller, r.scenario, r.error]
+                                                         for _, r in failed.iterrows()], "Cases that did not run"))
+    body.append("<h2>Provenance</h2>" + "".join(f"<p>{web.inline(line)}</p>" for line in _provenance(judged, command)
+                                                if line))
+    return web.page(f"Study: {spec.name}", body)

@@ -23,22 +23,28 @@
     wob_kN = [40, 60]
     omega_rpm = [60, 90]
 
+    [verdict]                   # optional: thresholds of the whole-rig verdict, by metric
+    ssi = 0.15                  # (workbench.analysis.verdict.Thresholds: the keys and their defaults)
+    omega_td_oscillation = 0.15
+
 Paths are relative to the study file. Unknown keys are errors naming the
 file and listing the allowed keys.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from controllers import CONTROLLERS
 from plants.validation import ConfigError, check_keys, read_toml, require_positive
 from workbench.analysis.metrics import DEFAULT_WINDOW
+from workbench.analysis.verdict import Thresholds
 
 __all__ = ["PlantEntry", "ControllerEntry", "StudySpec", "load_study"]
 
-_TOP = ("name", "description", "duration", "window", "reference", "scenarios", "plants", "controllers", "grid")
+_TOP = ("name", "description", "duration", "window", "reference", "scenarios", "plants", "controllers", "grid",
+        "verdict")
 _PLANT = ("name", "file", "label", "set")
 _CONTROLLER = ("name", "label", "design", "set")
 
@@ -63,7 +69,8 @@ class ControllerEntry:
 
 @dataclass(frozen=True)
 class StudySpec:
-    """A validated study. ``grid``: ((key, (values...)), ...); durations in s."""
+    """A validated study. ``grid``: ((key, (values...)), ...); durations in s; ``verdict``: the thresholds
+    the report judges each case by."""
 
     path: str
     name: str
@@ -75,6 +82,7 @@ class StudySpec:
     duration: float
     window: float
     reference: str
+    verdict: Thresholds = field(default_factory=Thresholds)
 
 
 def _settings(where: str, value) -> tuple:
@@ -141,6 +149,14 @@ def _grid(path: Path, table) -> tuple:
     return tuple(out)
 
 
+def _thresholds(path: Path, table) -> Thresholds:
+    check_keys(f"{path}: verdict", table, (), tuple(f.name for f in fields(Thresholds)))
+    try:
+        return Thresholds(**table)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
 def load_study(path) -> StudySpec:
     """Read and validate a study file (:class:`ConfigError` naming the file and key on bad input)."""
     path = Path(path)
@@ -169,4 +185,5 @@ def load_study(path) -> StudySpec:
     if reference is not None and reference not in labels:
         raise ConfigError(f"{path}: reference = {reference!r}: not a plant label; expected one of {', '.join(labels)}")
     return StudySpec(str(path), str(table["name"]), str(table.get("description", "")), plants, controllers,
-                     scenarios, _grid(path, table.get("grid", {})), duration, window, reference or "")
+                     scenarios, _grid(path, table.get("grid", {})), duration, window, reference or "",
+                     _thresholds(path, table.get("verdict", {})))

@@ -1,0 +1,201 @@
+"""What a study found: each case judged over the whole rig, the verdict matrix and its findings in words.
+
+Pure functions of the collected cases (:func:`workbench.study.reporting.collect`): the verdict of each
+case (:mod:`workbench.analysis.verdict`, thresholds from the study file's ``[verdict]``), a matrix of
+controllers × scenarios with one cell per plant, each marked where the plant's verdict differs from
+the reference plant's on the same case, and sentences generated from those data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from workbench.analysis.verdict import CRITERIA, PASS, Thresholds, failures
+
+__all__ = ["judge", "criterion_column", "Cell", "verdict_matrix", "findings", "MISMATCH_METRICS", "grid_columns"]
+
+#: Metrics whose largest difference from the reference the findings name: (metric, label, unit, scale).
+MISMATCH_METRICS = (
+    ("ssi", "ssi", "", 1.0),
+    ("tracking_rms_relative", "bit tracking RMS", "of the set-point", 100.0),
+    ("omega_td_oscillation", "top-drive oscillation", "", 1.0),
+    ("torque_oscillation", "surface-torque oscillation", "", 1.0),
+    ("saturation_fraction", "time at the torque limit", "% of the window", 100.0),
+)
+
+
+def criterion_column(criterion) -> str:
+    """The ``cases.csv`` column of a criterion: ``fails.<name with underscores>``."""
+    return "fails." + criterion.name.replace(" ", "_").replace("-", "_")
+
+
+def grid_columns(frame) -> list[str]:
+    return [c for c in frame.columns if c.startswith("grid.")]
+
+
+def judge(frame, thresholds: Thresholds):
+    """``frame`` with a ``verdict`` column (``pass``, the failed criteria, or ``run failed``) and one
+    column per criterion: True where the case fails it, False where it passes, None where it does not
+    apply (its metric is missing: no drive, no solver) or the run failed."""
+    frame = frame.copy()
+    verdicts, columns = [], {criterion_column(c): [] for c in CRITERIA}
+    for _, row in frame.iterrows():
+        metrics = {c.metric: row.get(c.metric) for c in CRITERIA}
+        ok = row.status == "ok"
+        failed = failures(metrics, thresholds) if ok else ()
+        verdicts.append((", ".join(failed) or PASS) if ok else "run failed")
+        for c in CRITERIA:
+            value = metrics[c.metric]
+            applies = ok and value is not None and not (isinstance(value, float) and math.isnan(value))
+            columns[criterion_column(c)].append((c.name in failed) if applies else None)
+    frame["verdict"] = verdicts
+    for name, values in columns.items():
+        frame[name] = values
+    return frame
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One plant's verdicts in one (controller, scenario) cell of the matrix.
+
+    ``passed`` of ``total`` cases pass (one case each without a grid; ``failed_runs`` of them did not
+    run); ``disagree`` of them have a verdict (pass or fail) other than the reference plant's on the
+    same case; ``verdict`` is the single case's verdict (the grid's: "k/n pass"); ``case_id`` the
+    single case's id, else ""."""
+
+    plant: str
+    passed: int
+    total: int
+    failed_runs: int
+    disagree: int
+    compared: int
+    verdict: str
+    case_id: str
+
+    @property
+    def state(self) -> str:
+        """``pass``, ``fail``, ``mixed`` (a grid with some of each) or ``error`` (no case ran)."""
+        ran = self.total - self.failed_runs
+        if ran == 0:
+            return "error"
+        return "pass" if self.passed == ran else "fail" if self.passed == 0 else "mixed"
+
+
+def _key(row, grid) -> tuple:
+    return (row.controller, row.scenario, *[row[g] for g in grid])
+
+
+def verdict_matrix(judged, reference: str, plants: list[str]) -> dict:
+    """{(controller, scenario): [Cell per plant in ``plants`` order]} over the cases of ``judged``
+    (:func:`judge`), each compared with ``reference`` case by case (same controller, scenario, grid point)."""
+    grid = grid_columns(judged)
+    ref = {_key(r, grid): r.verdict for _, r in judged[judged.plant == reference].iterrows()}
+    matrix = {}
+    for (controller, scenario), group in judged.groupby(["controller", "scenario"], sort=False):
+        cells = []
+        for plant in plants:
+            g = group[group.plant == plant]
+            ran = g[g.status == "ok"]
+            passed = int((ran.verdict == PASS).sum())
+            pairs = [(r.verdict, ref.get(_key(r, grid))) for _, r in ran.iterrows()]
+            pairs = [(v, w) for v, w in pairs if w not in (None, "run failed")]
+            disagree = sum((v == PASS) != (w == PASS) for v, w in pairs)
+            single = len(g) == 1
+            verdict = g.verdict.iloc[0] if single else f"{passed}/{len(ran)} pass"
+            cells.append(Cell(plant, passed, len(g), len(g) - len(ran), disagree, len(pairs), verdict,
+                              g.id.iloc[0] if single else ""))
+        matrix[(controller, scenario)] = cells
+    return matrix
+
+
+def _where(row, grid) -> str:
+    point = ", ".join(f"{g[5:]}={row[g]}" for g in grid)
+    return f"{row.controller} on {row.scenario}" + (f" ({point})" if point else "")
+
+
+def _misleads(judged, reference: str, plant: str, grid) -> str | None:
+    """How ``plant``'s verdicts differ from the reference's, in words (None where it is the reference)."""
+    if plant == reference:
+        return None
+    ok = judged[judged.status == "ok"]
+    ref = {_key(r, grid): r for _, r in ok[ok.plant == reference].iterrows()}
+    optimistic, pessimistic, compared = [], [], 0
+    for _, r in ok[ok.plant == plant].iterrows():
+        base = ref.get(_key(r, grid))
+        if base is None:
+            continue
+        compared += 1
+        if r.verdict == PASS and base.verdict != PASS:
+            optimistic.append(f"{_where(r, grid)}: passes, the reference fails {base.verdict}")
+        elif r.verdict != PASS and base.verdict == PASS:
+            pessimistic.append(f"{_where(r, grid)}: fails {r.verdict}, the reference passes")
+    if not compared:
+        return None
+    if not optimistic and not pessimistic:
+        return f"**{plant}** agrees with the reference ({reference}) on all {compared} compared cases."
+    parts = [f"**{plant}** disagrees with {reference} on {len(optimistic) + len(pessimistic)} of {compared} cases"]
+    for label, items in (("too optimistic", optimistic), ("too pessimistic", pessimistic)):
+        if items:
+            shown = "; ".join(items[:4]) + (f"; and {len(items) - 4} more" if len(items) > 4 else "")
+            parts.append(f"{label} in {len(items)} ({shown})")
+    return " — ".join(parts[:1]) + ": " + ", ".join(parts[1:]) + "."
+
+
+def _largest_mismatches(judged, reference: str, grid) -> list[str]:
+    ok = judged[judged.status == "ok"]
+    ref = {_key(r, grid): r for _, r in ok[ok.plant == reference].iterrows()}
+    out = []
+    for metric, label, unit, scale in MISMATCH_METRICS:
+        if metric not in ok.columns:
+            continue
+        best = None
+        for _, r in ok[ok.plant != reference].iterrows():
+            base = ref.get(_key(r, grid))
+            if base is None:
+                continue
+            value, against = float(r[metric]), float(base[metric])
+            if not (math.isfinite(value) and math.isfinite(against)):
+                continue
+            if best is None or abs(value - against) > abs(best[0] - best[1]):
+                best = (value, against, r)
+        if best is not None and best[0] != best[1]:
+            value, against, r = best
+            suffix = f" {unit}" if unit else ""
+            out.append(f"{label}: {r.plant} {value * scale:.3g} against {against * scale:.3g}{suffix} "
+                       f"({_where(r, grid)})")
+    return out
+
+
+def findings(judged, reference: str, plants: list[str]) -> list[str]:
+    """The study's findings in a few sentences, generated from ``judged`` (:func:`judge`)."""
+    grid = grid_columns(judged)
+    ok = judged[judged.status == "ok"]
+    lines = []
+    scores = {}
+    for controller, group in judged.groupby("controller", sort=False):
+        scores[controller] = (int((group.verdict == PASS).sum()), len(group))
+    everywhere = [c for c, (p, n) in scores.items() if p == n]
+    if everywhere:
+        lines.append("Passes on every fidelity in every scenario: " + ", ".join(f"**{c}**" for c in everywhere) + ".")
+    else:
+        best = max(scores, key=lambda c: scores[c][0] / scores[c][1])
+        lines.append(f"No controller passes on every fidelity in every scenario; the closest is **{best}** "
+                     f"({scores[best][0]} of {scores[best][1]} cases).")
+    ref_only = [c for c, group in ok.groupby("controller", sort=False)
+                if (group[group.plant == reference].verdict == PASS).all() and c not in everywhere
+                and (group.plant == reference).any()]
+    if ref_only:
+        lines.append(f"Passes on the reference ({reference}) in every scenario, but not on every cheaper plant: "
+                     + ", ".join(f"**{c}**" for c in ref_only) + ".")
+    for plant in plants:
+        sentence = _misleads(judged, reference, plant, grid)
+        if sentence:
+            lines.append(sentence)
+    mismatches = _largest_mismatches(judged, reference, grid)
+    if mismatches:
+        lines.append(f"Largest mismatch against {reference}, per metric: " + "; ".join(mismatches) + ".")
+    failed = judged[judged.status != "ok"]
+    if len(failed):
+        lines.append(f"{len(failed)} case(s) did not run; their errors are in cases.csv and under Failed cases.")
+    return lines
