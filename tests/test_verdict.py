@@ -133,3 +133,28 @@ def test_thresholds_move_the_verdict_and_bad_ones_are_refused():
     for bad in (0.0, -1.0, math.nan, math.inf, True):
         with pytest.raises(ConfigError, match="verdict.ssi"):
             Thresholds(ssi=bad)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_nmpc_designed_on_the_2dof_fails_the_rig_on_the_rom_in_phase1_smooth():
+    """The issue's case: the NMPC predicting with the 2-DOF keeps the ROM's bit below the stick–slip
+    threshold (ssi 0.081 in `make demo`) while its top drive and surface torque swing ±55 % (measured
+    0.55 and 0.55); the bit-only verdict called it smooth. On the 2-DOF it is designed on, it passes."""
+    import plants
+    from controllers.nmpc_setup import build_nmpc
+    from plants.rom import reduce_plant
+    from workbench.sim.loop import simulate
+    from workbench.sim.scenarios import get_scenario, with_reference_speed
+
+    scenario = get_scenario("phase1-smooth")
+    design = plants.build_plant("two-dof", scenario.phase)
+    rom = reduce_plant(plants.build_plant("multi-dof", scenario.phase), order=16, channels="torque")
+    for plant, expected in ((rom, ("top-drive oscillation", "torque oscillation")), (design, ())):
+        run_scenario = with_reference_speed(plant, scenario)
+        result = simulate(plant, run_scenario, build_nmpc(plant, run_scenario, {}, model_plant=design))
+        m = metrics.all_metrics(result, WINDOW)
+        assert m["ssi"] < Thresholds().ssi  # the bit alone looks smooth on both
+        assert set(expected) <= set(failures(m)), (failures(m), m)
+        if not expected:
+            assert failures(m) == ()

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,9 @@ RELATIVE_FLOOR = 0.01
 #: Metrics shown in the mismatch table (all metrics are in cases.csv).
 METRICS = ("ssi", "stick_fraction", "omega_bit_peak_ratio", "tracking_rms", "omega_td_oscillation",
            "torque_oscillation")
+#: The unit of each mismatch-table metric.
+_UNITS = {"ssi": "–", "stick_fraction": "–", "omega_bit_peak_ratio": "–", "tracking_rms": "rad/s",
+          "omega_td_oscillation": "–", "torque_oscillation": "–"}
 #: The report's case table: (metric, header with unit, scale from the metric's SI value).
 CASE_COLUMNS = (
     ("ssi", "ssi [–]", 1.0),
@@ -255,6 +259,26 @@ def _thresholds_md(thresholds) -> list[str]:
     return lines
 
 
+@dataclass(frozen=True)
+class _Contents:
+    """What both renderings of the report show."""
+
+    spec: object
+    out: Path
+    judged: object
+    reference: str
+    command: str
+    lede: str
+    controllers: list
+    scenarios: list
+    plants: list
+    matrix: dict
+    findings: list
+    rows: list
+    designs: dict
+    figures: dict
+
+
 def write_report(spec, out, reference: str, command: str) -> Path:
     """Write cases.csv, figures, report.md and report.html into ``out``; returns the HTML path."""
     out = Path(out)
@@ -267,36 +291,32 @@ def write_report(spec, out, reference: str, command: str) -> Path:
         columns = ["id", "plant", "controller", "scenario", *[c for c in TIMINGS if c in timed.columns]]
         timed[columns].to_csv(out / "timings.csv", index=False, float_format="%.6g")
     if judged.empty:
-        md = [f"# Study: {spec.name}", "", spec.description, "", "No case has finished yet."]
-        (out / "report.md").write_text("\n".join(md))
-        (out / "report.html").write_text(web.page(spec.name, [f"<h1>Study: {spec.name}</h1><p>No case has finished yet.</p>"]))
+        (out / "report.md").write_text(f"# Study: {spec.name}\n\n{spec.description}\n\nNo case has finished yet.\n")
+        (out / "report.html").write_text(web.page(spec.name, [f"<h1>Study: {web.inline(spec.name)}</h1>",
+                                                              "<p>No case has finished yet.</p>"]))
         return out / "report.html"
     controllers, scenarios, plants = _order(judged, spec)
     figures: dict = {}
     if _map_axes(judged) is None:
         _figure_overlays(judged, out, figures)
     _figure_maps(judged, out, figures, spec.verdict.ssi)
-    matrix = verdict_matrix(judged, reference, plants)
-    found = findings(judged, reference, plants)
-    rows = _mismatch_rows(judged, reference)
-    designs = _design_matrix(judged)
     n_ok = int((judged.status == "ok").sum())
     lede = (f"{len(judged)} cases ({n_ok} ran); reference plant **{reference}**; each case judged over the whole "
             f"rig (the bit, the top drive, the string, the actuator, the controller) over the last {spec.window:g} s "
             f"of {spec.duration:g} s; ssi = (max ω_bit − min ω_bit)/(2·mean ω_bit).")
-    md = _markdown(spec, judged, reference, command, lede, controllers, scenarios, matrix, found, rows, designs,
-                   figures)
-    (out / "report.md").write_text("\n".join(md))
-    (out / "report.html").write_text(_html(spec, judged, reference, command, lede, controllers, scenarios, plants,
-                                           matrix, found, rows, designs, figures, out))
+    contents = _Contents(spec, out, judged, reference, command, lede, controllers, scenarios, plants,
+                         verdict_matrix(judged, reference, plants), findings(judged, reference, plants),
+                         _mismatch_rows(judged, reference), _design_matrix(judged), figures)
+    (out / "report.md").write_text("\n".join(_markdown(contents)))
+    (out / "report.html").write_text(_html(contents))
     return out / "report.html"
 
 
-def _markdown(spec, judged, reference, command, lede, controllers, scenarios, matrix, found, rows, designs,
-              figures) -> list[str]:
-    md = [f"# Study: {spec.name}", "", spec.description, "", lede, "", "## Verdict matrix", ""]
-    md += _md_matrix(matrix, controllers, scenarios, reference)
-    md += ["", "## Findings", ""] + [f"- {line}" for line in found] + [""]
+def _markdown(c: _Contents) -> list[str]:
+    spec, judged, reference, rows, designs, figures = c.spec, c.judged, c.reference, c.rows, c.designs, c.figures
+    md = [f"# Study: {spec.name}", "", spec.description, "", c.lede, "", "## Verdict matrix", ""]
+    md += _md_matrix(c.matrix, c.controllers, c.scenarios, reference)
+    md += ["", "## Findings", ""] + [f"- {line}" for line in c.findings] + [""]
     md += ["## Criteria", ""] + _thresholds_md(spec.verdict) + [""]
     if designs:
         md += ["## Design versus evaluation (verdicts over the study's scenarios)", ""]
@@ -321,7 +341,7 @@ def _markdown(spec, judged, reference, command, lede, controllers, scenarios, ma
     if len(failed):
         md += ["## Failed cases", ""] + [f"- {r.plant} / {r.controller} / {r.scenario}: {r.error}"
                                          for _, r in failed.iterrows()]
-    md += ["", "## Provenance", ""] + _provenance(judged, command)
+    md += ["", "## Provenance", ""] + _provenance(judged, c.command)
     return md
 
 
@@ -355,7 +375,7 @@ def _mismatch_table(rows) -> tuple[list[str], list[list]]:
     has_grid = any(r["grid"] for r in rows)
     columns = ["controller", "scenario", *(["grid"] if has_grid else []), "plant"]
     for m in METRICS:
-        columns += [m, f"Δ {m}", f"Δ {m} [%]"]
+        columns += [f"{m} [{_UNITS[m]}]", f"Δ {m} [{_UNITS[m]}]", f"Δ {m} [%]"]
     columns += ["verdict", "differs from reference"]
     out = []
     for r in rows:
@@ -367,36 +387,36 @@ def _mismatch_table(rows) -> tuple[list[str], list[list]]:
     return columns, out
 
 
-def _html(spec, judged, reference, command, lede, controllers, scenarios, plants, matrix, found, rows, designs,
-          figures, out) -> str:
+def _html(c: _Contents) -> str:
+    spec, judged, reference, figures = c.spec, c.judged, c.reference, c.figures
     links = {key: web.anchor("fig", kind, *key) for key, (kind, _, _) in figures.items()}
-    body = [f"<h1>Study: {web.inline(spec.name)}</h1>", f'<p class="lede">{web.inline(lede)}</p>',
+    body = [f"<h1>Study: {web.inline(spec.name)}</h1>", f'<p class="lede">{web.inline(c.lede)}</p>',
             '<div class="first"><div class="m"><h2>Verdict matrix</h2>'
-            + web.matrix(matrix, controllers, scenarios, plants, reference, links)
+            + web.matrix(c.matrix, c.controllers, c.scenarios, c.plants, reference, links)
             + '</div><div class="f"><h2>Findings</h2><ul class="findings">'
-            + "".join(f"<li>{web.inline(line)}</li>" for line in found) + "</ul></div></div>"]
+            + "".join(f"<li>{web.inline(line)}</li>" for line in c.findings) + "</ul></div></div>"]
     if spec.description:
         body.append(f"<p>{web.inline(spec.description)}</p>")
-    criteria = [[c.name, c.part, c.metric, f"{getattr(spec.verdict, c.metric):g}"] for c in CRITERIA]
+    criteria = [[k.name, k.part, k.metric, f"{getattr(spec.verdict, k.metric):g}"] for k in CRITERIA]
     body.append("<h2>Criteria</h2>" + web.table("criteria", ["criterion", "judges", "fails when metric ≥",
                                                              "threshold [–]"], criteria, "Thresholds of this study"))
     columns, case_rows = _case_rows(judged)
     body.append("<h2>Cases</h2>" + web.table("cases", columns, case_rows, "Every case, judged"))
-    for name, (design_labels, design_plants, cells) in designs.items():
+    for name, (design_labels, design_plants, cells) in c.designs.items():
         table_rows = [[d, *[cells.get((d, p), "–") for p in design_plants]] for d in design_labels]
         body.append(f"<h2>Design versus evaluation: {web.inline(name)}</h2>"
                     + web.table(web.anchor("design", name), ["designed on \\ run on", *design_plants], table_rows,
                                 "Verdicts over the study's scenarios"))
-    columns, mismatch = _mismatch_table(rows)
+    columns, mismatch = _mismatch_table(c.rows)
     body.append("<h2>Fidelity mismatch</h2>" + web.table("mismatch", columns, mismatch,
                                                          f"Each plant against {reference}, case by case"))
-    body.append("<h2>Figures</h2>" + "".join(web.figure(title, links[key], out / "figures" / name)
+    body.append("<h2>Figures</h2>" + "".join(web.figure(title, links[key], c.out / "figures" / name)
                                              for key, (_, title, name) in figures.items()))
     failed = judged[judged.status != "ok"]
     if len(failed):
         body.append("<h2>Failed cases</h2>" + web.table("failed", ["plant", "controller", "scenario", "error"],
                                                         [[r.plant, r.controller, r.scenario, r.error]
                                                          for _, r in failed.iterrows()], "Cases that did not run"))
-    body.append("<h2>Provenance</h2>" + "".join(f"<p>{web.inline(line)}</p>" for line in _provenance(judged, command)
-                                                if line))
+    body.append("<h2>Provenance</h2>" + "".join(f"<p>{web.inline(line)}</p>"
+                                                for line in _provenance(judged, c.command) if line))
     return web.page(f"Study: {spec.name}", body)
