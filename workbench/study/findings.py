@@ -18,7 +18,7 @@ __all__ = ["judge", "criterion_column", "Cell", "verdict_matrix", "findings", "M
 #: Metrics whose largest difference from the reference the findings name: (metric, label, unit, scale).
 MISMATCH_METRICS = (
     ("ssi", "ssi", "", 1.0),
-    ("tracking_rms_relative", "bit tracking RMS", "of the set-point", 100.0),
+    ("tracking_rms_relative", "bit tracking RMS", "% of the set-point", 100.0),
     ("omega_td_oscillation", "top-drive oscillation", "", 1.0),
     ("torque_oscillation", "surface-torque oscillation", "", 1.0),
     ("saturation_fraction", "time at the torque limit", "% of the window", 100.0),
@@ -114,6 +114,19 @@ def _where(row, grid) -> str:
     return f"{row.controller} on {row.scenario}" + (f" ({point})" if point else "")
 
 
+def _grouped(items: list[tuple[str, str]], grid) -> str:
+    """"controller (scenario, scenario at k grid points)" for each controller, in first-seen order."""
+    by: dict = {}
+    for controller, scenario in items:
+        by.setdefault(controller, []).append(scenario)
+    parts = []
+    for controller, scenarios in by.items():
+        counted = {s: scenarios.count(s) for s in dict.fromkeys(scenarios)}
+        named = [f"{s} at {n} grid points" if grid and n > 1 else s for s, n in counted.items()]
+        parts.append(f"{controller} ({', '.join(named)})")
+    return "; ".join(parts)
+
+
 def _misleads(judged, reference: str, plant: str, grid) -> str | None:
     """How ``plant``'s verdicts differ from the reference's, in words (None where it is the reference)."""
     if plant == reference:
@@ -127,19 +140,22 @@ def _misleads(judged, reference: str, plant: str, grid) -> str | None:
             continue
         compared += 1
         if r.verdict == PASS and base.verdict != PASS:
-            optimistic.append(f"{_where(r, grid)}: passes, the reference fails {base.verdict}")
+            optimistic.append((r.controller, r.scenario))
         elif r.verdict != PASS and base.verdict == PASS:
-            pessimistic.append(f"{_where(r, grid)}: fails {r.verdict}, the reference passes")
+            pessimistic.append((r.controller, r.scenario))
     if not compared:
         return None
     if not optimistic and not pessimistic:
         return f"**{plant}** agrees with the reference ({reference}) on all {compared} compared cases."
-    parts = [f"**{plant}** disagrees with {reference} on {len(optimistic) + len(pessimistic)} of {compared} cases"]
-    for label, items in (("too optimistic", optimistic), ("too pessimistic", pessimistic)):
-        if items:
-            shown = "; ".join(items[:4]) + (f"; and {len(items) - 4} more" if len(items) > 4 else "")
-            parts.append(f"{label} in {len(items)} ({shown})")
-    return " — ".join(parts[:1]) + ": " + ", ".join(parts[1:]) + "."
+    parts = []
+    if optimistic:
+        parts.append(f"too optimistic in {len(optimistic)} (passes where {reference} fails): "
+                     + _grouped(optimistic, grid))
+    if pessimistic:
+        parts.append(f"too pessimistic in {len(pessimistic)} (fails where {reference} passes): "
+                     + _grouped(pessimistic, grid))
+    return (f"**{plant}** disagrees with {reference} on {len(optimistic) + len(pessimistic)} of {compared} cases — "
+            + "; ".join(parts) + ".")
 
 
 def _largest_mismatches(judged, reference: str, grid) -> list[str]:

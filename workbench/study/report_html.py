@@ -36,7 +36,7 @@ table.sortable th{cursor:pointer;user-select:none}
 th[aria-sort=ascending]::after{content:" \\25B2"}th[aria-sort=descending]::after{content:" \\25BC"}
 table.matrix td{padding:0;text-align:center;font-size:11px}table.matrix td.name{padding:2px 6px;
  text-align:left;white-space:nowrap}table.matrix th{text-align:center;font-size:11px}table.matrix th.plant{font-weight:400}
-table.matrix td a{display:block;padding:3px 4px;color:#111;text-decoration:none;min-width:34px}
+table.matrix td a{display:block;padding:3px 4px;color:#111;text-decoration:none;min-width:34px;max-width:62px}
 td.cell.pass{background:#c9ecc9}td.cell.fail{background:#f4bcbc}td.cell.mixed{background:#f6dfa4}
 td.cell.error{background:#ddd}td.cell.differs{outline:2px solid #b00000;outline-offset:-2px;font-weight:700}
 .legend{font-size:12px;color:#444;margin:4px 0}caption.legend{caption-side:bottom;text-align:left}
