@@ -11,7 +11,10 @@ from __future__ import annotations
 import base64
 import html
 import math
+import numbers
 from pathlib import Path
+
+import numpy as np
 
 from workbench.analysis.verdict import CRITERIA, PASS
 
@@ -85,23 +88,23 @@ def number(value, digits: int = 3) -> str:
     """``value`` rounded to ``digits`` significant digits for a reader ("–" for a missing value)."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "–"
-    if isinstance(value, bool):
+    if isinstance(value, (bool, np.bool_)):
         return "yes" if value else "no"
     if isinstance(value, str):
         return value
     value = float(value)
     if math.isinf(value):
         return "∞" if value > 0 else "−∞"
-    if value == 0.0:
-        return "0"
-    if 1e-3 <= abs(value) < 1e5:
+    if value.is_integer() and abs(value) < 1e5:
+        return str(int(value))
+    if 1e-4 <= abs(value) < 1e5:
         places = max(0, digits - 1 - math.floor(math.log10(abs(value))))
         return f"{value:.{places}f}"
     return f"{value:.{digits - 1}e}"
 
 
 def _cell(value) -> str:
-    if isinstance(value, (int, float)) and not isinstance(value, bool) and value is not None:
+    if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
         raw = "" if isinstance(value, float) and math.isnan(value) else repr(float(value))
         return f'<td class="n" data-v="{raw}">{html.escape(number(value))}</td>'
     return f"<td>{html.escape(number(value))}</td>"
