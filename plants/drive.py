@@ -64,35 +64,43 @@ class Drive:
         self.gain = td.gear_ratio * td.motor_constant if td.kind == "dc-motor" else 1.0
         self.td = td
         self.previous = 0.0
-        self.flags: list[list[float]] = []
+        self.torque_flags: list[tuple[float, float]] = []
+        self.voltage_flags: list[float] = []
 
     def reset(self) -> None:
         self.previous = 0.0
-        self.flags = []
+        self.torque_flags = []
+        self.voltage_flags = []
 
     def torque(self, command: float) -> float:
-        """The torque actually commanded after the rate and magnitude limits [N·m]; one tick of
-        :attr:`flags` (:data:`LIMIT_FLAGS`) recorded."""
+        """The torque actually commanded after the rate and magnitude limits [N·m]; the tick's rate- and
+        torque-limit flags recorded (:meth:`limit_record`)."""
         max_step, torque_limit = self.limits.torque_rate_limit * self.dt, self.limits.torque_limit
         torque = limited_torque(command, self.previous, max_step, torque_limit)
-        self.flags.append([at_limit(torque - self.previous, max_step), at_limit(torque, torque_limit), 0.0])
+        self.torque_flags.append((at_limit(torque - self.previous, max_step), at_limit(torque, torque_limit)))
         self.previous = torque
         return torque
 
     def input(self, torque: float, y: dict) -> float:
-        """The plant input for a (limited) torque command, from the measured ω_td and current (call after
-        :meth:`torque`: the tick's voltage flag is set here)."""
+        """The plant input for a (limited) torque command, from the measured ω_td and current; a dc-motor's
+        voltage-limit flag recorded (:meth:`limit_record`)."""
         if self.kind == "torque":
             return torque
         law = self.voltage_law()
         volts = drive_voltage(torque, y["omega_td"], y["current"], *law)
-        self.flags[-1][2] = at_limit(volts, law[-1])
+        self.voltage_flags.append(at_limit(volts, law[-1]))
         return volts
 
     def limit_record(self) -> dict:
-        """{``t``: tick times [s], and per :data:`LIMIT_FLAGS` name an array of 0/1 per tick} since the reset."""
-        flags = np.array(self.flags, dtype=float).reshape(-1, len(LIMIT_FLAGS))
-        return {"t": np.arange(len(flags)) * self.dt, **{name: flags[:, j] for j, name in enumerate(LIMIT_FLAGS)}}
+        """{``t``: tick times [s], and per :data:`LIMIT_FLAGS` name an array of 0/1 per tick} since the reset:
+        one tick per :meth:`torque` call, each followed by its :meth:`input` (as the loop calls them)."""
+        flags = np.array(self.torque_flags, dtype=float).reshape(-1, 2)
+        volts = np.array(self.voltage_flags, dtype=float) if self.kind == "dc-motor" else np.zeros(len(flags))
+        if len(volts) != len(flags):
+            raise ValueError(f"Drive.limit_record: {len(flags)} torque() ticks but {len(volts)} input() calls; "
+                             "expected one input() per torque()")
+        return {"t": np.arange(len(flags)) * self.dt, LIMIT_FLAGS[0]: flags[:, 0], LIMIT_FLAGS[1]: flags[:, 1],
+                LIMIT_FLAGS[2]: volts}
 
     def voltage_law(self) -> tuple[float, float, float, float, float]:
         """The constants of :func:`drive_voltage` after ω_td and I: (n·K_m [V·s/rad], R [Ω], L [H],
