@@ -48,6 +48,33 @@ def test_drive_closed_is_the_runtime_drive_law_substituted(name, overrides):
 
 
 @pytest.mark.timeout(60)
+def test_drive_limit_flags_by_hand():
+    """Three ticks of a dc-motor drive (rate step 2 kN·m per 10 ms tick, limit 3 kN·m, 447 V): a command of
+    10 kN·m moves by the whole rate step (rate flag), then reaches the torque limit, then holds it (torque
+    flag only); at 10 rad/s and no current the current loop asks n·K_m·ω + (R + L/τ_c)·T/(n·K_m): 444 V
+    for 2 kN·m, 450 V for 3 kN·m, so the voltage flag on the last two. One input per torque tick, or the
+    record refuses."""
+    plant = plants.build_plant("two-dof", 2)
+    drive = Drive(plant, 0.01, DriveLimits(torque_limit=3e3, torque_rate_limit=2e5, voltage_limit=447.0))
+    y = {"omega_td": 10.0, "current": 0.0}
+    torques = [drive.torque(10e3) for _ in range(3)]
+    assert torques == [2e3, 3e3, 3e3]
+    volts = [drive.input(t, y) for t in torques]
+    gain, resistance, inductance, tau, _ = drive.voltage_law()
+    free = [gain * 10.0 + (resistance + inductance / tau) * t / gain for t in torques]  # unclamped voltage
+    record = drive.limit_record()
+    assert record["rate_limited"].tolist() == [1.0, 0.0, 0.0]
+    assert record["torque_limited"].tolist() == [0.0, 1.0, 1.0]
+    assert np.allclose(free, [444.04, 450.06, 450.06], atol=0.01)
+    assert record["voltage_limited"].tolist() == [0.0, 1.0, 1.0]
+    assert np.allclose(volts, [free[0], 447.0, 447.0], rtol=1e-12)
+    assert np.allclose(record["t"], [0.0, 0.01, 0.02])
+    drive.torque(0.0)  # a tick without its input
+    with pytest.raises(ValueError, match="one input"):
+        drive.limit_record()
+
+
+@pytest.mark.timeout(60)
 def test_drive_closed_refuses_a_speed_source():
     plant = plants.build_plant("two-dof", 2, {"top_drive.kind": "speed"})
     with pytest.raises(ConfigError, match="speed"):
