@@ -210,7 +210,7 @@ def _design_matrix(judged):
             cells.setdefault((r.design or "own plant", r.plant), []).append((r.verdict == PASS, float(r.ssi)))
         designs = sorted({d for d, _ in cells})
         plants = sorted({p for _, p in cells})
-        out[name] = (designs, plants, {k: f"{sum(ok for ok, _ in v)}/{len(v)} pass, ssi ≤ {_fmt(max(x for _, x in v))}"
+        out[name] = (designs, plants, {k: f"{sum(passed for passed, _ in v)}/{len(v)} pass, ssi ≤ {_fmt(max(x for _, x in v))}"
                                        for k, v in cells.items()})
     return out
 
