@@ -16,7 +16,7 @@ from dataclasses import dataclass, fields
 
 from plants.validation import require_positive
 
-__all__ = ["Criterion", "CRITERIA", "Thresholds", "failures", "verdict", "PASS"]
+__all__ = ["Criterion", "CRITERIA", "Thresholds", "applies", "failures", "verdict", "PASS"]
 
 #: The verdict of a run that fails no criterion.
 PASS = "pass"
@@ -84,11 +84,13 @@ class Thresholds:
             require_positive(f"verdict.{f.name}", getattr(self, f.name))
 
 
+def applies(value) -> bool:
+    """Whether a criterion applies to a run whose metric is ``value`` (None or NaN: the run lacks it)."""
+    return value is not None and not math.isnan(float(value))
+
+
 def _fails(value, threshold: float) -> bool:
-    if value is None:
-        return False
-    value = float(value)
-    return not math.isnan(value) and value >= threshold
+    return applies(value) and float(value) >= threshold
 
 
 def failures(metrics: dict, thresholds: Thresholds = Thresholds()) -> tuple[str, ...]:

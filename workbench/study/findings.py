@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from workbench.analysis.verdict import CRITERIA, PASS, Thresholds, failures
+from workbench.analysis.verdict import CRITERIA, PASS, Thresholds, applies, failures
 
 __all__ = ["judge", "criterion_column", "Cell", "verdict_matrix", "findings", "MISMATCH_METRICS", "grid_columns"]
 
@@ -47,8 +47,7 @@ def judge(frame, thresholds: Thresholds):
         verdicts.append((", ".join(failed) or PASS) if ok else "run failed")
         for c in CRITERIA:
             value = metrics[c.metric]
-            applies = ok and value is not None and not (isinstance(value, float) and math.isnan(value))
-            columns[criterion_column(c)].append((c.name in failed) if applies else None)
+            columns[criterion_column(c)].append((c.name in failed) if ok and applies(value) else None)
     frame["verdict"] = verdicts
     for name, values in columns.items():
         frame[name] = values
