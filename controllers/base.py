@@ -28,11 +28,18 @@ class Controller(Protocol):
     commands_torque: bool
     reads_truth: bool
 
-    def reset(self) -> None: ...
+    def reset(self) -> None:
+        """Clear the controller's state before a run (integrators, filters, estimates, plans)."""
+        ...
 
-    def step(self, t: float, y: dict, r: float) -> tuple[float, dict]: ...
+    def step(self, t: float, y: dict, r: float) -> tuple[float, dict]:
+        """One sample at time ``t`` [s]: measurements ``y`` (name → SI value), desired speed ``r`` [rad/s]
+        → (command in the plant's input unit, ``info`` with ``success``)."""
+        ...
 
-    def config(self) -> dict: ...
+    def config(self) -> dict:
+        """The resolved settings (gains, periods [s], limits [N·m]) as written to ``metrics.json``."""
+        ...
 
 
 class TorqueController(Controller, Protocol):

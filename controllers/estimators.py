@@ -31,6 +31,7 @@ import numpy as np
 
 __all__ = ["TrueState", "ExtendedKalman", "ESTIMATORS"]
 
+#: The NMPC's estimators (``controller.estimator``): the simulator's true state, or the EKF.
 ESTIMATORS = ("true", "ekf")
 _MATCH = ("omega_td", "omega_bit", "twist", "current")
 
@@ -49,10 +50,13 @@ class TrueState:
         self.reset()
 
     def reset(self) -> None:
+        """Back to rest: the state zero, no bit friction held from a previous interval."""
         self.x = np.zeros(self.model.nx)
         self.last_friction = None
 
     def update(self, y: dict, torque: float) -> tuple[np.ndarray, bool]:
+        """The prediction model's state from the simulator's noise-free outputs (``y["truth"]``) after the command
+        ``torque`` [N·m] was applied over the last interval; returns (state, True)."""
         truth = y["truth"]
         if self.exact:
             values = np.array([truth[n] for n in self.names])
@@ -68,7 +72,7 @@ class TrueState:
 
 
 class ExtendedKalman:
-    """Discrete EKF on the prediction model's one-interval map F(x, T*, d) (:meth:`PredictionModel.step`),
+    """Discrete EKF on the prediction model's one-interval map F(x, T*, d) (:meth:`~controllers.prediction.PredictionModel.step`),
     state (x, d).
 
     sigma_speed [rad/s], sigma_torque [N·m], sigma_current [A], sigma_mwd [rad/s]:
@@ -97,13 +101,16 @@ class ExtendedKalman:
 
     @property
     def disturbance(self) -> float:
+        """The estimated constant bit-torque disturbance [N·m]."""
         return float(self.z[-1])
 
     @property
     def x(self) -> np.ndarray:
+        """The estimated state of the prediction model (its own coordinates and units)."""
         return self.z[:-1]
 
     def reset(self) -> None:
+        """Back to rest: the state and the bit-torque disturbance estimate zero, the covariance the process noise Q."""
         self.z = np.zeros(self.n)
         self.P = self.Q.copy()
         self.started = False
@@ -130,6 +137,8 @@ class ExtendedKalman:
         return np.array(H), np.array(z, dtype=float), np.array(h), np.array(r)
 
     def update(self, y: dict, torque: float) -> tuple[np.ndarray, bool]:
+        """One predict–correct step: propagate with the applied torque [N·m] over one NMPC interval, then correct
+        with the measurements in ``y`` (SI); returns (state estimate, whether the measurements were finite)."""
         if self.started:
             x_next, jac, jac_d = self.model.step(self.x, torque, self.disturbance)
             J = np.eye(self.n)

@@ -94,7 +94,7 @@ def _check(dt, torque_limit, **gains):
 
 
 def build_pi(plant, dt=0.01, kp=None, ki=None, torque_limit=DriveLimits.torque_limit, impedance=None) -> LinearController:
-    """Stiff PI speed control: K_p = 50·Z (capped, see :func:`_stiff_kp`), K_i = 5·J_td unless given."""
+    """Stiff PI speed control: K_p = 50·Z (capped at J_td·π/(4·dt), so that the speed loop's crossover stays below a quarter of the Nyquist frequency of the sample period dt [s]), K_i = 5·J_td unless given."""
     require_positive("controller.dt", dt)
     kp, rule = _stiff_kp(plant, dt, _impedance(plant, impedance)) if kp is None else (kp, "given")
     ki = 5.0 * plant.top_drive.inertia if ki is None else ki

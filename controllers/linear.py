@@ -21,6 +21,8 @@ import numpy as np
 
 __all__ = ["LinearController", "CONTROLLER_INPUTS", "linear_step"]
 
+#: The signals a linear controller reads, in the order of its input vector: the reference speed and
+#: the measured top-drive speed [rad/s], surface torque and top-drive torque [N·m].
 CONTROLLER_INPUTS = ("omega_ref", "omega_td", "torque_surface", "torque_td")
 
 
@@ -53,9 +55,12 @@ class LinearController:
         self.x = np.zeros(self.A.shape[0])
 
     def reset(self) -> None:
+        """Zero the controller's state and its held command."""
         self.x = np.zeros(self.A.shape[0])
 
     def step(self, t: float, y: dict, r: float) -> tuple[float, dict]:
+        """One sample: the law ``x+ = A·x + B·y``, ``T* = C·x + D·y`` on the inputs :data:`CONTROLLER_INPUTS`
+        (``r`` the reference [rad/s]), saturated at ±``torque_limit`` [N·m] with anti-windup; returns (T* [N·m], info)."""
         v = np.array([r, y["omega_td"], y["torque_surface"], y["torque_td"]])
         x_next = np.empty_like(self.x)
         limited, saturated = linear_step(*self.law(), self.x, v, x_next)
@@ -79,6 +84,7 @@ class LinearController:
                           inputs=list(CONTROLLER_INPUTS), outputs=["torque_cmd"], name=self.name)
 
     def config(self) -> dict:
+        """The gains and settings this controller was built with, its period ``dt`` [s] and torque limit [N·m]."""
         return {"name": self.name, "dt": self.dt, "torque_limit": self.torque_limit, **self.gains}
 
 
@@ -86,7 +92,7 @@ def linear_step(A, B, C, D, correction_row, correction_feed, has_correction, cor
                 x, v, x_next):
     """One sample of the law: returns (T* [N·m] after the limit, saturated) and writes x⁺ into ``x_next``.
 
-    Plain loops in a fixed order, so that CPython (:meth:`LinearController.step`) and the compiled
+    Plain loops in a fixed order, so that CPython (:meth:`~controllers.linear.LinearController.step`) and the compiled
     closed loop (:mod:`workbench.sim.compiled_loop`, which compiles this function) do the same
     arithmetic and give the same bits. v = (ω_ref, ω_td, torque_surface, torque_td).
     """

@@ -171,6 +171,7 @@ class Nmpc:
 
     # -- the controller interface ------------------------------------------------------------
     def reset(self) -> None:
+        """Clear the plan, the warm start, the estimator and the fallback controller before a run."""
         self.estimator.reset()
         if self.fallback is not None:
             self.fallback.reset()
@@ -183,6 +184,9 @@ class Nmpc:
         self.applied = 0.0
 
     def step(self, t: float, y: dict, r: float) -> tuple[float, dict]:
+        """One sample: estimate the state, solve the NLP warm-started from the shifted plan and return its first
+        torque move [N·m] (or the next move of the last good plan, the fallback's, or the held command) with
+        ``info`` (``success``, solve time [s], source of the command)."""
         x_hat, measured = self.estimator.update(y, self.applied)
         fallback_u = None
         finite = all(math.isfinite(float(v)) for k, v in y.items() if k not in ("truth", "omega_bit_mwd_time"))
@@ -293,5 +297,6 @@ class Nmpc:
         return None if self.solution is None else self._unpack(self.solution)
 
     def config(self) -> dict:
+        """The resolved NMPC settings (weights, horizon [s], periods [s], limits, prediction model, estimator)."""
         return {"name": self.name, **self.settings, **self.description,
                 "intervals": self.n}

@@ -43,6 +43,7 @@ from plants.validation import ConfigError, require_nonnegative, require_positive
 
 __all__ = ["build_nmpc", "NMPC_KEYS"]
 
+#: The ``controller.*`` keys of the NMPC (the keys of :data:`controllers.nmpc.NMPC_DEFAULTS`).
 NMPC_KEYS = tuple(NMPC_DEFAULTS)
 _POSITIVE = ("dt", "horizon", "drive_dt", "weight_bit", "weight_rate", "friction_smoothing", "torque_limit",
              "torque_rate_limit", "voltage_limit", "current_time_constant", "ekf_sigma_speed",

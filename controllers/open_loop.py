@@ -26,13 +26,18 @@ class OpenLoop:
 
     @classmethod
     def from_plant(cls, plant, scenario) -> "OpenLoop":
+        """The paper's open-loop drive for ``plant`` at ``scenario``: V = K_m·n·ω_D [V] for a dc-motor, ω_D [rad/s]
+        for a speed source, the scenario's torque [N·m] for a torque source."""
         return cls(constant_command(plant.top_drive, scenario))
 
     def reset(self) -> None:
+        """Nothing to reset: the command is constant."""
         return None
 
     def step(self, t: float, y: dict, r: float) -> tuple[float, dict]:
+        """The constant command (the plant's input unit), whatever ``t``, ``y`` and ``r``."""
         return self.command, {"success": True}
 
     def config(self) -> dict:
+        """The name and the constant command (the plant's input unit: V, rad/s or N·m)."""
         return {"name": self.name, "command": self.command}

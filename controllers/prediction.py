@@ -120,10 +120,12 @@ class PredictionModel:
 
     @property
     def nx(self) -> int:
+        """The number of states of the prediction model."""
         return self.A.shape[0]
 
     @property
     def bit_row(self) -> np.ndarray:
+        """The output row that reads the bit speed [rad/s] from the state."""
         return self.outputs["omega_bit"][0]
 
     @classmethod

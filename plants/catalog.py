@@ -19,6 +19,7 @@ from plants.validation import ConfigError, require_nonnegative, require_positive
 
 __all__ = ["PlantFamily", "PLANTS", "plant_defaults", "build_plant", "PHASES"]
 
+#: The paper's two wells: phase 1 (500 m string) and phase 2 (2000 m).
 PHASES = (1, 2)
 
 # Table 1: the paper's dc-motor top drive and the friction law, shared by all its models.
@@ -148,6 +149,7 @@ class PlantFamily:
     build: Callable[[str, dict], LumpedPlant]
 
 
+#: The named plants (``workbench list``): name → family with its description, defaults and builder.
 PLANTS: dict[str, PlantFamily] = {
     "two-dof": PlantFamily(
         "the paper's 2-DOF model (Table 2): top drive + BHA, one spring", _two_dof_defaults, _build_two_dof
@@ -189,7 +191,7 @@ def plant_defaults(name: str, phase: int | None) -> dict:
 def build_plant(name: str, phase: int | None, overrides: dict | None = None) -> LumpedPlant:
     """Build plant ``name`` for ``phase`` with dotted-key ``overrides`` (SI units).
 
-    Unknown keys raise :class:`ConfigError` listing the valid ones.
+    Unknown keys raise :class:`~plants.validation.ConfigError` listing the valid ones.
     """
     params = plant_defaults(name, phase)
     for key, value in (overrides or {}).items():

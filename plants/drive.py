@@ -27,6 +27,8 @@ from plants.validation import ConfigError, require_positive
 __all__ = ["DriveLimits", "Drive", "DRIVE_KEYS", "LIMIT_FLAGS", "AT_LIMIT", "at_limit", "limited_torque", "drive_voltage",
            "current_loop_gains", "current_loop_outputs", "drive_closed"]
 
+#: The ``drive.*`` keys: torque limit [N·m], torque rate limit [N·m/s], voltage limit [V] and the
+#: current loop's time constant [s].
 DRIVE_KEYS = ("torque_limit", "torque_rate_limit", "voltage_limit", "current_time_constant")
 #: What the drive records at each tick (1 where the limit is reached, else 0): the torque moved by the
 #: whole rate-limit step, the torque at ±torque_limit, the dc-motor's voltage at ±voltage_limit.
@@ -68,6 +70,7 @@ class Drive:
         self.voltage_flags: list[float] = []
 
     def reset(self) -> None:
+        """Back to rest: the last commanded torque 0 N·m, no limit flags recorded."""
         self.previous = 0.0
         self.torque_flags = []
         self.voltage_flags = []

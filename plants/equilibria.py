@@ -26,6 +26,8 @@ class Equilibrium:
     stable: bool
 
     def as_dict(self) -> dict:
+        """As JSON-ready values: ``omega_bit`` [rad/s], ``friction_slope`` [N·m·s/rad], ``eigenvalues`` as [re, im]
+        [1/s], ``stable``."""
         return {
             "omega_bit": self.omega_bit,
             "friction_torque": self.friction_torque,

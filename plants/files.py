@@ -1,4 +1,4 @@
-"""Plant files (TOML): any drill string, validated into the same frozen plant the catalog builds.
+"""Plant files (TOML): any drill string, validated into the same frozen plant the catalog builds::
 
     name = "my-well"                       # optional, default the file name
     [top_drive]   kind, inertia [kg·m²], damping [N·m·s/rad]

@@ -2,7 +2,7 @@
 
 Torques in N·m, speeds in rad/s, weight on bit in N, radius in m.
 The simulator's compiled loop evaluates the same law on scalars
-(:func:`workbench.sim.kernel._sliding`); the functions here serve analysis, plots and tests.
+(the kernel's own copy, in :mod:`workbench.sim.kernel`); the functions here serve analysis, plots and tests.
 """
 
 from __future__ import annotations

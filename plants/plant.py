@@ -63,10 +63,12 @@ class LumpedPlant:
 
     @property
     def n_disks(self) -> int:
+        """The number of disks of the chain, top drive and bit included."""
         return self.chain.n_disks
 
     @property
     def bit_radius(self) -> float:
+        """The bit radius R_b [m]."""
         return self.bit.radius
 
     @property

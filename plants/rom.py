@@ -36,9 +36,13 @@ __all__ = [
     "order_for_tolerance", "RomPlant", "reduce_plant", "CHANNELS", "hankel_tail_bounds",
 ]
 
-NOMINAL_SPEED = 10.0  # rad/s
-NOMINAL_TORQUE = 1e4  # N·m
+#: The per-unit scales of balancing: a speed of 10 rad/s [rad/s] ...
+NOMINAL_SPEED = 10.0
+#: ... and a torque of 10 kN·m [N·m] are one unit.
+NOMINAL_TORQUE = 1e4
 NOMINAL_TWIST = 1.0  # rad
+#: What a ROM is balanced in (``rom.channels``): the top drive's own command, or the torque with the
+#: drive's current loop closed.
 CHANNELS = ("command", "torque")
 
 
@@ -160,33 +164,42 @@ class RomPlant:
 
     @property
     def name(self) -> str:
+        """Always ``"rom"``; the full plant is ``full``."""
         return "rom"
 
     @property
     def top_drive(self):
+        """The full plant's top drive (kind, inertia [kg·m²], damping [N·m·s/rad], motor)."""
         return self.full.top_drive
 
     @property
     def friction(self):
+        """The full plant's bit friction law (kept exact at the bit of the ROM)."""
         return self.full.friction
 
     @property
     def bit(self):
+        """The full plant's bit (inertia [kg·m²], damping [N·m·s/rad], radius [m])."""
         return self.full.bit
 
     @property
     def bit_radius(self) -> float:
+        """The bit radius R_b [m] of the full plant."""
         return self.full.bit_radius
 
     @property
     def sections(self) -> tuple:
+        """The full plant's pipe sections (empty if it was not built from sections)."""
         return self.full.sections
 
     @property
     def impedance(self) -> float | None:
+        """The full plant's top-pipe torsional impedance Z [N·m·s/rad], or None."""
         return self.full.impedance
 
     def linear_part(self) -> control.StateSpace:
+        """The reduced linear part: a ``control.StateSpace`` with the full plant's inputs (top-drive command in
+        its unit, ``torque_friction`` [N·m]) and outputs (speeds [rad/s], torques [N·m], ...)."""
         return _reduced(self.full, self.order, self.channels)
 
     def drive_closed(self, limits: DriveLimits = DriveLimits()) -> control.StateSpace:
@@ -198,6 +211,7 @@ class RomPlant:
         return float(hankel_tail_bounds(hankel_singular_values(self.full, self.channels))[self.order - 1])
 
     def config(self) -> dict:
+        """The reduced model's description: the full plant's config, the order and channels, the Hankel bound."""
         full = self.full.config()
         return {**full, "name": "rom", "rom": {"of": self.full.name, "order": self.order, "channels": self.channels,
                                                 "error_bound_per_unit": self.error_bound()}}

@@ -19,6 +19,7 @@ from plants.validation import ConfigError
 
 __all__ = ["PlantSource", "ROM_KEYS", "plant_sources"]
 
+#: The ``--set`` keys of a ``rom`` plant: its order, tolerance (dimensionless, per unit), channels and full plant.
 ROM_KEYS = ("rom.order", "rom.tolerance", "rom.channels", "rom.of")
 DEFAULT_ROM_OF = "multi-dof"
 
@@ -32,6 +33,7 @@ class PlantSource:
 
     @property
     def label(self) -> str:
+        """The name a study and its report use: a file's stem, else the plant's name."""
         return Path(self.name).stem if self.kind == "file" else self.name
 
     def _file_table(self) -> dict:
@@ -48,6 +50,8 @@ class PlantSource:
         return set(ROM_KEYS) | _of_source(rom_of).keys(phase)
 
     def build(self, phase, overrides: dict):
+        """The plant at the phase ``phase`` (1 or 2, the paper's wells; ignored by plants that have none), with the
+        source's overrides applied."""
         if self.kind == "catalog":
             return build_plant(self.name, phase, overrides)
         if self.kind == "file":

@@ -13,6 +13,8 @@ from plants.validation import ConfigError, require_nonnegative, require_positive
 
 __all__ = ["TopDrive", "TOP_DRIVE_KINDS", "constant_command"]
 
+#: Top-drive kinds: the paper's armature-circuit motor (input V [V]), an ideal torque source
+#: (input T_td [N·m]) and an ideal speed source (input ω_td [rad/s]).
 TOP_DRIVE_KINDS = ("dc-motor", "torque", "speed")
 
 

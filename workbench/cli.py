@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -13,7 +14,10 @@ from workbench.errors import SimulationError
 from workbench.overrides import parse_assignments
 from workbench.sim.scenarios import SCENARIOS
 
-__all__ = ["main"]
+__all__ = ["main", "command_help", "HELP_WIDTH"]
+
+#: Columns of the help texts :func:`command_help` returns (the documentation's CLI reference).
+HELP_WIDTH = 100
 
 
 class _Parser(argparse.ArgumentParser):
@@ -271,6 +275,33 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def command_help(width: int = HELP_WIDTH) -> dict[str, str]:
+    """Every command's ``--help`` text, keyed by the command line that prints it (``"workbench study run"``).
+
+    ``width`` is the terminal width in columns the texts are wrapped to, as argparse wraps them when
+    ``COLUMNS=width``; the documentation's CLI reference is generated from this, so it cannot drift.
+    """
+    previous = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = str(width)
+    try:
+        texts: dict[str, str] = {}
+
+        def walk(parser: argparse.ArgumentParser) -> None:
+            texts[parser.prog] = parser.format_help()
+            for action in parser._actions:  # noqa: SLF001 - argparse keeps its subcommands here
+                if isinstance(action, argparse._SubParsersAction):  # noqa: SLF001
+                    for child in action.choices.values():
+                        walk(child)
+
+        walk(_parser())
+        return texts
+    finally:
+        if previous is None:
+            del os.environ["COLUMNS"]
+        else:
+            os.environ["COLUMNS"] = previous
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status (0 done, 1 failed, 2 bad input)."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -292,8 +323,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"workbench: {command} interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # the reader of standard output went away (`workbench list | head -1`)
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing left to flush at exit
         return 141
     except Exception as exc:  # noqa: BLE001 - anything unexpected is one line, the traceback on --debug

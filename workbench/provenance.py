@@ -27,6 +27,7 @@ STACK = ("numpy", "scipy", "numba", "llvmlite", "casadi", "control", "slycot", "
 
 @lru_cache(maxsize=1)
 def workbench_version() -> str:
+    """The installed package's version (``workbench --version``, and every ``metrics.json``)."""
     try:
         return metadata.version("stickslip-workbench")
     except metadata.PackageNotFoundError:

@@ -31,9 +31,11 @@ __all__ = [
     "all_metrics",
 ]
 
+#: The analysis window: metrics are computed over the last 40 s [s] of a run.
 DEFAULT_WINDOW = 40.0
 #: |ω_bit| below this counts as stuck for ``stick_fraction`` [rad/s].
 STICK_SPEED = 0.01
+#: The definition of ``ssi`` in words, written beside every reported number.
 SSI_DEFINITION = "ssi = (max omega_bit - min omega_bit) / (2 * mean omega_bit) over the window"
 
 

@@ -32,6 +32,7 @@ class Criterion:
     metric: str
 
 
+#: The whole-rig verdict's criteria, in report order: name, the part of the rig it judges, its metric.
 CRITERIA = (
     Criterion("stick-slip", "bit", "ssi"),
     Criterion("poor tracking", "bit", "tracking_rms_relative"),

@@ -43,8 +43,8 @@ _at = njit(cache=True, fastmath=False)(at_limit)
 class LoopProgram:
     """A linear controller, its drive and measurements as arrays for the compiled loop.
 
-    ``law``: :meth:`LinearController.law`; ``x``: the controller state (updated in place); ``drive``:
-    (dc-motor?, rate step per sample [N·m], torque limit [N·m], then :meth:`Drive.voltage_law`);
+    ``law``: :meth:`~controllers.linear.LinearController.law`; ``x``: the controller state (updated in place); ``drive``:
+    (dc-motor?, rate step per sample [N·m], torque limit [N·m], then :meth:`~plants.drive.Drive.voltage_law`);
     ``slots``: the engine output index of each :data:`MEASURED` channel (-1: absent); ``noise_slot``,
     ``noise_std``, ``noise``: each noisy channel's slot, standard deviation and its pre-drawn standard
     normals (one row per sample); ``reference``: ω_ref [rad/s] at each sample; ``saturated``,

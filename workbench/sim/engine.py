@@ -4,7 +4,7 @@ The loop (:mod:`workbench.sim.loop`) owns time, the controller, the drive, the m
 the controller's log. An engine owns the plant's state and its numerics: it starts from a state,
 advances N steps of its step ``dt`` [s] at a held command while recording every ``rec_every``
 steps, and hands back what it recorded. :func:`engine_for` picks the engine a plant names
-(:attr:`plants.protocols.Plant.engine`); a caller may also pass any object that satisfies
+(``engine`` of :class:`plants.protocols.Plant`); a caller may also pass any object that satisfies
 :class:`Engine` to :func:`workbench.sim.loop.simulate` (``engine=``).
 """
 

@@ -21,17 +21,26 @@ from workbench.sim.compiled_loop import sample
 __all__ = ["advance", "advance_in", "record_start", "phi12", "phi_coefficients", "SLIP", "STICK", "STATUS_OK", "STATUS_NONFINITE", "STATUS_EVENTS", "STATUS_SUBSTEPS", "STATUS_COMMAND",
            "DIAG_ROOT", "DIAG_NEWTON", "DIAGNOSTICS", "LIMITS"]
 
+#: The bit's mode in the kernel's state: slipping ...
 SLIP = 0.0
+#: ... or stuck (held by static friction).
 STICK = 1.0
+#: Kernel return status: the steps ran.
 STATUS_OK = 0
+#: A state or input became non-finite.
 STATUS_NONFINITE = 1
+#: The event buffer is full.
 STATUS_EVENTS = 2
-STATUS_SUBSTEPS = 3  # more transitions inside one step than the limit: the step could not be completed
-STATUS_COMMAND = 4  # a compiled controller's command was not finite
-#: Counters of the ``diag`` array: root searches and end-friction Newton solves that hit their
-#: iteration limit (their last iterate is used; the simulator reports the counts).
+#: More transitions inside one step than the limit: the step could not be completed.
+STATUS_SUBSTEPS = 3
+#: A compiled controller's command was not finite.
+STATUS_COMMAND = 4
+#: Counters of the ``diag`` array of what hit its iteration limit (its last iterate is used; the
+#: simulator reports the counts): this one counts the transition root searches ...
 DIAG_ROOT = 0
+#: ... and this one the end-of-step friction Newton solves.
 DIAG_NEWTON = 1
+#: The names of those counters in ``metrics.json``'s ``diagnostics``.
 DIAGNOSTICS = ("transition_roots_unconverged", "friction_solves_unconverged")
 EVENT_STICK = 1.0
 EVENT_SLIP = 2.0

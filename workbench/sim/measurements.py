@@ -54,6 +54,7 @@ class Measurements:
         self.reset()
 
     def reset(self) -> None:
+        """Restart the noise generator from its seed and empty the MWD delay line."""
         self.rng = np.random.default_rng(self.spec.seed)
         self.history: dict[int, float] = {}
         self.mwd_value = 0.0

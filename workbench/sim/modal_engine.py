@@ -122,6 +122,7 @@ class ModalEngine:
 
     def start(self, n_records: int, rec_every: int, record_states: bool,
               initial_state: np.ndarray | None) -> dict[str, float]:
+        """See :meth:`workbench.sim.engine.Engine.start`."""
         disc, names = self.disc, self.output_names
         pair = disc.pair
         slip, stick = pair.slip, pair.stick
@@ -173,9 +174,11 @@ class ModalEngine:
         return y
 
     def record_start(self, u: float) -> None:
+        """See :meth:`workbench.sim.engine.Engine.record_start`."""
         kernel.record_start(float(u), self.state, self.slip, self.stick, self.bit, self.rec)
 
     def advance(self, n_steps: int, t0: float, u: float) -> dict[str, float]:
+        """See :meth:`workbench.sim.engine.Engine.advance` (here: the compiled kernel's exact modal steps)."""
         status, t_status = kernel.advance(n_steps, self.dt, t0, float(u), self.state, self.slip, self.stick, self.bit,
                                           self.friction, self.rec, self.log, self.limits, self.diag)
         self._check(status, t_status, u)
@@ -184,6 +187,7 @@ class ModalEngine:
         return y
 
     def run_compiled(self, n_steps: int, ctrl_every: int, program: LoopProgram) -> None:
+        """See :meth:`workbench.sim.engine.Engine.run_compiled`."""
         status, t_status, u = kernel.advance_in(n_steps, self.dt, 0.0, 0.0, self.state, self.slip, self.stick, self.bit,
                                                 self.friction, self.rec, self.log, self.limits, self.diag,
                                                 program.args(ctrl_every))
@@ -207,6 +211,7 @@ class ModalEngine:
                 f"command {u:.6g}); the step could not be completed: lower dt")
 
     def finish(self) -> EngineRecord:
+        """See :meth:`workbench.sim.engine.Engine.finish`."""
         names = self.output_names
         diagnostics = {name: int(v) for name, v in zip(kernel.DIAGNOSTICS, self.diag)}
         diagnostics["transitions"] = int(self.n_events[0])

@@ -19,9 +19,11 @@ from workbench.sim.kernel import EVENT_SLIP, EVENT_STICK
 
 __all__ = ["SimResult", "EngineRecord", "UNITS", "STICK_ONSET", "BREAK_AWAY", "EVENT_KINDS", "unit_of"]
 
-#: Event kinds in ``SimResult.events[:, 1]``: the bit becomes stuck; the bit breaks away.
+#: Event kind in ``SimResult.events[:, 1]``: the bit becomes stuck.
 STICK_ONSET = EVENT_STICK
+#: Event kind in ``SimResult.events[:, 1]``: the bit breaks away.
 BREAK_AWAY = EVENT_SLIP
+#: Each event kind's name.
 EVENT_KINDS = {STICK_ONSET: "stick onset", BREAK_AWAY: "break-away"}
 
 #: The unit of each signal (MODEL.md §6); speeds in rad/s, torques in N·m.
@@ -93,6 +95,7 @@ class SimResult:
 
     @property
     def names(self) -> list[str]:
+        """The recorded signals' names, ``t`` first."""
         return ["t", *self.signals]
 
     @property

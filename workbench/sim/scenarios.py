@@ -56,6 +56,7 @@ class Scenario:
             _bounded("torque", require_finite("torque", self.torque), MAX_TORQUE, "N·m")
 
     def config(self) -> dict:
+        """Every field of the scenario (SI: ω_D [rad/s], WOB [N], torque [N·m], duration [s]), as ``metrics.json`` holds it."""
         return asdict(self)
 
 
@@ -64,6 +65,7 @@ def _bounded(field: str, value: float, limit: float, unit: str) -> None:
         raise ConfigError(f"{field} = {value!r}: expected |{field}| <= {limit:g} {unit} (a physical operating point)")
 
 
+#: The named scenarios (MODEL.md §5 and the published models'): name → :class:`Scenario`.
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
@@ -102,6 +104,8 @@ SCENARIO_KEYS = {
 
 
 def get_scenario(name: str) -> Scenario:
+    """The named scenario (a key of :data:`SCENARIOS`); an unknown name is a
+    :class:`~plants.validation.ConfigError` listing the known ones."""
     try:
         return SCENARIOS[name]
     except KeyError:
@@ -160,7 +164,7 @@ def with_reference_speed(plant, scenario):
     run at the scenario's constant torque without one — the stable steady sliding speed there.
 
     Several stable states: the fastest (the one the drill string is run for). None: a
-    :class:`ConfigError` listing the sliding states and why each does not qualify.
+    :class:`~plants.validation.ConfigError` listing the sliding states and why each does not qualify.
     """
     if scenario.omega_d is not None:
         return scenario

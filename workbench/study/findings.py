@@ -31,6 +31,7 @@ def criterion_column(criterion) -> str:
 
 
 def grid_columns(frame) -> list[str]:
+    """The columns of ``frame`` (``cases.csv``) that hold a grid key (``grid.wob_kN``, ...)."""
     return [c for c in frame.columns if c.startswith("grid.")]
 
 

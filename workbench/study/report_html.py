@@ -173,6 +173,7 @@ def matrix(cells_by_case: dict, controllers: list[str], scenarios: list[str], pl
 
 
 def figure(title: str, figure_id: str, png: Path) -> str:
+    """A report section holding the figure ``png`` embedded as base64, titled, with the anchor ``figure_id``."""
     data = base64.b64encode(Path(png).read_bytes()).decode()
     return (f'<section id="{figure_id}"><h3>{html.escape(title)}</h3>'
             f'<img alt="{html.escape(title)}" src="data:image/png;base64,{data}"></section>')

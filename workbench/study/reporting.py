@@ -7,7 +7,7 @@ the verdict matrix (controllers × scenarios, a cell per plant, marked where a p
 from the reference plant's) and the findings generated from the data (:mod:`workbench.study.findings`).
 The fidelity-mismatch table compares every plant with the study's reference plant, case by case (same
 controller, scenario and grid point); relative differences are shown where the reference value is at
-least :data:`RELATIVE_FLOOR`.
+least ``RELATIVE_FLOOR``.
 """
 
 from __future__ import annotations

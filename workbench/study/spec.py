@@ -1,4 +1,4 @@
-"""Study files (TOML): which plants, controllers, scenarios and grid a study runs.
+"""Study files (TOML): which plants, controllers, scenarios and grid a study runs::
 
     name = "fidelity"
     description = "every controller on three fidelities"
@@ -158,7 +158,7 @@ def _thresholds(path: Path, table) -> Thresholds:
 
 
 def load_study(path) -> StudySpec:
-    """Read and validate a study file (:class:`ConfigError` naming the file and key on bad input)."""
+    """Read and validate a study file (:class:`~plants.validation.ConfigError` naming the file and key on bad input)."""
     path = Path(path)
     table = read_toml(path, "study")
     required = ("name", "plants", "controllers", "scenarios")
