@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 LOCK := requirements.lock
 
-.PHONY: demo test bench notebooks lock clean
+.PHONY: demo test bench notebooks docs app lock clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -24,6 +24,23 @@ notebooks: $(STAMP)
 	$(BIN)/python -m pip install --quiet -c $(LOCK) -e ".[test,notebooks]"
 	$(BIN)/jupyter lab $(if $(filter 0,$(shell id -u)),--allow-root) studies/notebooks
 
+# The documentation site (Sphinx, MyST, myst-nb; notebooks executed), warnings as errors.
+DOCS_STAMP := $(VENV)/.installed-docs
+$(DOCS_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -c $(LOCK) -e ".[test,docs]"
+	touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	rm -rf docs/_build/jupyter_execute
+	$(BIN)/python -m sphinx -W --keep-going -n -b html docs docs/_build/html
+	@echo "documentation: docs/_build/html/index.html"
+
+# The tuning notebook (and the fidelity explorer) as pages without code cells, on localhost.
+APP_PORT ?= 8866
+app: $(STAMP)
+	$(BIN)/python -m pip install --quiet -c $(LOCK) -e ".[test,app]"
+	$(BIN)/voila --no-browser --port=$(APP_PORT) --Voila.ip=127.0.0.1 $(if $(filter 0,$(shell id -u)),--ServerApp.allow_root=True) studies/notebooks
+
 bench: $(STAMP)
 	$(BIN)/python bench/run_all.py
 
@@ -32,10 +49,10 @@ lock:
 	rm -rf .lock-venv
 	$(PYTHON) -m venv .lock-venv
 	.lock-venv/bin/python -m pip install --quiet --upgrade pip
-	.lock-venv/bin/python -m pip install --quiet -e ".[test]"
+	.lock-venv/bin/python -m pip install --quiet -e ".[test,docs,app]"
 	{ echo "# Pinned by 'make lock' from pyproject.toml ($$(.lock-venv/bin/python --version)); make installs with -c."; \
 	  .lock-venv/bin/python -m pip freeze --exclude-editable; } > $(LOCK)
 	rm -rf .lock-venv
 
 clean:
-	rm -rf $(VENV) reports
+	rm -rf $(VENV) reports docs/_build
