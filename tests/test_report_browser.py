@@ -4,10 +4,9 @@ every network request but the file itself. Skips, saying why, only where no brow
 
 from __future__ import annotations
 
-import shutil
-
 import pytest
 
+from browser import chromium, needs_chromium
 from workbench import study
 
 STUDY = """
@@ -32,9 +31,7 @@ name = "open-loop"
 name = "soft-speed"
 """
 
-CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
-pytestmark = pytest.mark.skipif(not (CHROMIUM and DRIVER), reason="no headless browser here: Debian's chromium and "
-                                "chromium-driver are not installed (.ci/run installs them)")
+pytestmark = needs_chromium
 
 
 @pytest.fixture(scope="module")
@@ -43,19 +40,7 @@ def page(tmp_path_factory):
     (root / "browser.toml").write_text(STUDY)
     counts = study.run(study.load(root / "browser.toml"), root / "out", jobs=1, progress=False)
     assert counts["ok"] == 8
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 "--window-size=1400,900", f"--user-data-dir={root / 'profile'}"):
-        options.add_argument(flag)
-    driver = webdriver.Chrome(service=Service(DRIVER), options=options)
-    driver.set_page_load_timeout(60)
-    driver.execute_cdp_cmd("Network.enable", {})
-    driver.execute_cdp_cmd("Network.setBlockedURLs", {"urls": ["http://*", "https://*", "ws://*", "wss://*"]})
+    driver = chromium(root / "profile")
     driver.get((root / "out" / "report.html").as_uri())
     yield driver
     driver.quit()
