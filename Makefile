@@ -30,9 +30,10 @@ $(DOCS_STAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet -c $(LOCK) -e ".[test,docs]"
 	touch $(DOCS_STAMP)
 
+# -E: a fresh environment each time (the tutorials are executed anew anyway, and a changed docstring or
+# extension is always seen).
 docs: $(DOCS_STAMP)
-	rm -rf docs/_build/jupyter_execute
-	$(BIN)/python -m sphinx -W --keep-going -n -b html docs docs/_build/html
+	$(BIN)/python -m sphinx -E -W --keep-going -n -b html docs docs/_build/html
 	@echo "documentation: docs/_build/html/index.html"
 
 # The tuning notebook (and the fidelity explorer) as pages without code cells, on localhost.

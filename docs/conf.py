@@ -1,7 +1,8 @@
 """Sphinx configuration of the workbench's documentation (``make docs`` builds it into ``docs/_build``).
 
-Sphinx with MyST (the pages are Markdown, as the README was) and myst-nb, which executes the
-tutorial notebooks at build time. The build runs with warnings as errors (``-W``) and nitpicky
+Sphinx with MyST (the pages are Markdown, as the README was) and myst-nb, which renders the
+tutorial notebooks. The tutorials extension (``_ext/tutorials.py``) executes
+the notebooks first. The build runs with warnings as errors (``-W``) and nitpicky
 references: a docstring that names a workbench object which does not exist fails it. References
 into other projects (numpy, control, casadi, ...) are not checked, since the build is offline.
 """
@@ -9,7 +10,6 @@ into other projects (numpy, control, casadi, ...) are not checked, since the bui
 from __future__ import annotations
 
 import inspect
-import os
 import re
 import sys
 from pathlib import Path
@@ -32,6 +32,7 @@ extensions = [
     "sphinx.ext.mathjax",
     "sphinx.ext.viewcode",
     "cli_reference",
+    "tutorials",
 ]
 
 exclude_patterns = ["_build", "**.ipynb_checkpoints"]
@@ -42,19 +43,20 @@ html_static_path = []
 # equations without a network (the build and its readers may be offline).
 html_static_path.append(str(Path(jupyter_server_mathjax.__file__).parent / "static"))
 mathjax_path = "MathJax.js?config=TeX-AMS-MML_HTMLorMML-full"
-mathjax2_config = {"tex2jax": {"inlineMath": [["\\(", "\\)"]], "displayMath": [["\\[", "\\]"]]}}
+# MathJax 2 as that wheel ships it: the HTML-CSS output with its only font, STIX-Web (the TeX fonts
+# MathJax would look for first are not in the wheel).
+mathjax2_config = {
+    "tex2jax": {"inlineMath": [["\\(", "\\)"]], "displayMath": [["\\[", "\\]"]]},
+    "HTML-CSS": {"availableFonts": ["STIX-Web"], "preferredFont": "STIX-Web", "webFont": "STIX-Web", "imageFont": None},
+}
+myst_update_mathjax = False  # keep Sphinx's MathJax 2 configuration (myst would write MathJax 3's)
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3
 
-# The tutorials: executed at every build, short runs (as `make test` runs them), a failing cell fails
-# the build.
-nb_execution_mode = "force"
-nb_execution_timeout = 600
-nb_execution_raise_on_error = True
-nb_execution_show_tb = True
-os.environ.setdefault("WORKBENCH_NOTEBOOK_SHORT", "1")
-os.environ.pop("MPLBACKEND", None)  # the kernels draw inline; a non-interactive backend would draw nothing
+# The tutorials: executed at every build by the `tutorials` extension (short runs, as `make test` runs
+# them; a failing cell fails the build), then rendered by myst-nb with their outputs.
+nb_execution_mode = "off"
 
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
