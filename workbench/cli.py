@@ -17,7 +17,7 @@ from workbench.sim.scenarios import SCENARIOS
 __all__ = ["main", "command_help", "HELP_WIDTH"]
 
 #: Columns of the help texts :func:`command_help` returns (the documentation's CLI reference).
-HELP_WIDTH = 100
+HELP_WIDTH = 88
 
 
 class _Parser(argparse.ArgumentParser):

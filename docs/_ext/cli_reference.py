@@ -7,9 +7,7 @@ Each command's section is exactly what ``workbench COMMAND --help`` prints (at a
 from __future__ import annotations
 
 from docutils import nodes
-from docutils.statemachine import StringList
 from sphinx.util.docutils import SphinxDirective
-from sphinx.util.nodes import nested_parse_with_titles
 
 from workbench.cli import command_help
 
@@ -18,14 +16,14 @@ class WorkbenchCli(SphinxDirective):
     """Emit one section per command, titled by the command, holding its ``--help`` text."""
 
     def run(self):
-        lines: list[str] = []
+        sections = []
         for command, text in command_help().items():
-            lines += [command, "-" * len(command), "", ".. code-block:: text", ""]
-            lines += ["   " + line if line else "" for line in text.splitlines()]
-            lines.append("")
-        node = nodes.Element()
-        nested_parse_with_titles(self.state, StringList(lines, source="workbench --help"), node)
-        return node.children
+            section = nodes.section(ids=[nodes.make_id(command)], names=[nodes.fully_normalize_name(command)])
+            section += nodes.title(text=command)
+            section += nodes.literal_block(text, text, language="text")
+            self.state.document.note_implicit_target(section, section)
+            sections.append(section)
+        return sections
 
 
 def setup(app):
