@@ -104,7 +104,8 @@ def build_pi(plant, dt=0.01, kp=None, ki=None, torque_limit=DriveLimits.torque_l
 
 def build_soft_speed(plant, dt=0.01, k=4.0, f_t=None, kp=None, ki=None, j_comp=0.0, torque_limit=DriveLimits.torque_limit,
                      impedance=None) -> LinearController:
-    """Tuned PI: K_p = k·Z, K_i = (2π·f_t)²·J_td, f_t the first torsional frequency; inertia compensation J_comp."""
+    """Tuned PI: K_p = k·Z [N·m·s/rad], K_i = (2π·f_t)²·J_td [N·m/rad], f_t [Hz] the first torsional frequency (top
+    held); inertia compensation J_comp [kg·m²]; sample period ``dt`` [s], ``torque_limit`` [N·m]."""
     _check(dt, torque_limit, k=k, j_comp=j_comp)
     f_t = _first_frequency(plant) if f_t is None else require_positive("controller.f_t", f_t)
     kp = k * _impedance(plant, impedance) if kp is None else kp
@@ -124,7 +125,8 @@ def _high_pass(dt, tau):
 
 def build_soft_torque(plant, dt=0.01, z_st=None, tau_hp=None, kp=None, ki=None, torque_limit=DriveLimits.torque_limit,
                       impedance=None, correction_limit=0.5) -> LinearController:
-    """Surface-torque feedback: c = HPF(torque_surface)/Z_st, Z_st = 4·Z, corner f_1/10; stiff inner PI.
+    """Surface-torque feedback: c = HPF(torque_surface)/Z_st [rad/s], Z_st = 4·Z [N·m·s/rad], corner f_1/10 [Hz]
+    (``tau_hp`` [s]); stiff inner PI; ``correction_limit`` the bound on c as a fraction of ω_ref.
 
     The matched value Z_st = Z over-corrects with a heavy top drive (the speed modulation hits its
     limit and the loop falls into a limit cycle): over the paper's plants and scenarios, 2·Z fails
@@ -149,7 +151,8 @@ def build_soft_torque(plant, dt=0.01, z_st=None, tau_hp=None, kp=None, ki=None, 
 
 def build_z_torque(plant, dt=0.01, alpha=0.25, tau_hp=20.0, tau_lp=0.1, kp=None, ki=None, torque_limit=DriveLimits.torque_limit,
                    impedance=None, correction_limit=0.5) -> LinearController:
-    """Impedance matching: c = α·HPF(LPF(τ_motor − J_td·dω_td/dt))/Z; stiff inner PI.
+    """Impedance matching: c = α·HPF(LPF(τ_motor − J_td·dω_td/dt))/Z [rad/s] (α dimensionless, ``tau_hp``,
+    ``tau_lp`` [s], Z [N·m·s/rad]); stiff inner PI; ``correction_limit`` as a fraction of ω_ref.
 
     The pipe-torque estimate differentiates the measured speed, so it is low-pass
     filtered (τ_lp) before the high-pass (τ_hp) that removes the mean torque.

@@ -179,7 +179,7 @@ def _family(name: str) -> PlantFamily:
 
 
 def plant_defaults(name: str, phase: int | None) -> dict:
-    """The default parameters of plant ``name`` for drilling ``phase`` (1 or 2; ignored by published models)."""
+    """The default parameters of plant ``name`` for drilling ``phase`` (1 or 2; ignored by published models), SI."""
     family = _family(name)
     if name in PHASED and phase not in PHASES:
         raise ConfigError(

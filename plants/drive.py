@@ -53,7 +53,8 @@ class DriveLimits:
 
 
 class Drive:
-    """Turns torque commands into the plant's input, one controller sample at a time."""
+    """Turns torque commands [N·m] into the plant's input (the torque, or the dc-motor's voltage [V]), one
+    controller sample at a time, within the :class:`DriveLimits`."""
 
     def __init__(self, plant, dt: float, limits: DriveLimits = DriveLimits()):
         td = plant.top_drive

@@ -42,7 +42,8 @@ class Bit:
 
 @dataclass(frozen=True)
 class LumpedPlant:
-    """A lumped torsional chain plant of any number of disks N >= 2."""
+    """A lumped torsional chain plant of any number of disks N >= 2 (SI throughout: inertias [kg·m²],
+    stiffnesses [N·m/rad], damping [N·m·s/rad], bit radius [m])."""
 
     #: The simulator engine for a linear string with friction at the bit (:mod:`workbench.sim.engine`).
     engine: ClassVar[str] = "modal"

@@ -129,7 +129,8 @@ def hankel_tail_bounds(hsv: np.ndarray) -> np.ndarray:
 
 
 def order_for_tolerance(hsv: np.ndarray, norm: float, tolerance: float) -> int:
-    """Smallest r whose a-priori bound 2·Σ_{i>r} σ_i is <= tolerance·‖G‖∞."""
+    """Smallest r whose a-priori bound 2·Σ_{i>r} σ_i is <= tolerance·‖G‖∞ (per unit: ``tolerance`` is
+    dimensionless)."""
     tails = hankel_tail_bounds(hsv)
     return int(np.flatnonzero(tails <= tolerance * norm)[0]) + 1
 

@@ -31,6 +31,10 @@ FIDELITIES = {
 
 @dataclass
 class TuningRun:
+    """One closed loop of the tuning helpers: its ``SimResult``, ``metrics`` (:func:`~workbench.analysis.metrics.all_metrics`),
+    the linearised loop's ``stability`` report (None if not asked for or not linear), the ``wall_time`` of the
+    simulation [s] and the ``controller``."""
+
     result: object
     metrics: dict
     stability: dict | None

@@ -45,7 +45,8 @@ def window_mask(result, window: float = DEFAULT_WINDOW) -> np.ndarray:
 
 
 def ssi(result, window: float = DEFAULT_WINDOW) -> float:
-    """Stick–slip severity (max ω_bit − min ω_bit)/(2·mean ω_bit) over the window."""
+    """Stick–slip severity (max ω_bit − min ω_bit)/(2·mean ω_bit) over the last ``window`` seconds
+    (dimensionless)."""
     w = result["omega_bit"][window_mask(result, window)]
     mean = float(np.mean(w))
     return float((np.max(w) - np.min(w)) / (2.0 * mean)) if mean != 0.0 else math.inf
@@ -58,7 +59,7 @@ def stick_fraction(result, window: float = DEFAULT_WINDOW) -> float:
 
 
 def omega_bit_peak_ratio(result, window: float = DEFAULT_WINDOW) -> float:
-    """max ω_bit / ω_D over the window."""
+    """max ω_bit / ω_D over the last ``window`` seconds (dimensionless)."""
     w = result["omega_bit"][window_mask(result, window)]
     return float(np.max(w) / result.omega_d)
 
@@ -88,7 +89,8 @@ def tracking_rms(result, window: float = DEFAULT_WINDOW) -> float:
 
 
 def tracking_rms_relative(result, window: float = DEFAULT_WINDOW) -> float:
-    """:func:`tracking_rms` over |ω_D|: the bit's speed error as a fraction of the set-point."""
+    """:func:`tracking_rms` over |ω_D|: the bit's speed error as a fraction of the set-point
+    (dimensionless)."""
     return tracking_rms(result, window) / abs(result.omega_d) if result.omega_d != 0.0 else math.inf
 
 
@@ -102,13 +104,14 @@ def _half_range_over_mean(w: np.ndarray) -> float:
 
 def omega_td_oscillation(result, window: float = DEFAULT_WINDOW) -> float:
     """The top drive's speed oscillation (max ω_td − min ω_td)/(2·|mean ω_td|) over the window: the bit's
-    ``ssi`` formula on the surface speed (0 for a constant speed; inf if it swings about a zero mean)."""
+    ``ssi`` formula on the surface speed (dimensionless; 0 for a constant speed; inf if it swings about a
+    zero mean); ``window`` in seconds."""
     return _half_range_over_mean(result["omega_td"][window_mask(result, window)])
 
 
 def torque_oscillation(result, window: float = DEFAULT_WINDOW) -> float:
     """The surface torque's oscillation (max − min)/(2·|mean|) of ``torque_surface`` over the window
-    (:func:`torque_surface_range` relative to twice the mean torque)."""
+    (:func:`torque_surface_range` relative to twice the mean torque; dimensionless); ``window`` in seconds."""
     return _half_range_over_mean(result["torque_surface"][window_mask(result, window)])
 
 
@@ -172,7 +175,8 @@ def solver_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
 
 def all_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
     """Every metric of MODEL.md §7 and docs/metrics.md by name (with :func:`drive_metrics` for a run through
-    the drive and :func:`solver_metrics` for an NMPC run)."""
+    the drive and :func:`solver_metrics` for an NMPC run), over the last ``window`` seconds; each metric's
+    unit is in its own function's docstring and in docs/metrics.md."""
     return {
         "ssi": ssi(result, window),
         "stick_fraction": stick_fraction(result, window),

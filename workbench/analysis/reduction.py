@@ -17,7 +17,7 @@ CHANNELS = ("omega_bit", "torque_surface")
 
 
 def hinf_error(full: control.StateSpace, rom: control.StateSpace) -> float:
-    """‖full − rom‖∞ (same inputs and outputs)."""
+    """‖full − rom‖∞ in per-unit channels (dimensionless; same inputs and outputs)."""
     return float(control.norm(full - rom, p="inf"))
 
 

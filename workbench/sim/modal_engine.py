@@ -76,7 +76,7 @@ def _discretize_cached(plant, dt: float) -> Discretization:
 
 
 def discretize(plant, dt: float) -> Discretization:
-    """The plant's modal discretisation for step ``dt`` (cached per plant and step)."""
+    """The plant's modal discretisation for the step ``dt`` [s] (cached per plant and step)."""
     return _discretize_cached(plant, float(dt))
 
 

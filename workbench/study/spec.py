@@ -61,6 +61,9 @@ class PlantEntry:
 
 @dataclass(frozen=True)
 class ControllerEntry:
+    """A controller of the study: its ``label`` in the report, controller ``name``, the ``design`` plant label it
+    is tuned on (None: the plant it runs on) and its ``settings`` as ((key, value), ...)."""
+
     label: str
     name: str
     design: str | None
