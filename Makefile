@@ -38,9 +38,14 @@ docs: $(DOCS_STAMP)
 
 # The tuning notebook (and the fidelity explorer) as pages without code cells, on localhost.
 APP_PORT ?= 8866
-app: $(STAMP)
+APP_STAMP := $(VENV)/.installed-app
+$(APP_STAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet -c $(LOCK) -e ".[test,app]"
-	$(BIN)/voila --no-browser --port=$(APP_PORT) --Voila.ip=127.0.0.1 $(if $(filter 0,$(shell id -u)),--ServerApp.allow_root=True) studies/notebooks
+	touch $(APP_STAMP)
+
+app: $(APP_STAMP)
+	@echo "the tuning app: http://127.0.0.1:$(APP_PORT)/voila/render/tune_soft_speed.ipynb (Ctrl-C stops it)"
+	$(BIN)/voila --no-browser --port=$(APP_PORT) --Voila.ip=127.0.0.1 studies/notebooks
 
 bench: $(STAMP)
 	$(BIN)/python bench/run_all.py
