@@ -71,16 +71,25 @@ def _wait(predicate, seconds: float, what: str):
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(420)
+@pytest.mark.timeout(900)
 def test_a_slider_change_redraws_the_plot_and_the_metrics(app, tmp_path):
     from selenium.webdriver.common.by import By
     from selenium.webdriver.common.keys import Keys
 
+    # The numbers the page must show, computed here first: this also compiles the simulator's kernel into
+    # numba's on-disk cache, which the app's kernel then loads (on a fresh clone it would compile it
+    # while the page waits; on a loaded 2-core machine that took the page's load past 120 s).
+    expected_before = tuning.closed_loop("two-dof", "soft-speed", {"k": 4.0, "f_t": 0.214}, "phase2-stick-slip",
+                                         100.0, 124.0, 20.0, poles=False).metrics["ssi"]
+    expected = tuning.closed_loop("two-dof", "soft-speed", {"k": 2 ** 2.25, "f_t": 0.214}, "phase2-stick-slip",
+                                  100.0, 124.0, 20.0, poles=False).metrics["ssi"]
+    assert f"{expected:.3f}" != f"{expected_before:.3f}"  # the gain change changes the number shown
     # Nothing blocked: voila's page template links Font Awesome's stylesheet from a CDN (icons only; the
     # page works without it, as on this machine, which has no route out), and a request blocked through
     # the DevTools protocol stalled the page's load in Chromium 150 instead of failing it.
     driver = chromium(tmp_path / "profile", size="1400,1000", blocked=())
     try:
+        driver.set_page_load_timeout(600)  # voila sends the page once the notebook's first cells have run
         driver.get(f"{app}/voila/render/tune_soft_speed.ipynb")
         # loaded: the four sliders and the two figures (the slider's output, the fidelity comparison)
         _wait(lambda: driver.execute_script(
@@ -92,8 +101,6 @@ def test_a_slider_change_redraws_the_plot_and_the_metrics(app, tmp_path):
         assert k.find_element(By.CSS_SELECTOR, ".widget-readout").text == "4.00"
         image = driver.find_element(By.CSS_SELECTOR, ".jp-OutputArea-output img").get_attribute("src")
         before = _metrics_texts(driver)[0]
-        expected_before = tuning.closed_loop("two-dof", "soft-speed", {"k": 4.0, "f_t": 0.214}, "phase2-stick-slip",
-                                             100.0, 124.0, 20.0, poles=False).metrics["ssi"]
         assert f"two-dof: ssi {expected_before:.3f}" in before and "k = 4, f_t = 0.214 Hz" in before, before
 
         k.find_element(By.CSS_SELECTOR, ".noUi-handle").send_keys(Keys.ARROW_RIGHT)  # one step: 2**2 -> 2**2.25
@@ -101,10 +108,7 @@ def test_a_slider_change_redraws_the_plot_and_the_metrics(app, tmp_path):
         after = _wait(lambda: (t := _metrics_texts(driver)) and f"k = {2 ** 2.25:g}," in t[0] and t[0], 120,
                       "the figure and metrics of k = 2**2.25")
         assert driver.find_element(By.CSS_SELECTOR, ".jp-OutputArea-output img").get_attribute("src") != image
-        expected = tuning.closed_loop("two-dof", "soft-speed", {"k": 2 ** 2.25, "f_t": 0.214}, "phase2-stick-slip",
-                                      100.0, 124.0, 20.0, poles=False).metrics["ssi"]
         assert f"two-dof: ssi {expected:.3f}" in after, (after, expected)
-        assert f"{expected:.3f}" != f"{expected_before:.3f}"  # the gain change changes the number shown
         driver.save_screenshot(str(tmp_path / "after.png"))
     finally:
         driver.quit()
