@@ -76,9 +76,13 @@ def test_a_slider_change_redraws_the_plot_and_the_metrics(app, tmp_path):
     from selenium.webdriver.common.by import By
     from selenium.webdriver.common.keys import Keys
 
-    # The numbers the page must show, computed here first: this also compiles the simulator's kernel into
-    # numba's on-disk cache, which the app's kernel then loads (on a fresh clone it would compile it
-    # while the page waits; on a loaded 2-core machine that took the page's load past 120 s).
+    # What the page's first cells run (the default gains on every fidelity), run here first: it compiles
+    # the simulator into numba's on-disk cache, which the app's kernel then loads. On a fresh clone the
+    # kernel would otherwise compile while voila holds the page back: 107 s measured, past the
+    # browser driver's 120 s for a page load on a loaded machine.
+    for label in tuning.FIDELITIES:
+        tuning.closed_loop(label, "soft-speed", {"k": 4.0, "f_t": 0.214}, "phase2-stick-slip", 100.0, 124.0, 20.0)
+    # The numbers the page must show.
     expected_before = tuning.closed_loop("two-dof", "soft-speed", {"k": 4.0, "f_t": 0.214}, "phase2-stick-slip",
                                          100.0, 124.0, 20.0, poles=False).metrics["ssi"]
     expected = tuning.closed_loop("two-dof", "soft-speed", {"k": 2 ** 2.25, "f_t": 0.214}, "phase2-stick-slip",
@@ -89,8 +93,7 @@ def test_a_slider_change_redraws_the_plot_and_the_metrics(app, tmp_path):
     # the DevTools protocol stalled the page's load in Chromium 150 instead of failing it.
     driver = chromium(tmp_path / "profile", size="1400,1000", blocked=())
     try:
-        driver.set_page_load_timeout(600)  # voila sends the page once the notebook's first cells have run
-        driver.get(f"{app}/voila/render/tune_soft_speed.ipynb")
+        driver.get(f"{app}/voila/render/tune_soft_speed.ipynb")  # voila sends it once the first cells have run
         # loaded: the four sliders and the two figures (the slider's output, the fidelity comparison)
         _wait(lambda: driver.execute_script(
             "return document.querySelectorAll('.widget-slider').length == 4 && "
