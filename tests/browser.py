@@ -17,14 +17,16 @@ needs_chromium = pytest.mark.skipif(not (CHROMIUM and DRIVER), reason="no headle
 OFFLINE = ("http://*", "https://*", "ws://*", "wss://*")
 
 
-def chromium(profile: Path, *, size: str = "1400,900", blocked: tuple[str, ...] = OFFLINE):
+def chromium(profile: Path, *, size: str = "1400,900", blocked: tuple[str, ...] = OFFLINE, wait_for_load: bool = True):
     """A headless Chromium driven by selenium, its profile in ``profile``, the requests matching
-    ``blocked`` refused (so a page that needs them fails visibly). The caller quits it."""
+    ``blocked`` refused (so a page that needs them fails visibly). With ``wait_for_load`` False, ``get``
+    returns at once and the caller waits for what it needs. The caller quits it."""
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
 
     options = webdriver.ChromeOptions()
     options.binary_location = CHROMIUM
+    options.page_load_strategy = "normal" if wait_for_load else "none"
     for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
                  f"--window-size={size}", f"--user-data-dir={profile}"):

@@ -76,12 +76,6 @@ def test_a_slider_change_redraws_the_plot_and_the_metrics(app, tmp_path):
     from selenium.webdriver.common.by import By
     from selenium.webdriver.common.keys import Keys
 
-    # What the page's first cells run (the default gains on every fidelity), run here first: it compiles
-    # the simulator into numba's on-disk cache, which the app's kernel then loads. On a fresh clone the
-    # kernel would otherwise compile while voila holds the page back: 107 s measured, past the
-    # browser driver's 120 s for a page load on a loaded machine.
-    for label in tuning.FIDELITIES:
-        tuning.closed_loop(label, "soft-speed", {"k": 4.0, "f_t": 0.214}, "phase2-stick-slip", 100.0, 124.0, 20.0)
     # The numbers the page must show.
     expected_before = tuning.closed_loop("two-dof", "soft-speed", {"k": 4.0, "f_t": 0.214}, "phase2-stick-slip",
                                          100.0, 124.0, 20.0, poles=False).metrics["ssi"]
@@ -91,13 +85,16 @@ def test_a_slider_change_redraws_the_plot_and_the_metrics(app, tmp_path):
     # Nothing blocked: voila's page template links Font Awesome's stylesheet from a CDN (icons only; the
     # page works without it, as on this machine, which has no route out), and a request blocked through
     # the DevTools protocol stalled the page's load in Chromium 150 instead of failing it.
-    driver = chromium(tmp_path / "profile", size="1400,1000", blocked=())
+    # Voila sends the page only once the notebook's first cells have run (the default gains on every
+    # fidelity): on a fresh clone of this loaded machine 107 s and more, past the browser driver's 120 s
+    # for a page load, so the test does not wait for the load event but for the page's content.
+    driver = chromium(tmp_path / "profile", size="1400,1000", blocked=(), wait_for_load=False)
     try:
-        driver.get(f"{app}/voila/render/tune_soft_speed.ipynb")  # voila sends it once the first cells have run
+        driver.get(f"{app}/voila/render/tune_soft_speed.ipynb")
         # loaded: the four sliders and the two figures (the slider's output, the fidelity comparison)
         _wait(lambda: driver.execute_script(
             "return document.querySelectorAll('.widget-slider').length == 4 && "
-            "document.querySelectorAll('.jp-OutputArea-output img').length >= 2"), 240, "the app's widgets and figures")
+            "document.querySelectorAll('.jp-OutputArea-output img').length >= 2"), 600, "the app's widgets and figures")
         assert not driver.find_elements(By.CSS_SELECTOR, ".jp-CodeCell .jp-InputArea-editor"), "code cells shown"
         sliders = driver.find_elements(By.CSS_SELECTOR, ".widget-slider")
         k = next(s for s in sliders if s.find_element(By.CSS_SELECTOR, ".widget-label").text.startswith("k ="))
