@@ -38,10 +38,9 @@ extensions = [
 exclude_patterns = ["_build", "**.ipynb_checkpoints"]
 html_theme = "furo"
 html_title = project
-html_static_path = []
 # MathJax from the jupyter-server-mathjax wheel, copied into the site: the pages render their
 # equations without a network (the build and its readers may be offline).
-html_static_path.append(str(Path(jupyter_server_mathjax.__file__).parent / "static"))
+html_static_path = [str(Path(jupyter_server_mathjax.__file__).parent / "static")]
 mathjax_path = "MathJax.js?config=TeX-AMS-MML_HTMLorMML-full"
 # MathJax 2 as that wheel ships it: the HTML-CSS output with its only font, STIX-Web (the TeX fonts
 # MathJax would look for first are not in the wheel).
