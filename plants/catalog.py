@@ -16,6 +16,7 @@ from plants.plant import Bit, LumpedPlant
 from plants.sections import PipeSection
 from plants.topdrive import TopDrive
 from plants.validation import ConfigError, require_nonnegative, require_positive
+from plants.well_b import build_well_b, well_b_defaults
 
 __all__ = ["PlantFamily", "PLANTS", "plant_defaults", "build_plant", "PHASES"]
 
@@ -142,11 +143,11 @@ def _build_cheng(name: str, params: dict) -> LumpedPlant:
 
 @dataclass(frozen=True)
 class PlantFamily:
-    """A named plant configuration: its description, phase defaults and builder."""
+    """A named plant configuration: its description, phase defaults and builder (a lumped or a distributed plant)."""
 
     description: str
     defaults: Callable[[int], dict]
-    build: Callable[[str, dict], LumpedPlant]
+    build: Callable[[str, dict], object]
 
 
 #: The named plants (``workbench list``): name → family with its description, defaults and builder.
@@ -164,6 +165,10 @@ PLANTS: dict[str, PlantFamily] = {
     ),
     "cheng-4dof": PlantFamily(
         "Cheng, Wu & Chen 2018: table, pipes, collars, bit; torque-driven", _cheng_defaults, _build_cheng,
+    ),
+    "aarsnes-shor-well-b": PlantFamily(
+        "Aarsnes & Shor 2018, Well B: distributed string (pipe + BHA) in a 60° well, friction along it; torque-driven",
+        well_b_defaults, build_well_b,
     ),
 }
 

@@ -10,6 +10,7 @@
     [bit]         inertia [kg·m²], damping [N·m·s/rad], radius [m]
     [friction]    mu_static, mu_coulomb, stribeck_decay [s/rad], velocity_threshold [rad/s]
     [rom]         optional: order or tolerance (and channels), to reduce the plant described above
+    kind          optional: "lumped" (this layout) or "distributed" (:mod:`plants.distributed_files`)
 
 Errors name the file, the key and what is allowed.
 """
@@ -19,6 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from plants.chain import Chain
+from plants.distributed_files import distributed_from_table
 from plants.friction import FrictionLaw
 from plants.plant import Bit, LumpedPlant
 from plants.sections import PipeSection, chain_from_sections, tube_polar_moment
@@ -81,8 +83,15 @@ def flatten_table(table: dict, prefix: str = "") -> dict:
     return flat
 
 
-def plant_from_table(table: dict, where: str, default_name: str) -> LumpedPlant:
-    """Validate a parsed plant file into a LumpedPlant (``where`` names the file in errors)."""
+def plant_from_table(table: dict, where: str, default_name: str):
+    """Validate a parsed plant file into a LumpedPlant, or with ``kind = "distributed"`` a DistributedPlant
+    (:mod:`plants.distributed_files`; ``where`` names the file in errors)."""
+    kind = table.get("kind", "lumped")
+    if kind == "distributed":
+        return distributed_from_table(table, where, default_name, tuple(flatten_table(table).items()))
+    if kind != "lumped":
+        raise ConfigError(f"{where}: kind = {kind!r}: expected 'lumped' (the default) or 'distributed'")
+    table = {k: v for k, v in table.items() if k != "kind"}
     check_keys(where, table, ("top_drive", "bit", "friction"), ("name", "string", "chain", "rom"))
     td = table["top_drive"]
     dc = isinstance(td, dict) and td.get("kind") == "dc-motor"

@@ -8,6 +8,8 @@ __all__ = ["parse_assignments"]
 
 
 def _value(text: str):
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
     for convert in (int, float):
         try:
             return convert(text)
@@ -17,7 +19,7 @@ def _value(text: str):
 
 
 def parse_assignments(items: list[str] | None) -> dict:
-    """Parse ``["KEY=VALUE", ...]`` into a dict (numbers converted, others kept as text)."""
+    """Parse ``["KEY=VALUE", ...]`` into a dict (numbers and true/false converted, others kept as text)."""
     result = {}
     for item in items or []:
         key, sep, value = item.partition("=")

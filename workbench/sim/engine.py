@@ -18,6 +18,7 @@ from plants.validation import ConfigError
 from workbench.sim.compiled_loop import LoopProgram
 from workbench.sim.modal_engine import ModalEngine
 from workbench.sim.result import EngineRecord
+from workbench.sim.wave_engine import DistributedEngine
 
 __all__ = ["Engine", "ENGINES", "engine_for"]
 
@@ -64,7 +65,7 @@ class Engine(Protocol):
 
 
 #: Engines by the name a plant gives (``plant.engine``): factory(plant, scenario, dt) -> Engine.
-ENGINES: dict[str, Callable[..., Engine]] = {"modal": ModalEngine}
+ENGINES: dict[str, Callable[..., Engine]] = {"modal": ModalEngine, "distributed": DistributedEngine}
 
 
 def engine_for(plant, scenario, dt: float) -> Engine:

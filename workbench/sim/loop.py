@@ -25,7 +25,7 @@ from workbench.sim.compiled_loop import program_for
 from workbench.sim.engine import Engine, engine_for
 from workbench.sim.measurements import Measurements, MeasurementSpec
 from workbench.sim.result import SimResult
-from workbench.sim.scenarios import with_reference_speed
+from workbench.sim.scenarios import setpoint, with_reference_speed
 
 __all__ = ["simulate", "SimulationError", "LOOPS"]
 
@@ -61,8 +61,8 @@ def simulate(
     them; the drive's current loop runs every ``controller.drive_dt``) and sees the rig's
     measurements (``measurement``: noise, MWD bit speed; with ``reads_truth`` also ``y["truth"]``, the
     noise-free outputs and ``torque_friction``); its command is held between samples. ``reference``
-    (a function of time [s] → rad/s) replaces the scenario's constant ω_D as the
-    controller's speed reference. ``engine`` (an :class:`~workbench.sim.engine.Engine` built for this
+    (a function of time [s] → rad/s) replaces the scenario's set-point (its constant ω_D, or the filter or
+    ramp it names: :func:`workbench.sim.scenarios.setpoint`) as the controller's speed reference. ``engine`` (an :class:`~workbench.sim.engine.Engine` built for this
     plant, scenario and ``dt``) replaces the engine the plant names.
 
     ``loop``: ``auto`` runs a linear controller (:class:`controllers.linear.LinearController`) inside the
@@ -74,6 +74,7 @@ def simulate(
     if loop not in LOOPS:
         raise ConfigError(f"loop = {loop!r}: expected one of {', '.join(LOOPS)}")
     scenario = with_reference_speed(plant, scenario)
+    reference = reference or setpoint(scenario)
     require_positive("dt", dt)
     require_positive("record_interval", record_interval)
     duration = scenario.duration if duration is None else require_positive("duration", duration)

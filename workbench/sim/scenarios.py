@@ -2,7 +2,8 @@
 
 A scenario is an operating point: drilling phase, desired speed ω_D [rad/s],
 weight on bit [N], duration [s] and, for a torque-driven top drive run open
-loop, the constant motor torque [N·m].
+loop, the constant motor torque [N·m]; whether the bit is on bottom; and how the controllers'
+set-point reaches ω_D (at once, through a first-order filter, or along a linear ramp).
 """
 
 from __future__ import annotations
@@ -11,10 +12,10 @@ import math
 from dataclasses import asdict, dataclass, replace
 
 from plants.equilibria import equilibria
-from plants.validation import ConfigError, read_toml, require_finite, require_positive
+from plants.validation import ConfigError, read_toml, require_finite, require_nonnegative, require_positive
 
 __all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "get_scenario", "SCENARIO_KEYS", "apply_scenario_overrides", "RPM",
-           "with_reference_speed"]
+           "with_reference_speed", "setpoint"]
 
 #: One revolution per minute in rad/s.
 RPM = 2.0 * math.pi / 60.0
@@ -31,7 +32,9 @@ class Scenario:
     omega_d [rad/s]: the desired speed (for a torque-driven open loop, the
     reference speed the metrics use; None with a ``torque``: derived per plant as the stable
     steady sliding speed, :func:`with_reference_speed`); wob [N]; duration [s];
-    torque [N·m] or None; omega_d_source: "given", or how omega_d was derived."""
+    torque [N·m] or None; omega_d_source: "given", or how omega_d was derived; on_bottom: the bit on
+    bottom (False: no bit torque, and wob must be 0); setpoint_filter [s]: the time constant of a
+    first-order filter from 0 to ω_D, or setpoint_ramp [s]: the time of a linear ramp to it (0: a step)."""
 
     name: str
     phase: int | None
@@ -41,6 +44,9 @@ class Scenario:
     torque: float | None = None
     description: str = ""
     omega_d_source: str = "given"
+    on_bottom: bool = True
+    setpoint_filter: float = 0.0
+    setpoint_ramp: float = 0.0
 
     def __post_init__(self) -> None:
         if self.phase not in (1, 2, None):
@@ -50,8 +56,18 @@ class Scenario:
                 raise ConfigError("omega_d: missing; expected omega_d (or omega_rpm), or a torque from which it is derived")
         else:
             _bounded("omega_d", require_finite("omega_d", self.omega_d), MAX_SPEED, "rad/s")
-        _bounded("wob", require_positive("wob", self.wob), MAX_WOB, "N")
+        if not isinstance(self.on_bottom, bool):
+            raise ConfigError(f"on_bottom = {self.on_bottom!r}: expected true or false")
+        if self.on_bottom:
+            _bounded("wob", require_positive("wob", self.wob), MAX_WOB, "N")
+        elif require_finite("wob", self.wob) != 0.0:
+            raise ConfigError(f"wob = {self.wob!r}: the bit is off bottom (on_bottom = false); expected wob = 0")
         require_positive("duration", self.duration)
+        require_nonnegative("setpoint_filter", self.setpoint_filter)
+        require_nonnegative("setpoint_ramp", self.setpoint_ramp)
+        if self.setpoint_filter > 0.0 and self.setpoint_ramp > 0.0:
+            raise ConfigError(f"setpoint_filter = {self.setpoint_filter!r} and setpoint_ramp = {self.setpoint_ramp!r}: "
+                              "expected one of them, not both")
         if self.torque is not None:
             _bounded("torque", require_finite("torque", self.torque), MAX_TORQUE, "N·m")
 
@@ -85,6 +101,10 @@ SCENARIOS: dict[str, Scenario] = {
                  "navarro-lopez-2dof: u = 10 kN·m, 97.347 kN: stick-slip from rest"),
         Scenario("cheng-stick-slip", None, None, 97347.0, 100.0, 10e3,
                  "cheng-4dof: u = 10 kN·m, 97.347 kN: stick-slip from rest"),
+        # Aarsnes & Shor 2018, Well B (MODEL.md §8): their start-up, off bottom.
+        Scenario("aarsnes-shor-startup", None, 40.0 * 2.0 * math.pi / 60.0, 0.0, 60.0, None,
+                 "aarsnes-shor-well-b: off bottom, 40 rpm through a 1 s first-order set-point filter, 60 s",
+                 on_bottom=False, setpoint_filter=1.0),
     )
 }
 
@@ -100,6 +120,9 @@ SCENARIO_KEYS = {
     "duration": ("duration", 1.0),
     "torque": ("torque", 1.0),
     "torque_kNm": ("torque", 1e3),
+    "setpoint_filter": ("setpoint_filter", 1.0),
+    "setpoint_ramp": ("setpoint_ramp", 1.0),
+    "on_bottom": ("on_bottom", None),
 }
 
 
@@ -117,11 +140,30 @@ def apply_scenario_overrides(scenario: Scenario, overrides: dict) -> Scenario:
     changes = {}
     for key, value in overrides.items():
         field, scale = SCENARIO_KEYS[key]
-        check = require_positive if field in ("wob", "duration") else require_finite
+        if scale is None:  # on_bottom: a flag
+            if not isinstance(value, bool):
+                raise ConfigError(f"{key} = {value!r}: expected true or false")
+            changes[field] = value
+            continue
+        check = {"wob": require_nonnegative, "duration": require_positive,
+                 "setpoint_filter": require_nonnegative, "setpoint_ramp": require_nonnegative}.get(field, require_finite)
         changes[field] = check(key, value) * scale
         if field in _LIMITS:  # named as typed, in the unit typed
             _bounded(key, changes[field] / scale, _LIMITS[field] / scale, _UNITS[key])
+    if changes.get("on_bottom") is False and "wob" not in changes:
+        changes["wob"] = 0.0  # off bottom: no weight on the bit
     return replace(scenario, **changes)
+
+
+def setpoint(scenario):
+    """The controllers' speed set-point [rad/s] as a function of time [s], or None for the constant ω_D:
+    ω_D·(1 − exp(−t/τ)) with the scenario's ``setpoint_filter`` τ, ω_D·min(1, t/T) with its ``setpoint_ramp`` T."""
+    omega, tau, ramp = scenario.omega_d, scenario.setpoint_filter, scenario.setpoint_ramp
+    if tau > 0.0:
+        return lambda t: omega * (1.0 - math.exp(-t / tau))
+    if ramp > 0.0:
+        return lambda t: omega * min(1.0, t / ramp)
+    return None
 
 
 _LIMITS = {"omega_d": MAX_SPEED, "wob": MAX_WOB, "torque": MAX_TORQUE}
@@ -149,6 +191,8 @@ def load_scenario_file(path) -> Scenario:
     for pair in (("omega_d", "omega_rpm"), ("wob", "wob_kN")):
         if pair[0] == "omega_d" and has_torque:
             continue  # derived from the torque, per plant (with_reference_speed)
+        if pair[0] == "wob" and table.get("on_bottom") is False:
+            continue  # off bottom: no weight on the bit
         if not any(k in table for k in pair):
             raise ConfigError(f"{path}: missing {pair[0]} (or {pair[1]}); allowed: {', '.join(_FILE_KEYS)}")
     try:

@@ -1,0 +1,270 @@
+"""The distributed string: torsional waves along pipe sections, friction along a deviated well (MODEL.md §8).
+
+A :class:`DistributedPlant` is a top drive (any kind), string sections from the top (each a uniform
+tube carrying the torsional wave equation with distributed viscous damping κ [1/s]), the bit at the
+bottom (an inertia with viscous damping; on bottom the Karnopp–Stribeck law of MODEL.md §4 at the
+scenario's WOB, off bottom no bit torque), a well path (:class:`plants.well.Survey`) and the friction
+along the string it causes (:class:`plants.well.StringFriction`). The engine ``distributed``
+(:mod:`workbench.sim.wave_engine`) simulates it by the method of characteristics on the grid that
+:func:`wave_grid` lays out. For controllers and linear analysis, :meth:`DistributedPlant.linear_part`
+is a lumped chain of the same sections (:data:`LINEAR_DISKS` disks), the bit friction its input and
+the along-string friction left out (its linearisation about a turning string is a viscous term of
+zero slope; about a stuck one the string is clamped, which no single linear model covers).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+from plants.drive import DriveLimits, drive_closed
+from plants.friction import FrictionLaw
+from plants.plant import Bit, LumpedPlant, _hashable
+from plants.sections import PipeSection, chain_from_sections
+from plants.topdrive import TopDrive
+from plants.validation import ConfigError, require_memory, require_nonnegative, require_positive
+from plants.well import VERTICAL, StringFriction, Survey, static_torque_per_metre
+
+__all__ = ["StringSection", "DistributedPlant", "WaveGrid", "wave_grid", "LINEAR_DISKS", "MAX_CELLS"]
+
+#: Disks of the lumped chain that stands for the distributed string in linear analysis and controller design.
+LINEAR_DISKS = 200
+#: The most cells a grid may have (the kernel's arrays are a few dozen bytes per cell; the limit keeps a run's
+#: step cost sane — 10⁶ cells take about 5 ms per step — and is checked against memory too).
+MAX_CELLS = 1_000_000
+#: Sub-samples per cell for the integral of the friction along the string.
+_FRICTION_QUADRATURE = 8
+
+
+@dataclass(frozen=True)
+class StringSection:
+    """A uniform tube of the string: length [m], polar moment J [m⁴], cross-section area [m²], outer
+    radius [m] (where it touches the hole), shear modulus G [Pa], density ρ [kg/m³] and distributed
+    viscous damping κ [1/s] (damping torque ρ·J·κ·ω per metre)."""
+
+    length: float
+    polar_moment: float
+    area: float
+    outer_radius: float
+    shear_modulus: float
+    density: float
+    damping: float = 0.0
+    label: str = "string.sections"
+
+    def __post_init__(self) -> None:
+        for name in ("length", "polar_moment", "area", "outer_radius", "shear_modulus", "density"):
+            require_positive(f"{self.label}.{name}", getattr(self, name))
+        require_nonnegative(f"{self.label}.damping", self.damping)
+
+    @classmethod
+    def tube(cls, length: float, outer_diameter: float, inner_diameter: float, shear_modulus: float,
+             density: float, damping: float = 0.0, label: str = "string.sections") -> "StringSection":
+        """A tube of outer and inner diameters [m]: J = π(D⁴ − d⁴)/32, A = π(D² − d²)/4, r_o = D/2."""
+        require_positive(f"{label}.outer_diameter", outer_diameter)
+        require_nonnegative(f"{label}.inner_diameter", inner_diameter)
+        if inner_diameter >= outer_diameter:
+            raise ConfigError(f"{label}.inner_diameter = {inner_diameter!r}: expected < outer_diameter "
+                              f"({outer_diameter!r})")
+        polar = math.pi * (outer_diameter**4 - inner_diameter**4) / 32.0
+        area = math.pi * (outer_diameter**2 - inner_diameter**2) / 4.0
+        return cls(length, polar, area, outer_diameter / 2.0, shear_modulus, density, damping, label)
+
+    @property
+    def wave_speed(self) -> float:
+        """c = sqrt(G/ρ) [m/s]."""
+        return math.sqrt(self.shear_modulus / self.density)
+
+    @property
+    def impedance(self) -> float:
+        """Z = J·sqrt(G·ρ) [N·m·s/rad]."""
+        return self.polar_moment * math.sqrt(self.shear_modulus * self.density)
+
+    @property
+    def travel_time(self) -> float:
+        """The time a wave takes through the section, length/c [s]."""
+        return self.length / self.wave_speed
+
+
+@dataclass(frozen=True)
+class DistributedPlant:
+    """A distributed string plant: top drive, sections from the top, bit (inertia [kg·m²] > 0, damping
+    [N·m·s/rad], radius [m]), bit friction law, well path, friction along the string, and the number of
+    cells the grid should have (the engine rounds it so that waves cross one cell per step)."""
+
+    #: The method-of-characteristics engine (:mod:`workbench.sim.wave_engine`).
+    engine: ClassVar[str] = "distributed"
+    name: str
+    top_drive: TopDrive
+    sections: tuple[StringSection, ...]
+    bit: Bit
+    friction: FrictionLaw = field(default_factory=FrictionLaw)
+    well: Survey = VERTICAL
+    string_friction: StringFriction = field(default_factory=StringFriction)
+    cells: int = 1000
+    parameters: tuple[tuple[str, object], ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sections", tuple(self.sections))
+        if not self.sections:
+            raise ConfigError("string.sections: expected at least one section")
+        if isinstance(self.cells, bool) or not isinstance(self.cells, (int, np.integer)) or not 1 <= self.cells <= MAX_CELLS:
+            raise ConfigError(f"cells = {self.cells!r}: expected an integer within 1–{MAX_CELLS}")
+        object.__setattr__(self, "cells", int(self.cells))
+        if self.length > self.well.depth:
+            raise ConfigError(f"string length {self.length:g} m: longer than the well survey, which ends at "
+                              f"{self.well.depth:g} m MD; expected a survey reaching the bit")
+        object.__setattr__(self, "parameters", tuple((str(k), _hashable(v)) for k, v in self.parameters))
+
+    @property
+    def length(self) -> float:
+        """The string's length, top drive to bit [m]."""
+        return float(sum(s.length for s in self.sections))
+
+    @property
+    def bit_radius(self) -> float:
+        """The bit radius R_b [m]."""
+        return self.bit.radius
+
+    @property
+    def impedance(self) -> float:
+        """The top section's torsional impedance [N·m·s/rad]."""
+        return self.sections[0].impedance
+
+    def static_friction_torque(self) -> float:
+        """τ_max = ∫ f_s dx over the string [N·m]: the torque that turns the whole string off bottom."""
+        return float(sum(self._friction_integral(s, a, a + s.length) for s, a in zip(self.sections, self._tops())))
+
+    def _tops(self) -> list[float]:
+        tops, depth = [], 0.0
+        for s in self.sections:
+            tops.append(depth)
+            depth += s.length
+        return tops
+
+    def _friction_integral(self, section: StringSection, lo: float, hi: float) -> float:
+        n = max(_FRICTION_QUADRATURE, int(math.ceil((hi - lo) / 0.5)))
+        x = np.linspace(lo, hi, n + 1)
+        f = static_torque_per_metre(self.well, self.string_friction, x, section.area, section.outer_radius,
+                                    section.density)
+        return float(np.sum((f[1:] + f[:-1]) * np.diff(x)) / 2.0)
+
+    def lumped(self) -> LumpedPlant:
+        """The lumped chain of the same sections (:data:`LINEAR_DISKS` disks in all, shared by length), the
+        distributed damping as ground damping of each disk; friction along the string left out."""
+        total = self.length
+        inner = LINEAR_DISKS - 2
+        pipes = []
+        for i, s in enumerate(self.sections):
+            n = max(1, round(inner * s.length / total))
+            ground = s.density * s.polar_moment * s.damping * s.length / n
+            pipes.append(PipeSection(s.length, s.polar_moment, s.shear_modulus, s.density, n, 0.0, ground,
+                                     f"string.sections[{i}]"))
+        chain = chain_from_sections(pipes)
+        return LumpedPlant(f"{self.name} (lumped)", self.top_drive, chain, self.bit, self.friction, self.parameters,
+                           tuple(pipes))
+
+    def linear_part(self) -> "control.StateSpace":
+        """The linear part of :meth:`lumped` (states, inputs and outputs as :meth:`plants.plant.LumpedPlant.linear_part`)."""
+        return self.lumped().linear_part()
+
+    def drive_closed(self, limits: DriveLimits = DriveLimits()) -> "control.StateSpace":
+        """The lumped linear part with the drive's current loop closed (:func:`plants.drive.drive_closed`)."""
+        return drive_closed(self.lumped(), limits)
+
+    def config(self) -> dict:
+        """The fully resolved description as plain data (for metrics.json)."""
+        return {
+            "name": self.name,
+            "kind": "distributed",
+            "cells": self.cells,
+            "length": self.length,
+            "parameters": dict(self.parameters),
+            "top_drive": asdict(self.top_drive),
+            "bit": asdict(self.bit),
+            "friction": asdict(self.friction),
+            "sections": [asdict(s) for s in self.sections],
+            "well": asdict(self.well),
+            "string_friction": asdict(self.string_friction),
+            "static_friction_torque": self.static_friction_torque(),
+        }
+
+
+@dataclass(frozen=True)
+class WaveGrid:
+    """The characteristic grid of a plant for the cell step ``dt`` [s]: nodes 0 (top drive) … n (bit), n
+    segments (cells) between them. Per segment: impedance [N·m·s/rad], length [m]; per node: measured
+    depth [m], static friction torque [N·m] (the integral of f_s over the node's share of the string),
+    kinetic torque [N·m] and viscous coefficient [N·m·s/rad]. ``travel_error``: the largest relative
+    difference between a section's wave travel time and its whole number of steps."""
+
+    dt: float
+    impedance: np.ndarray
+    seg_length: np.ndarray
+    depth: np.ndarray
+    static: np.ndarray
+    kinetic: np.ndarray
+    viscous: np.ndarray
+    section_of_segment: np.ndarray
+    travel_error: float
+
+    @property
+    def n_cells(self) -> int:
+        """The number of segments (cells)."""
+        return len(self.impedance)
+
+
+def cells_for(plant: DistributedPlant, dt_cell: float) -> list[int]:
+    """Each section's cell count for the cell step ``dt_cell`` [s] (at least 1: a wave crosses one per step)."""
+    return [max(1, round(s.travel_time / dt_cell)) for s in plant.sections]
+
+
+def wave_grid(plant: DistributedPlant, dt_cell: float) -> WaveGrid:
+    """Lay out ``plant``'s grid for the cell step ``dt_cell`` [s] (raises if it has more than :data:`MAX_CELLS` cells)."""
+    counts = cells_for(plant, dt_cell)
+    total = sum(counts)
+    if total > MAX_CELLS:
+        raise ConfigError(f"cells: a step of {dt_cell:.3g} s gives {total} cells; expected at most {MAX_CELLS} "
+                          "(fewer cells or a longer step)")
+    require_memory(f"a distributed string of {total} cells", 120.0 * total)
+    imp, seg_len, sec_of = [], [], []
+    depth = [0.0]
+    for i, (s, n) in enumerate(zip(plant.sections, counts)):
+        imp += [s.impedance] * n
+        seg_len += [s.length / n] * n
+        sec_of += [i] * n
+        depth += list(depth[-1] + s.length * np.arange(1, n + 1) / n)
+    depth = np.array(depth)
+    depth[-1] = plant.length
+    n = total
+    static = np.zeros(n + 1)
+    viscous = np.zeros(n + 1)
+    sec = np.array(sec_of)
+    lo, hi = depth[:-1], depth[1:]
+    mid = 0.5 * (lo + hi)
+    weights = np.ones(_FRICTION_QUADRATURE + 1)
+    weights[[0, -1]] = 0.5
+    weights /= _FRICTION_QUADRATURE
+    for part_lo, part_hi, node in ((lo, mid, np.arange(n)), (mid, hi, np.arange(1, n + 1))):
+        # each half segment goes to its nearer node: the trapezoid rule on sub-samples of it
+        x = part_lo[:, None] + (part_hi - part_lo)[:, None] * np.linspace(0.0, 1.0, _FRICTION_QUADRATURE + 1)
+        for i, s in enumerate(plant.sections):
+            rows = sec == i
+            f = static_torque_per_metre(plant.well, plant.string_friction, x[rows], s.area, s.outer_radius, s.density)
+            np.add.at(static, node[rows], (f @ weights) * (part_hi - part_lo)[rows])
+            np.add.at(viscous, node[rows], s.density * s.polar_moment * s.damping * (part_hi - part_lo)[rows])
+    # The end nodes are the top drive and the bit, whose own laws act there: their half cells' friction
+    # and damping go to the nearest string node (a shift of half a cell, so that the integral is kept).
+    if n >= 2:
+        static[1] += static[0]
+        viscous[1] += viscous[0]
+        static[n - 1] += static[n]
+        viscous[n - 1] += viscous[n]
+        static[0] = static[n] = viscous[0] = viscous[n] = 0.0
+    kinetic = static * plant.string_friction.kinetic_ratio
+    error = max(abs(c * dt_cell - s.travel_time) / s.travel_time for s, c in zip(plant.sections, counts))
+    return WaveGrid(dt_cell, np.array(imp), np.array(seg_len), depth, static, kinetic, viscous,
+                    np.array(sec_of, dtype=np.int64), error)
+

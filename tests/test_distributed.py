@@ -1,0 +1,157 @@
+"""The distributed string (plants.distributed, the method-of-characteristics engine) against independent references:
+the analytic modes of a shaft with end inertias, the lumped N-DOF model at large N, Aarsnes & Shor's published
+code (its numbers, run outside the project), the analytic bounds of off-bottom friction, and the energy balance."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from controllers.industrial import build_pi
+from plants.catalog import build_plant
+from plants.distributed import DistributedPlant, StringSection
+from plants.drive import DriveLimits
+from plants.plant import Bit
+from plants.topdrive import TopDrive
+from workbench.analysis import metrics
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import apply_scenario_overrides, get_scenario
+from workbench.sim.wave_engine import DistributedEngine
+from workbench.sim.wave_kernel import ENERGY_TERMS
+
+PAPER = {"polar_moment": 1.884e-5, "shear_modulus": 79.6e9, "density": 7850.0}
+
+
+def _paper_pipe(length: float) -> StringSection:
+    return StringSection(length, PAPER["polar_moment"], 1.0, 0.1, PAPER["shear_modulus"], PAPER["density"], 0.0)
+
+
+def _shaft_roots(length, j_top, j_bit, count):
+    """Undamped ω [rad/s] of a uniform shaft with end inertias: (J_t + J_b)·ω·cos(kL) + (Z − J_t·J_b·ω²/Z)·sin(kL) = 0,
+    k = ω/c (from θ = a·cos kx + b·sin kx with J_t·θ̈(0) = GJ·θ'(0), J_b·θ̈(L) = −GJ·θ'(L))."""
+    c = math.sqrt(PAPER["shear_modulus"] / PAPER["density"])
+    z = PAPER["polar_moment"] * math.sqrt(PAPER["shear_modulus"] * PAPER["density"])
+
+    def f(w):
+        kl = w * length / c
+        return (j_top + j_bit) * w * math.cos(kl) + (z - j_top * j_bit * w * w / z) * math.sin(kl)
+
+    grid = np.linspace(1e-3, 200.0, 400_001)
+    values = np.array([f(w) for w in grid])
+    roots = [brentq(f, grid[i], grid[i + 1]) for i in np.nonzero(np.sign(values[:-1]) != np.sign(values[1:]))[0]]
+    return np.array(roots[:count])
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("length", [500.0, 2000.0])
+def test_modes_match_the_shaft_with_end_inertias(length):
+    """The engine's one-step map (probed state by state, boundaries' previous arrivals included) has the
+    eigenvalues e^{iωh} of the analytic modes: a torque top drive (25 kg·m², no damping), the bit off bottom (312)."""
+    plant = DistributedPlant("shaft", TopDrive("torque", 25.0, 0.0), (_paper_pipe(length),), Bit(312.0, 0.0, 0.2),
+                             cells=200)
+    scenario = apply_scenario_overrides(get_scenario("phase2-smooth"), {"on_bottom": False})
+    engine = DistributedEngine(plant, scenario, 1e-3)
+    engine.start(4, 1, False, None)
+    wp, wm, _, x, scal = engine.state[:5]
+    n = len(wp)
+    slots = [(wp, i) for i in range(n)] + [(wm, i) for i in range(n)] + [(x, 0), (scal, 0), (scal, 4), (scal, 5)]
+    step = np.zeros((len(slots), len(slots)))
+    for col, (arr, i) in enumerate(slots):
+        for a, k in slots:
+            a[k] = 0.0
+        arr[i] = 1.0
+        engine.advance(1, 0.0, 0.0)
+        step[:, col] = [a[k] for a, k in slots]
+    z = np.linalg.eigvals(step)
+    omega = np.sort(np.abs(np.angle(z[np.abs(z) > 0.5])) / engine.h)
+    omega = np.unique(np.round(omega[omega > 1e-6], 9))
+    expected = _shaft_roots(length, 25.0, 312.0, 3)
+    found = np.array([omega[np.argmin(np.abs(omega - w))] for w in expected])
+    # Measured: 7.8e-5 to 1.0e-4, the grid's rounding of the travel time (1.1e-4); bound 1e-3.
+    assert np.all(np.abs(found / expected - 1.0) < 1e-3), (found, expected)
+    assert np.all(np.abs(z) <= 1.0 + 1e-9)  # no growing mode
+
+
+_SCENARIOS = ("phase1-smooth", "phase1-stick-slip", "phase2-smooth", "phase2-stick-slip")
+
+
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize("name", _SCENARIOS)
+def test_paper_scenarios_match_the_lumped_model_at_large_n(name):
+    """The vertical string without along-string friction is the paper's N-DOF model in the limit: at N = 800
+    (Kelvin–Voigt damping 0, as the wave equation here has none) ssi, peak ratio and period within 2 %, stick
+    fraction within 0.01. Measured: within 0.2 % and 0.005."""
+    scenario = get_scenario(name)
+    length, radius, damping = (500.0, 0.3302, 30.0) if scenario.phase == 1 else (2000.0, 0.2032, 40.0)
+    plant = DistributedPlant("paper-distributed", TopDrive("dc-motor", 25.0, 425.0), (_paper_pipe(length),),
+                             Bit(312.0, damping, radius), cells=1200)
+    lumped = build_plant("multi-dof", scenario.phase, {"n_dof": 800, "string.kv_damping": 0.0})
+    ours, theirs = simulate(plant, scenario), simulate(lumped, scenario)
+    for metric in ("ssi", "omega_bit_peak_ratio", "period"):
+        a, b = getattr(metrics, metric)(ours), getattr(metrics, metric)(theirs)
+        if math.isnan(b):
+            assert math.isnan(a), (metric, a, b)
+        else:
+            assert abs(a / b - 1.0) < 0.02, (metric, a, b)
+    assert abs(metrics.stick_fraction(ours) - metrics.stick_fraction(theirs)) < 0.01
+
+
+#: Aarsnes & Shor's published code (github.com/Open-Source-Drilling-Community/Aarsnes-and-Shor-Torsional-Model,
+#: MAIN.m with parameters_WellB and torsionalWaveStep as published, plots removed), run with GNU Octave 7 on
+#: 2026-12-17: Well B at 2500 m, 40 rpm, off bottom, μ = 0.3, ratio 0.65, band 1.5 rad/s, 60 s at 0.01 s.
+#: Over the last 30 s: motor torque mean, min and max [N·m], the bottom cell's peak speed [rad/s].
+AARSNES_SHOR_WELL_B = {"mean": 14555.8, "min": 6132.67, "max": 24925.2, "bit_peak": 12.6004, "tau_max": 19531.0}
+
+
+def _well_b_startup(overrides=None, scenario_overrides=None, record_interval=0.01):
+    plant = build_plant("aarsnes-shor-well-b", None, overrides or {})
+    scenario = apply_scenario_overrides(get_scenario("aarsnes-shor-startup"), scenario_overrides or {})
+    controller = build_pi(plant, dt=0.01, kp=38e3, ki=100e3)
+    engine = DistributedEngine(plant, scenario, 1e-3)
+    result = simulate(plant, scenario, controller, engine=engine, record_interval=record_interval,
+                      drive_limits=DriveLimits(torque_rate_limit=1e9))
+    return plant, engine, result
+
+
+@pytest.mark.timeout(300)
+def test_well_b_startup_matches_aarsnes_shor():
+    """Their case as their code has it (the BHA's polar moment with its extra π, MODEL.md §8; κ as their code's
+    viscous term amounts to): the surface torque over the last 30 s within 10 % of theirs in mean, minimum and
+    maximum, the bit's peak speed too; and within the analytic bounds τ_min = τ_max·(1 − 2·(1 − 0.65)) and
+    τ_max = ∫ f_s dx, beyond them by at most the PI's own overshoot (measured: 2 % below τ_min, 20 % above τ_max;
+    theirs: 5 % above τ_min, 28 % above τ_max)."""
+    their_polar = math.pi * build_plant("aarsnes-shor-well-b", None).sections[1].polar_moment
+    plant, _, result = _well_b_startup({"bha.polar_moment": their_polar})
+    tau_max = plant.static_friction_torque()
+    assert abs(tau_max / AARSNES_SHOR_WELL_B["tau_max"] - 1.0) < 1e-4
+    last = result.t >= 30.0
+    torque = result.signals["torque_td"][last]
+    ours = {"mean": torque.mean(), "min": torque.min(), "max": torque.max(),
+            "bit_peak": result.signals["omega_bit"][last].max()}
+    for key, value in ours.items():  # measured: −6.6 %, −6.3 %, −5.7 %, +0.2 %
+        assert abs(value / AARSNES_SHOR_WELL_B[key] - 1.0) < 0.10, (key, value, AARSNES_SHOR_WELL_B[key])
+    tau_min = tau_max * (1.0 - 2.0 * (1.0 - 0.65))
+    assert 0.95 * tau_min < ours["min"] < tau_max < ours["max"] < 1.3 * tau_max
+    assert abs(result.signals["omega_td"][last].mean() / (40 * math.pi / 30) - 1.0) < 0.01
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("on_bottom", [False, True])
+def test_energy_balance_with_friction_along_the_string(on_bottom):
+    """Work in by the top drive (from the recorded torque and speed, trapezoid at every step) equals what friction
+    along the string, the viscous damping and the bit dissipated plus the energy stored at the end. Measured
+    residuals: 1.6e-6 off bottom, 2.5e-5 on bottom (100 kN); bound 2e-4, the issue's 0.5 % far above."""
+    over = {"on_bottom": True, "wob_kN": 100.0} if on_bottom else {}
+    _, engine, result = _well_b_startup(scenario_overrides=over, record_interval=1e-3)
+    power = result.signals["torque_td"] * result.signals["omega_td"]
+    work = float(np.sum(power[1:] + power[:-1]) * 1e-3 / 2.0)
+    spent = dict(zip(ENERGY_TERMS, engine.energy))
+    dissipated = sum(v for k, v in spent.items() if k != "work_in")
+    assert spent["string_friction"] > 0.5 * work  # the friction along the string holds most of it
+    if on_bottom:
+        assert spent["bit_friction"] > 0.1 * work
+    residual = (work - dissipated - engine.stored_energy()) / work
+    assert abs(residual) < 2e-4, residual
