@@ -28,13 +28,15 @@ from plants.topdrive import TopDrive
 from plants.validation import ConfigError, require_memory, require_nonnegative, require_positive
 from plants.well import VERTICAL, StringFriction, Survey, static_torque_per_metre
 
-__all__ = ["StringSection", "DistributedPlant", "WaveGrid", "wave_grid", "LINEAR_DISKS", "MAX_CELLS"]
+__all__ = ["StringSection", "DistributedPlant", "WaveGrid", "wave_grid", "LINEAR_DISKS", "MAX_CELLS", "BYTES_PER_CELL"]
 
 #: Disks of the lumped chain that stands for the distributed string in linear analysis and controller design.
 LINEAR_DISKS = 200
-#: The most cells a grid may have (the kernel's arrays are a few dozen bytes per cell; the limit keeps a run's
-#: step cost sane — 10⁶ cells take about 5 ms per step — and is checked against memory too).
-MAX_CELLS = 1_000_000
+#: The most cells a grid may have, whatever the memory: at about 3 ns per cell and step, 10⁷ cells take 30 ms
+#: per step. (The memory a grid needs, about :data:`BYTES_PER_CELL` per cell, is checked first.)
+MAX_CELLS = 10_000_000
+#: Bytes a cell costs: its characteristic values, node arrays and the cell layout while it is built.
+BYTES_PER_CELL = 400.0
 #: Sub-samples per cell for the integral of the friction along the string.
 _FRICTION_QUADRATURE = 8
 
@@ -110,9 +112,15 @@ class DistributedPlant:
         object.__setattr__(self, "sections", tuple(self.sections))
         if not self.sections:
             raise ConfigError("string.sections: expected at least one section")
-        if isinstance(self.cells, bool) or not isinstance(self.cells, (int, np.integer)) or not 1 <= self.cells <= MAX_CELLS:
-            raise ConfigError(f"cells = {self.cells!r}: expected an integer within 1–{MAX_CELLS}")
-        object.__setattr__(self, "cells", int(self.cells))
+        cells = self.cells
+        if isinstance(cells, float) and cells.is_integer():
+            cells = int(cells)
+        if isinstance(cells, bool) or not isinstance(cells, (int, np.integer)) or cells < 2:
+            raise ConfigError(f"cells = {self.cells!r}: expected an integer >= 2")
+        require_memory(f"cells = {cells}", BYTES_PER_CELL * cells)
+        if cells > MAX_CELLS:
+            raise ConfigError(f"cells = {cells}: expected at most {MAX_CELLS} (about 30 ms per step there)")
+        object.__setattr__(self, "cells", int(cells))
         if self.length > self.well.depth:
             raise ConfigError(f"string length {self.length:g} m: longer than the well survey, which ends at "
                               f"{self.well.depth:g} m MD; expected a survey reaching the bit")
@@ -228,7 +236,7 @@ def wave_grid(plant: DistributedPlant, dt_cell: float) -> WaveGrid:
     if total > MAX_CELLS:
         raise ConfigError(f"cells: a step of {dt_cell:.3g} s gives {total} cells; expected at most {MAX_CELLS} "
                           "(fewer cells or a longer step)")
-    require_memory(f"a distributed string of {total} cells", 120.0 * total)
+    require_memory(f"a distributed string of {total} cells", BYTES_PER_CELL * total)
     imp, seg_len, sec_of = [], [], []
     depth = [0.0]
     for i, (s, n) in enumerate(zip(plant.sections, counts)):

@@ -6,8 +6,10 @@ import math
 
 import numpy as np
 
+from plants.distributed import DistributedPlant
 from plants.plant import LumpedPlant
 from plants.validation import ConfigError
+from plants.wave_modes import distributed_frequencies
 
 __all__ = ["natural_frequencies"]
 
@@ -16,13 +18,17 @@ def natural_frequencies(plant, modes: int = 5, fixed_top: bool | None = None) ->
     """The first ``modes`` undamped torsional frequencies [Hz], ascending, rigid-body mode excluded.
 
     A lumped plant: K·v = ω²·M·v of the chain, the top end fixed for a ``speed``
-    top drive (or when ``fixed_top``) and carrying the top-drive inertia otherwise. A plant without a
+    top drive (or when ``fixed_top``) and carrying the top-drive inertia otherwise. A distributed plant:
+    the continuum's modes with the same end conditions (:mod:`plants.wave_modes`). A plant without a
     chain (a reduced model): |λ| of the oscillatory poles of its linear part.
     """
     if int(modes) != modes or modes < 1:
         raise ConfigError(f"--modes = {modes!r}: expected an integer >= 1")
     from scipy.linalg import eigh  # scipy.linalg loads in ~0.2 s: kept out of the command line's start-up
 
+    if isinstance(plant, DistributedPlant):  # the continuum's modes (plants.wave_modes)
+        fixed = plant.top_drive.kind == "speed" if fixed_top is None else fixed_top
+        return distributed_frequencies(plant, int(modes), fixed)
     if isinstance(plant, LumpedPlant):
         inertia, k, _, _ = plant.disk_arrays()
         n = len(inertia)

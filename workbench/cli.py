@@ -46,6 +46,17 @@ def _names(text: str | None) -> list[str]:
     return [n.strip() for n in (text or "").split(",") if n.strip()]
 
 
+def _times(text: str | None) -> tuple[float, ...]:
+    """``--profiles 10,20.5``: times [s]."""
+    times = []
+    for item in _names(text):
+        try:
+            times.append(float(item))
+        except ValueError:
+            raise ConfigError(f"--profiles {text}: {item!r} is not a time in seconds; expected e.g. 10,20,30") from None
+    return tuple(times)
+
+
 def _cmd_simulate(args) -> int:
     from workbench.analysis.verdict import verdict
     from workbench.runs import simulate_and_write
@@ -54,6 +65,7 @@ def _cmd_simulate(args) -> int:
         _names(args.plant), args.scenario, parse_assignments(args.set), Path(args.out),
         plant_files=args.plant_file or [], scenario_file=args.scenario_file, controller=args.controller,
         dt=args.dt, record_interval=args.record_interval, duration=args.duration, plots=not args.no_plots,
+        profiles=_times(args.profiles),
     )
     for name, (result, metrics) in runs.items():
         summary = ", ".join(f"{k}={v:.4g}" for k, v in metrics.items())
@@ -243,6 +255,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="sampling interval of the written signals [s], a multiple of --dt (default 0.01)")
     sim.add_argument("--out", required=True, help="output directory")
     sim.add_argument("--no-plots", action="store_true", help="write the signals and metrics only, no figures")
+    sim.add_argument("--profiles", metavar="T1,T2,...",
+                     help="times [s] at which to keep speed and torque along the string (distributed plants): "
+                          "profiles.csv and profiles.png")
     lin = command("linear", "torsional modes, steady sliding states and their stability, Hankel singular values",
                   _cmd_linear)
     _plant_arguments(lin, many=False)

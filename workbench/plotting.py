@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["paper_figures", "new_figure"]
+__all__ = ["paper_figures", "new_figure", "profile_figure"]
 
 
 def new_figure(*grid, figsize, **options):
@@ -83,3 +83,27 @@ def paper_figures(results: dict, out_dir: Path, title: str) -> list[Path]:
     fig.tight_layout()
     fig.savefig(paths[3], dpi=110)
     return paths
+
+
+def profile_figure(profiles: dict, path: Path, title: str) -> Path:
+    """Speed and torque along the string at each kept time (``profiles``: the distributed engine's
+    :meth:`~workbench.sim.wave_engine.DistributedEngine.profiles`), measured depth downwards [m]."""
+    from matplotlib import colormaps
+
+    fig, (ax_w, ax_t) = new_figure(1, 2, figsize=(9, 5), sharey=True)
+    times = profiles["t"]
+    colours = [colormaps["viridis"](x) for x in np.linspace(0.0, 0.9, max(len(times), 1))]
+    for colour, t, omega, torque in zip(colours, times, profiles["omega"], profiles["torque"]):
+        ax_w.plot(omega, profiles["depth"], color=colour, lw=1.0, label=f"t = {t:.3g} s")
+        ax_t.plot(torque / 1e3, profiles["depth"], color=colour, lw=1.0)
+    ax_w.set_xlabel("speed ω [rad/s]")
+    ax_t.set_xlabel("torque τ [kN·m]")
+    ax_w.set_ylabel("measured depth [m]")
+    ax_w.invert_yaxis()
+    for ax in (ax_w, ax_t):
+        ax.grid(alpha=0.3)
+    ax_w.legend(fontsize=8, loc="best")
+    fig.suptitle(f"Along the string: {title}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return Path(path)

@@ -4,16 +4,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from controllers import build_controller
+from plants.distributed import DistributedPlant
 from plants.drive import DRIVE_KEYS, DriveLimits
 from plants.sources import PlantSource, plant_sources
 from plants.validation import ConfigError
 from workbench.analysis.metrics import DEFAULT_WINDOW, SSI_DEFINITION, all_metrics
-from workbench.plotting import paper_figures
+from workbench.plotting import paper_figures, profile_figure
 from workbench.sim.loop import simulate
 from workbench.sim.measurements import NOISY_CHANNELS, MeasurementSpec
 from workbench.sim.scenarios import (SCENARIO_KEYS, apply_scenario_overrides, get_scenario, load_scenario_file,
                                      with_reference_speed)
+from workbench.sim.wave_engine import DistributedEngine
 
 __all__ = ["resolve", "split_controller_settings", "split_drive_limits", "split_measurement", "simulate_and_write",
            "route_overrides"]
@@ -94,9 +98,12 @@ def simulate_and_write(
     record_interval: float = 0.01,
     duration: float | None = None,
     plots: bool = True,
+    profiles: tuple[float, ...] = (),
 ) -> dict:
     """Simulate each plant under the scenario; write ``out_dir/<plant>/timeseries.csv`` and
-    ``metrics.json``, and the paper's figures unless ``plots`` is false.
+    ``metrics.json``, and the paper's figures unless ``plots`` is false. With ``profiles`` (times [s]),
+    a distributed plant's speed and torque along the string at those times go to ``profiles.csv``
+    and ``profiles.png`` in its folder (only a distributed plant has them: others raise).
 
     Returns {plant name: (SimResult, metrics dict)}.
     """
@@ -113,12 +120,20 @@ def simulate_and_write(
                    for name, plant in plants.items()}
     out_dir = Path(out_dir)
     runs = {}
+    if profiles:
+        lumped = [name for name, plant in plants.items() if not isinstance(plant, DistributedPlant)]
+        if lumped:
+            raise ConfigError(f"--profiles: plant {lumped[0]!r} is not a distributed string; profiles along the "
+                              "string are kept for distributed plants only (e.g. aarsnes-shor-well-b)")
     for name, plant in plants.items():
+        engine = DistributedEngine(plant, scenarios[name], dt, profiles) if profiles else None
         result = simulate(plant, scenarios[name], controllers[name], dt=dt, record_interval=record_interval,
-                          duration=duration, drive_limits=limits, measurement=measurement)
+                          duration=duration, drive_limits=limits, measurement=measurement, engine=engine)
         metrics = all_metrics(result)
         target = out_dir / name
         target.mkdir(parents=True, exist_ok=True)
+        if engine is not None:
+            _write_profiles(engine.profiles(), target, f"{name}, {scenario.name}", plots)
         result.write_csv(target / "timeseries.csv")
         result.config["metric_definitions"] = {"ssi": SSI_DEFINITION, "window_s": DEFAULT_WINDOW}
         result.write_metrics(target / "metrics.json", metrics)
@@ -126,6 +141,16 @@ def simulate_and_write(
     if plots:
         paper_figures({n: r for n, (r, _) in runs.items()}, out_dir, scenario.name)
     return runs
+
+
+def _write_profiles(profiles: dict, target: Path, title: str, plots: bool) -> None:
+    """``profiles.csv`` (t [s], depth [m], omega [rad/s], torque [N·m], a row per node and time) and the figure."""
+    rows = [(t, d, w, q) for t, omega, torque in zip(profiles["t"], profiles["omega"], profiles["torque"])
+            for d, w, q in zip(profiles["depth"], omega, torque)]
+    np.savetxt(target / "profiles.csv", np.array(rows).reshape(-1, 4), delimiter=",", fmt="%.10g",
+               header="t_s,depth_m,omega_rad_s,torque_Nm", comments="")
+    if plots:
+        profile_figure(profiles, target / "profiles.png", title)
 
 
 def route_overrides(overrides: dict, sources: list[PlantSource], phase) -> tuple[dict, list[dict]]:

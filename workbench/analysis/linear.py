@@ -5,6 +5,7 @@ Units: frequencies in Hz, speeds in rad/s, torques in N·m.
 
 from __future__ import annotations
 
+from plants.distributed import LINEAR_DISKS, DistributedPlant
 from plants.equilibria import equilibria
 from plants.modes import natural_frequencies
 from plants.rom import hankel_singular_values
@@ -22,6 +23,10 @@ def linear_report(plant, scenario=None, modes: int = 5) -> dict:
     """
     sections = plant.sections
     notes = []
+    if isinstance(plant, DistributedPlant):
+        notes.append(f"distributed plant: the natural frequencies are the continuum's (plants.wave_modes); the Hankel "
+                     f"values and steady sliding states are of its lumped linearisation ({LINEAR_DISKS} disks, the "
+                     "friction along the string left out)")
 
     def attempt(key, compute):
         try:

@@ -4,7 +4,7 @@ The loop's step ``dt`` is cut into ``substeps`` cell steps, as many as bring the
 plant's requested cell count with each section a whole number of cells one wave step long
 (:func:`plants.distributed.wave_grid`); the compiled step is :mod:`workbench.sim.wave_kernel`.
 Besides the outputs every engine records, this one keeps the energy the run dissipated, by
-mechanism (:attr:`DistributedEngine.energy`), and, with ``profile_interval``, the speed and torque
+mechanism (:attr:`DistributedEngine.energy`), and, with ``profile_times``, the speed and torque
 at every node at those times (:meth:`DistributedEngine.profiles`).
 """
 
@@ -40,12 +40,12 @@ def grid_for(plant: DistributedPlant, dt: float) -> tuple[int, WaveGrid]:
 
 class DistributedEngine:
     """The method-of-characteristics engine for ``plant`` at ``scenario`` (its WOB; the bit on or off
-    bottom), loop step ``dt`` [s] (:class:`workbench.sim.engine.Engine`). ``profile_interval`` [s]: keep
-    the node speeds and torques along the string at that interval (a whole multiple of ``dt``)."""
+    bottom), loop step ``dt`` [s] (:class:`workbench.sim.engine.Engine`). ``profile_times`` [s]: keep the
+    node speeds and torques along the string at those times (each rounded to the nearest cell step)."""
 
     compiles_loops = True
 
-    def __init__(self, plant: DistributedPlant, scenario, dt: float, profile_interval: float | None = None):
+    def __init__(self, plant: DistributedPlant, scenario, dt: float, profile_times=()):
         self.plant, self.dt = plant, float(dt)
         self.substeps, self.grid = grid_for(plant, self.dt)
         self.h = self.dt / self.substeps
@@ -69,12 +69,10 @@ class DistributedEngine:
         wave_kernel._bit_coefficients(z_bit / plant.bit.inertia, 1.0 / plant.bit.inertia, self.h, coeff)
         self.bitp = np.array([*coeff, z_bit / plant.bit.inertia, 1.0 / plant.bit.inertia, plant.bit.damping])
         self.band = plant.string_friction.speed_band
-        self.profile_every = 0
-        if profile_interval is not None:
-            every = round(profile_interval / self.dt)
-            if every < 1 or abs(every * self.dt - profile_interval) > 1e-9 * profile_interval:
-                raise ConfigError(f"profile_interval = {profile_interval!r}: expected a whole multiple of dt = {dt!r} s")
-            self.profile_every = every * self.substeps
+        times = sorted(float(t) for t in profile_times)
+        if any(not np.isfinite(t) or t < 0.0 for t in times):
+            raise ConfigError(f"profiles = {times!r}: expected times [s] >= 0")
+        self.profile_steps = np.unique(np.maximum(1, np.round(np.array(times) / self.h)).astype(np.int64))
 
     def start(self, n_records: int, rec_every: int, record_states: bool,
               initial_state: np.ndarray | None) -> dict[str, float]:
@@ -115,9 +113,9 @@ class DistributedEngine:
         self.n_events = np.zeros(1, dtype=np.int64)
         self.diag = np.zeros(len(wave_kernel.DIAGNOSTICS), dtype=np.int64)
         self._energy = np.zeros(len(wave_kernel.ENERGY_TERMS))
-        n_prof = (n_records * rec_every * self.substeps) // self.profile_every + 1 if self.profile_every else 0
-        require_memory(f"profiles of {n + 1} nodes, {n_prof} times", 16.0 * n_prof * (n + 1))
-        self.prof = (self.profile_every, np.zeros((n_prof, n + 1)), np.zeros((n_prof, n + 1)),
+        n_prof = len(self.profile_steps)
+        require_memory(f"profiles of {n + 1} nodes at {n_prof} times", 16.0 * n_prof * (n + 1))
+        self.prof = (self.profile_steps, np.zeros((n_prof, n + 1)), np.zeros((n_prof, n + 1)),
                      np.zeros(1, dtype=np.int64))
         self._now = (np.zeros((1, len(self.output_names))), np.zeros(1), np.zeros(1))
         return self._outputs(0.0)
@@ -183,7 +181,7 @@ class DistributedEngine:
         """The along-string profiles kept since :meth:`start`: ``t`` [s], ``depth`` [m] of the nodes,
         ``omega`` [rad/s] and ``torque`` [N·m] (the torque just below each node; at the bit, on it), rows by time."""
         rows = int(self.prof[3][0])
-        times = np.arange(1, rows + 1) * self.profile_every * self.h
+        times = self.profile_steps[:rows] * self.h
         return {"t": times, "depth": self.grid.depth.copy(), "omega": self.prof[1][:rows].copy(),
                 "torque": self.prof[2][:rows].copy()}
 

@@ -242,8 +242,8 @@ def advance(n_steps, h, t0, u, st, grid, td, bitp, fr, on_bottom, band, rec, log
     friction, twist, arrived w⁺ at the bit, arrived w⁻ at the top, step counter; then two work arrays); ``grid``: (impedance [n],
     static torque [n+1], kinetic torque [n+1], the node arrays of :func:`_interior`); ``td``: (Φ, Γ_u, Γ_B0, Γ_B1, (kind,
     torque gain, damping), Z_0); ``bitp``: (e, p1, p2, a, 1/J) for the step; ``fr``: (T_s, T_c∞, γ, D_v) at the
-    scenario's WOB; ``rec``: (every, Y, F, S, row counter); ``log``: (events, count); ``prof``: (every, rows
-    of node speeds, rows of torques, row counter) or every 0. Returns (status, time)."""
+    scenario's WOB; ``rec``: (every, Y, F, S, row counter); ``log``: (events, count); ``prof``: (the step counts
+    at which to keep a profile, ascending; rows of node speeds, rows of torques, row counter). Returns (status, time)."""
     wp, wm, om, x, scal = st[0], st[1], st[2], st[3], st[4]
     imp, stat, kin, node = grid[0], grid[1], grid[2], grid[3]
     phi, gam_u, gam0, gam1, tdp = td[0], td[1], td[2], td[3], td[4]
@@ -251,14 +251,15 @@ def advance(n_steps, h, t0, u, st, grid, td, bitp, fr, on_bottom, band, rec, log
     z0 = imp[0]
     every, Y, F, S, row = rec[0], rec[1], rec[2], rec[3], rec[4]
     events, n_events = log[0], log[1]
-    p_every, p_omega, p_tau, p_row = prof[0], prof[1], prof[2], prof[3]
+    p_steps, p_omega, p_tau, p_row = prof[0], prof[1], prof[2], prof[3]
     n = imp.shape[0]
     m = x.shape[0]
     xn = st[5]
     bit_state = st[6]
     e_bit = 0.0
-    rec_left = every - int(scal[6]) % every
-    prof_left = p_every - int(scal[6]) % p_every if p_every > 0 else -1
+    done = int(scal[6])
+    rec_left = every - done % every
+    p_next = p_steps[p_row[0]] if p_row[0] < p_steps.shape[0] else -1
     for k in range(n_steps):
         t = t0 + k * h
         # The arrivals at the ends, before the interior overwrites them: w⁻[0] at the top, w⁺[n−1] at the bit.
@@ -297,7 +298,8 @@ def advance(n_steps, h, t0, u, st, grid, td, bitp, fr, on_bottom, band, rec, log
         wm[n - 1] = a1 - 2.0 * imp[n - 1] * w_bit
         scal[4] = a1
         scal[3] += 0.5 * (w_top0 - w_bit0 + w_top - w_bit) * h
-        scal[6] += 1.0
+        done += 1
+        scal[6] = done
         if not (math.isfinite(w_top) and math.isfinite(w_bit) and math.isfinite(wp[n // 2])):
             return 1, t + h
         rec_left -= 1
@@ -307,17 +309,15 @@ def advance(n_steps, h, t0, u, st, grid, td, bitp, fr, on_bottom, band, rec, log
             if r < Y.shape[0]:
                 record(r, u, (wp, wm, om, x, scal), td, grid, Y, F, S)
                 row[0] = r + 1
-        prof_left -= 1
-        if prof_left == 0:
-            prof_left = p_every
+        if done == p_next:
             r = p_row[0]
-            if r < p_omega.shape[0]:
-                for j in range(n + 1):
-                    p_omega[r, j] = om[j]
-                for j in range(n):
-                    p_tau[r, j] = wp[j] - imp[j] * om[j]
-                p_tau[r, n] = scal[4] - imp[n - 1] * om[n]
-                p_row[0] = r + 1
+            for j in range(n + 1):
+                p_omega[r, j] = om[j]
+            for j in range(n):
+                p_tau[r, j] = wp[j] - imp[j] * om[j]
+            p_tau[r, n] = scal[4] - imp[n - 1] * om[n]
+            p_row[0] = r + 1
+            p_next = p_steps[r + 1] if r + 1 < p_steps.shape[0] else -1
     energy[2] += e_bit
     return 0, t0 + n_steps * h
 
