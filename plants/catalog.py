@@ -16,7 +16,8 @@ from plants.plant import Bit, LumpedPlant
 from plants.sections import PipeSection
 from plants.topdrive import TopDrive
 from plants.validation import ConfigError, require_nonnegative, require_positive
-from plants.well_b import build_well_b, well_b_defaults
+from plants.well_b import (build_well_b, build_well_b_lumped, build_well_b_two_dof, well_b_defaults,
+                           well_b_lumped_defaults)
 
 __all__ = ["PlantFamily", "PLANTS", "plant_defaults", "build_plant", "PHASES"]
 
@@ -169,6 +170,14 @@ PLANTS: dict[str, PlantFamily] = {
     "aarsnes-shor-well-b": PlantFamily(
         "Aarsnes & Shor 2018, Well B: distributed string (pipe + BHA) in a 60° well, friction along it; torque-driven",
         well_b_defaults, build_well_b,
+    ),
+    "well-b-200dof": PlantFamily(
+        "Well B as the N-DOF lumped chain of its sections (N = n_dof, default 200); no friction along the string",
+        well_b_lumped_defaults, build_well_b_lumped,
+    ),
+    "well-b-2dof": PlantFamily(
+        "Well B as a designer's 2-DOF model (series stiffness, pipe inertia halved, BHA at the bit); "
+        "no friction along the string", well_b_defaults, build_well_b_two_dof,
     ),
 }
 

@@ -15,11 +15,12 @@ zero slope; about a stuck one the string is clamped, which no single linear mode
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import ClassVar
 
 import numpy as np
 
+from plants.chain import Chain
 from plants.drive import DriveLimits, drive_closed
 from plants.friction import FrictionLaw
 from plants.plant import Bit, LumpedPlant, _hashable
@@ -159,11 +160,15 @@ class DistributedPlant:
                                     section.density)
         return float(np.sum((f[1:] + f[:-1]) * np.diff(x)) / 2.0)
 
-    def lumped(self) -> LumpedPlant:
-        """The lumped chain of the same sections (:data:`LINEAR_DISKS` disks in all, shared by length), the
-        distributed damping as ground damping of each disk; friction along the string left out."""
+    def lumped(self, disks: int = LINEAR_DISKS) -> LumpedPlant:
+        """The lumped chain of the same sections (``disks`` disks in all, the inner ones shared by length;
+        MODEL.md §3.2 per section), the distributed damping as ground damping of each disk; the friction along
+        the string left out."""
         total = self.length
-        inner = LINEAR_DISKS - 2
+        inner = int(disks) - 2
+        if inner < len(self.sections):
+            raise ConfigError(f"n_dof = {disks!r}: expected at least {len(self.sections) + 2} (a disk per section, "
+                              "the top drive and the bit)")
         pipes = []
         for i, s in enumerate(self.sections):
             n = max(1, round(inner * s.length / total))
@@ -173,6 +178,26 @@ class DistributedPlant:
         chain = chain_from_sections(pipes)
         return LumpedPlant(f"{self.name} (lumped)", self.top_drive, chain, self.bit, self.friction, self.parameters,
                            tuple(pipes))
+
+    def two_dof(self) -> LumpedPlant:
+        """The 2-DOF model a designer would derive: one spring of the string's static stiffness
+        1/Σ l/(G·J); the drill pipe's inertia (every section but the last) split in halves between the top drive
+        and the bit, the last section (the BHA) wholly at the bit (a single section: halves); the distributed
+        damping as ground damping where the inertia went; the friction along the string left out."""
+        rho_j = [s.density * s.polar_moment * s.length for s in self.sections]
+        pipe, bha = (rho_j[:-1], rho_j[-1]) if len(rho_j) > 1 else (rho_j, 0.0)
+        kappa = [s.damping for s in self.sections]
+        pipe_damp = sum(i * k for i, k in zip(pipe, kappa))
+        bha_damp = bha * kappa[-1] if len(rho_j) > 1 else 0.0
+        td = replace(self.top_drive, inertia=self.top_drive.inertia + sum(pipe) / 2.0,
+                     damping=self.top_drive.damping + pipe_damp / 2.0)
+        bit = Bit(self.bit.inertia + sum(pipe) / 2.0 + bha, self.bit.damping + pipe_damp / 2.0 + bha_damp,
+                  self.bit.radius)
+        stiffness = 1.0 / sum(s.length / (s.shear_modulus * s.polar_moment) for s in self.sections)
+        pipes = tuple(PipeSection(s.length, s.polar_moment, s.shear_modulus, s.density, 1, 0.0, 0.0,
+                                  f"string.sections[{i}]") for i, s in enumerate(self.sections))
+        return LumpedPlant(f"{self.name} (2-DOF)", td, Chain((), (stiffness,), (0.0,)), bit, self.friction,
+                           self.parameters, pipes)
 
     def linear_part(self) -> "control.StateSpace":
         """The linear part of :meth:`lumped` (states, inputs and outputs as :meth:`plants.plant.LumpedPlant.linear_part`)."""

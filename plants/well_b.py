@@ -7,13 +7,16 @@ code); ρ = 7850 kg/m³; a 2900 kg·m² torque-driven top drive without damping;
 MD, building linearly to 60° at 1600 m, 60° below; friction μ = 0.3, kinetic ratio 0.65, speed band
 1.5 rad/s; the string in air (their friction uses the steel's weight, no buoyancy). κ = 0.0833 1/s is
 the viscous damping their code amounts to at 2500 m MD (2·k_t·Δt_sub, k_t = 50, Δt_sub = 0.01 s/12).
-Not in their data, assumed here for runs on bottom: a 12¼-inch bit (radius 0.155575 m) of 1 kg·m²
-(beside the BHA's 270 kg·m²) with the paper's friction law.
+Not in their data, assumed here for runs on bottom: a 12¼-inch bit (radius 0.155575 m) with the paper's
+friction law, and 20 kg·m² at the bit (the bit with its near-bit sub and stabiliser; beside the BHA's 270 kg·m²
+it changes their off-bottom start-up by under 2 %, and the lumped models derived from the string stay
+well posed: with a bare bit's 1 kg·m² their bit rings against its collar spring at 1250 rad/s).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 from plants.distributed import DistributedPlant, StringSection
 from plants.friction import FrictionLaw
@@ -22,7 +25,8 @@ from plants.topdrive import TopDrive
 from plants.validation import ConfigError, require_positive
 from plants.well import StringFriction, Survey
 
-__all__ = ["COLLARS", "well_b_defaults", "build_well_b", "WELL_B_SURVEY"]
+__all__ = ["COLLARS", "well_b_defaults", "build_well_b", "build_well_b_lumped", "build_well_b_two_dof",
+           "well_b_lumped_defaults", "WELL_B_SURVEY"]
 
 #: Their four collar sections: (length [m], OD [m], ID [m]).
 COLLARS = ((48.700, 0.150473, 0.096207), (114.800, 0.187322, 0.098912), (56.700, 0.209550, 0.071438),
@@ -62,7 +66,7 @@ def well_b_defaults(phase=None) -> dict:
         "string_friction.mu_static": 0.3,
         "string_friction.kinetic_ratio": 0.65,
         "string_friction.speed_band": 1.5,
-        "bit.inertia": 1.0,
+        "bit.inertia": 20.0,
         "bit.damping": 0.0,
         "bit.radius": 0.155575,
         "friction.mu_static": 0.8,
@@ -91,3 +95,19 @@ def build_well_b(name: str, params: dict) -> DistributedPlant:
     return DistributedPlant(name, TopDrive(**group("top_drive")), (pipe, collars), Bit(**group("bit")),
                             FrictionLaw(**group("friction")), survey, StringFriction(**group("string_friction")),
                             params["cells"], tuple(params.items()))
+
+
+def well_b_lumped_defaults(phase=None) -> dict:
+    """:func:`well_b_defaults` and the number of disks (the top drive and the bit included) of the lumped model."""
+    return {**well_b_defaults(phase), "n_dof": 200}
+
+
+def build_well_b_lumped(name: str, params: dict):
+    """Well B as the N-DOF lumped chain of its sections (:meth:`plants.distributed.DistributedPlant.lumped`)."""
+    rest = {k: v for k, v in params.items() if k != "n_dof"}
+    return replace(build_well_b(name, rest).lumped(params["n_dof"]), name=name, parameters=tuple(params.items()))
+
+
+def build_well_b_two_dof(name: str, params: dict):
+    """Well B as a designer's 2-DOF model (:meth:`plants.distributed.DistributedPlant.two_dof`)."""
+    return replace(build_well_b(name, params).two_dof(), name=name)

@@ -173,3 +173,35 @@ def test_continuum_modes_by_transfer_matrices():
         ours = natural_frequencies(well, 4, fixed_top=fixed)
         lumped = natural_frequencies(well.lumped(), 4, fixed_top=fixed)
         assert np.allclose(ours, lumped, rtol=5e-4, atol=0.0), (ours, lumped)
+
+
+@pytest.mark.timeout(60)
+def test_the_models_a_designer_derives_keep_the_strings_totals():
+    """The 2-DOF and the 200-DOF derived from Well B: the same static stiffness 1/Σ l/(G·J) and total inertia
+    (top drive, pipe, BHA, bit) as the distributed string, computed here from the section data."""
+    well = build_plant("aarsnes-shor-well-b", None)
+    compliance = sum(s.length / (s.shear_modulus * s.polar_moment) for s in well.sections)
+    inertia = well.top_drive.inertia + well.bit.inertia + sum(s.density * s.polar_moment * s.length
+                                                              for s in well.sections)
+    for name in ("well-b-2dof", "well-b-200dof"):
+        lumped = build_plant(name, None)
+        stiffness = 1.0 / sum(1.0 / k for k in lumped.chain.stiffness)
+        assert stiffness == pytest.approx(1.0 / compliance, rel=1e-12), name
+        assert lumped.disk_arrays()[0].sum() == pytest.approx(inertia, rel=1e-12), name
+    two = build_plant("well-b-2dof", None)
+    pipe = well.sections[0].density * well.sections[0].polar_moment * well.sections[0].length
+    assert two.top_drive.inertia == pytest.approx(well.top_drive.inertia + pipe / 2, rel=1e-12)
+
+
+@pytest.mark.timeout(60)
+def test_the_set_point_filter_is_first_order():
+    """The start-up scenario's set-point, ω_D·(1 − e^(−t/1 s)) against the closed form, and a linear ramp."""
+    from workbench.sim.scenarios import setpoint
+
+    scenario = get_scenario("aarsnes-shor-startup")
+    reference = setpoint(scenario)
+    omega = 40 * math.pi / 30
+    for t in (0.0, 0.5, 1.0, 3.0):
+        assert reference(t) == pytest.approx(omega * (1 - math.exp(-t)), rel=1e-14, abs=1e-15)
+    ramped = apply_scenario_overrides(scenario, {"setpoint_filter": 0.0, "setpoint_ramp": 2.0})
+    assert setpoint(ramped)(1.0) == pytest.approx(omega / 2) and setpoint(ramped)(5.0) == pytest.approx(omega)

@@ -225,6 +225,8 @@ BAD = [
      '[verdict]\nssi_max = 0.2\n', ["verdict", "ssi_max", "unknown key", "omega_td_oscillation"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
      '[verdict]\nssi = -0.2\n', ["verdict.ssi", "-0.2", "> 0"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof", dt = 0}]\ncontrollers = [{name = "pi"}]\n',
+     ["plants[0].dt", "0", "> 0"]),
 ]
 
 
@@ -326,3 +328,27 @@ def test_code_fingerprint_follows_the_source(tmp_path):
 
     assert same.strip() == code_fingerprint()
     assert changed.strip() != same.strip()
+
+
+def test_a_plants_own_step_is_used_and_changes_only_its_cases(tmp_path):
+    """``dt`` of a ``[[plants]]`` entry: that plant's cases run at it (the recorded step says so), their ids change, the
+    other plant's cases keep theirs."""
+    base = _write(tmp_path)
+    stepped = tmp_path / "stepped.toml"
+    stepped.write_text(base.read_text().replace('set = { n_dof = 10 }', 'set = { n_dof = 10 }\ndt = 5e-4'))
+    before, after = study.plan(study.load(base)), study.plan(study.load(stepped))
+    ids = {c.plant: set() for c in before}
+    for c in before:
+        ids[c.plant].add(c.id)
+    new = {c.plant: set() for c in after}
+    for c in after:
+        new[c.plant].add(c.id)
+    assert new["two-dof"] == ids["two-dof"] and not new["multi-dof"] & ids["multi-dof"]
+    case = next(c for c in after if c.plant == "multi-dof" and c.controller == "soft-speed")
+    from workbench.study.runner import _run_case
+
+    record = _run_case({**case.recipe, "duration": 1.0, "window": 0.5})
+    assert record["status"] == "ok", record.get("error")
+    assert record["dt"] == 5e-4 and case.config["dt"] == 5e-4
+    other = next(c for c in after if c.plant == "two-dof" and c.controller == "soft-speed")
+    assert _run_case({**other.recipe, "duration": 1.0, "window": 0.5})["dt"] == 1e-3

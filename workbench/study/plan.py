@@ -122,11 +122,13 @@ def _plan(spec: StudySpec) -> list[Case]:
             "duration": spec.duration,
             "window": spec.window,
         }
+        if plant.dt is not None:  # (only then: the other cases keep their ids)
+            config["dt"] = plant.dt
         recipe = {
             "plant": entry, "design": _entry(design) if design else None,
             "controller": controller.name, "settings": dict(controller.settings),
             "scenario": scenario_name, "scenario_overrides": scenario_over, "plant_overrides": plant_over,
-            "duration": spec.duration, "window": spec.window,
+            "duration": spec.duration, "window": spec.window, "dt": plant.dt,
         }
         cases.append(Case(_digest(config), plant.label, controller.label, controller.design or "",
                           scenario.name, grid, recipe, config))

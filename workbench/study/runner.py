@@ -84,12 +84,14 @@ def _run_case(recipe: dict) -> dict:
             controller = build_nmpc(plant, scenario, recipe["settings"], model_plant=design)
         else:
             controller = build_controller(recipe["controller"], design or plant, scenario, recipe["settings"])
-        result = simulate(plant, scenario, controller, duration=recipe["duration"])
+        step = {} if recipe.get("dt") is None else {"dt": recipe["dt"]}
+        result = simulate(plant, scenario, controller, duration=recipe["duration"], **step)
         every = max(1, round(SERIES_INTERVAL / (result.t[1] - result.t[0])))
         series = {"t": result.t[::every].tolist(), **{k: result[k][::every].tolist() for k in _SERIES}}
         metrics = all_metrics(result, recipe["window"])
         return {"status": "ok", "metrics": metrics, "diagnostics": result.diagnostics,
-                "loop": result.config["simulation"]["loop"], "omega_d": scenario.omega_d,
+                "loop": result.config["simulation"]["loop"], "dt": result.config["simulation"]["dt"],
+                "omega_d": scenario.omega_d,
                 "omega_d_source": scenario.omega_d_source, "series": series,
                 "wall_time": time.perf_counter() - start}
     except Exception as error:  # noqa: BLE001 - a failed case is recorded and the study goes on

@@ -11,6 +11,7 @@
     name = "two-dof"            # a catalog name or "rom"; or file = "plant_files/x.toml"
     label = "two-dof"           # optional (default: the name or the file's stem)
     set = { "rom.order" = 16 }  # optional overrides (the keys of --set)
+    dt = 2.5e-4                 # optional: the simulation step of this plant [s] (default 0.001)
 
     [[controllers]]
     name = "soft-speed"
@@ -45,18 +46,20 @@ __all__ = ["PlantEntry", "ControllerEntry", "StudySpec", "load_study"]
 
 _TOP = ("name", "description", "duration", "window", "reference", "scenarios", "plants", "controllers", "grid",
         "verdict")
-_PLANT = ("name", "file", "label", "set")
+_PLANT = ("name", "file", "label", "set", "dt")
 _CONTROLLER = ("name", "label", "design", "set")
 
 
 @dataclass(frozen=True)
 class PlantEntry:
-    """A plant of the study: ``kind`` catalog | rom | file, ``name`` (or path), ``overrides``."""
+    """A plant of the study: ``kind`` catalog | rom | file, ``name`` (or path), ``overrides``; ``dt`` its simulation
+    step [s] (None: the simulator's default)."""
 
     label: str
     kind: str
     name: str
     overrides: tuple  # ((key, value), ...)
+    dt: float | None = None
 
 
 @dataclass(frozen=True)
@@ -111,7 +114,8 @@ def _plant(path: Path, i: int, table: dict) -> PlantEntry:
         if name != "rom" and name not in PLANTS:
             raise ConfigError(f"{where}.name = {name!r}: unknown; expected one of {', '.join([*PLANTS, 'rom'])}")
         kind, label = ("rom" if name == "rom" else "catalog"), name
-    return PlantEntry(str(table.get("label", label)), kind, name, _settings(where, table.get("set", {})))
+    dt = require_positive(f"{where}.dt", table["dt"]) if "dt" in table else None
+    return PlantEntry(str(table.get("label", label)), kind, name, _settings(where, table.get("set", {})), dt)
 
 
 def _controller(path: Path, i: int, table: dict, labels: set) -> ControllerEntry:
