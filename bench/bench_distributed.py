@@ -17,6 +17,7 @@ import numpy as np
 import plants
 from controllers.industrial import build_pi
 from plants.drive import DriveLimits
+from bench_closed_loop import _best_of
 from wave_numpy import run_numpy
 from workbench.sim.loop import simulate
 from workbench.sim.scenarios import get_scenario
@@ -35,15 +36,6 @@ def _run(plant, scenario, duration, dt=DT):
     controller = build_pi(plant, dt=0.01, kp=38e3, ki=100e3)
     return simulate(plant, scenario, controller, dt=dt, duration=duration,
                     drive_limits=DriveLimits(torque_rate_limit=1e9))
-
-
-def _best_of(fn, repeats=3):
-    best = np.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def main() -> None:

@@ -24,7 +24,7 @@ from plants.chain import Chain
 from plants.drive import DriveLimits, drive_closed
 from plants.friction import FrictionLaw
 from plants.plant import Bit, LumpedPlant, _hashable
-from plants.sections import PipeSection, chain_from_sections
+from plants.sections import PipeSection, TorsionalProperties, chain_from_sections
 from plants.topdrive import TopDrive
 from plants.validation import ConfigError, require_memory, require_nonnegative, require_positive
 from plants.well import VERTICAL, StringFriction, Survey, static_torque_per_metre
@@ -43,7 +43,7 @@ _FRICTION_QUADRATURE = 8
 
 
 @dataclass(frozen=True)
-class StringSection:
+class StringSection(TorsionalProperties):
     """A uniform tube of the string: length [m], polar moment J [m⁴], cross-section area [m²], outer
     radius [m] (where it touches the hole), shear modulus G [Pa], density ρ [kg/m³] and distributed
     viscous damping κ [1/s] (damping torque ρ·J·κ·ω per metre)."""
@@ -74,16 +74,6 @@ class StringSection:
         polar = math.pi * (outer_diameter**4 - inner_diameter**4) / 32.0
         area = math.pi * (outer_diameter**2 - inner_diameter**2) / 4.0
         return cls(length, polar, area, outer_diameter / 2.0, shear_modulus, density, damping, label)
-
-    @property
-    def wave_speed(self) -> float:
-        """c = sqrt(G/ρ) [m/s]."""
-        return math.sqrt(self.shear_modulus / self.density)
-
-    @property
-    def impedance(self) -> float:
-        """Z = J·sqrt(G·ρ) [N·m·s/rad]."""
-        return self.polar_moment * math.sqrt(self.shear_modulus * self.density)
 
     @property
     def travel_time(self) -> float:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from plants.chain import Chain
 from plants.validation import ConfigError, require_dense_states, require_finite, require_nonnegative, require_positive
 
-__all__ = ["PipeSection", "chain_from_sections", "tube_polar_moment", "STEEL_WAVE_SPEED"]
+__all__ = ["PipeSection", "TorsionalProperties", "chain_from_sections", "tube_polar_moment", "STEEL_WAVE_SPEED"]
 
 #: Torsional wave speed of the paper's steel, sqrt(G/ρ) with G = 79.6 GPa, ρ = 7850 kg/m³ [m/s].
 STEEL_WAVE_SPEED = math.sqrt(79.6e9 / 7850.0)
@@ -33,8 +33,27 @@ def tube_polar_moment(outer_diameter: float, inner_diameter: float, field: str =
     return math.pi * (outer_diameter**4 - inner_diameter**4) / 32.0
 
 
+class TorsionalProperties:
+    """What a uniform tube's polar moment ``polar_moment`` [m⁴], shear modulus ``shear_modulus`` [Pa] and density
+    ``density`` [kg/m³] give: its wave speed and impedance (shared by the lumped and the distributed sections)."""
+
+    polar_moment: float
+    shear_modulus: float
+    density: float
+
+    @property
+    def wave_speed(self) -> float:
+        """c = sqrt(G/ρ) [m/s]."""
+        return math.sqrt(self.shear_modulus / self.density)
+
+    @property
+    def impedance(self) -> float:
+        """Z = I_p·sqrt(G·ρ) [N·m·s/rad]."""
+        return self.polar_moment * math.sqrt(self.shear_modulus * self.density)
+
+
 @dataclass(frozen=True)
-class PipeSection:
+class PipeSection(TorsionalProperties):
     """A uniform tube: length [m], polar moment I_p [m⁴], shear modulus G [Pa],
     density ρ [kg/m³], number of lumped disks, Kelvin–Voigt d [s], ground
     (mud) damping per disk [N·m·s/rad]."""
@@ -59,16 +78,6 @@ class PipeSection:
         require_dense_states(f"{self.label}.elements = {self.elements!r}", int(elements))  # before any list is built
         require_nonnegative(f"{self.label}.damping", self.damping)
         require_nonnegative(f"{self.label}.ground_damping", self.ground_damping)
-
-    @property
-    def wave_speed(self) -> float:
-        """c = sqrt(G/ρ) [m/s]."""
-        return math.sqrt(self.shear_modulus / self.density)
-
-    @property
-    def impedance(self) -> float:
-        """Z = I_p·sqrt(G·ρ) [N·m·s/rad]."""
-        return self.polar_moment * math.sqrt(self.shear_modulus * self.density)
 
     @property
     def stiffness(self) -> float:

@@ -121,7 +121,7 @@ def test_well_b_startup_matches_aarsnes_shor():
     """Their case as their code has it (the BHA's polar moment with its extra π, MODEL.md §8; κ as their code's
     viscous term amounts to): the surface torque over the last 30 s within 10 % of theirs in mean, minimum and
     maximum, the bit's peak speed too; and within the analytic bounds τ_min = τ_max·(1 − 2·(1 − 0.65)) and
-    τ_max = ∫ f_s dx, beyond them by at most the PI's own overshoot (measured: 2 % below τ_min, 20 % above τ_max;
+    τ_max = ∫ f_s dx, beyond them by at most the PI's own overshoot (measured: 0.1 % below τ_min, 20 % above τ_max;
     theirs: 5 % above τ_min, 28 % above τ_max)."""
     their_polar = math.pi * build_plant("aarsnes-shor-well-b", None).sections[1].polar_moment
     plant, _, result = _well_b_startup({"bha.polar_moment": their_polar})
@@ -131,7 +131,7 @@ def test_well_b_startup_matches_aarsnes_shor():
     torque = result.signals["torque_td"][last]
     ours = {"mean": torque.mean(), "min": torque.min(), "max": torque.max(),
             "bit_peak": result.signals["omega_bit"][last].max()}
-    for key, value in ours.items():  # measured: −6.6 %, −6.3 %, −5.7 %, +0.2 %
+    for key, value in ours.items():  # measured: −6.6 %, −4.5 %, −5.8 %, +0.2 %
         assert abs(value / AARSNES_SHOR_WELL_B[key] - 1.0) < 0.10, (key, value, AARSNES_SHOR_WELL_B[key])
     tau_min = tau_max * (1.0 - 2.0 * (1.0 - 0.65))
     assert 0.95 * tau_min < ours["min"] < tau_max < ours["max"] < 1.3 * tau_max
@@ -205,3 +205,24 @@ def test_the_set_point_filter_is_first_order():
         assert reference(t) == pytest.approx(omega * (1 - math.exp(-t)), rel=1e-14, abs=1e-15)
     ramped = apply_scenario_overrides(scenario, {"setpoint_filter": 0.0, "setpoint_ramp": 2.0})
     assert setpoint(ramped)(1.0) == pytest.approx(omega / 2) and setpoint(ramped)(5.0) == pytest.approx(omega)
+
+
+@pytest.mark.timeout(120)
+def test_second_order_convergence_where_the_interior_is_exact():
+    """A uniform section whose travel time is a whole number of steps at every resolution (0.8 s): the transport is
+    exact, so what converges is the top drive's and the bit's steps (first-order hold of the arriving invariant)
+    and the damping lumped at the nodes — second order. Bit speed after 4 s of a 5 kN·m torque step, cell steps
+    4 ms / 1, 2, 4, 8, 16 against 4 ms / 32: measured orders 2.02, 2.02, 2.07, 2.32; asserted >= 1.8 on the first
+    three. (Several sections add the rounding of each travel time to whole steps: first order, irregular in N.)"""
+    scenario = apply_scenario_overrides(get_scenario("aarsnes-shor-startup"),
+                                        {"torque": 5000.0, "duration": 4.0, "setpoint_filter": 0.0})
+    pipe = StringSection.tube(0.8 * math.sqrt(61e9 / 7850.0), 0.146529, 0.123024, 61e9, 7850.0, 0.05)
+    speeds = {}
+    for per in (1, 2, 4, 8, 32):
+        dt = 0.004 / per
+        plant = DistributedPlant("uniform", TopDrive("torque", 2900.0, 0.0), (pipe,), Bit(270.0, 0.0, 0.15),
+                                 cells=round(0.8 / dt))
+        speeds[per] = simulate(plant, scenario, dt=dt, record_interval=0.004)["omega_bit"][-1]
+    errors = [abs(speeds[p] - speeds[32]) for p in (1, 2, 4, 8)]
+    orders = [math.log2(errors[i] / errors[i + 1]) for i in range(3)]
+    assert all(order >= 1.8 for order in orders), orders

@@ -145,8 +145,10 @@ def apply_scenario_overrides(scenario: Scenario, overrides: dict) -> Scenario:
                 raise ConfigError(f"{key} = {value!r}: expected true or false")
             changes[field] = value
             continue
-        check = {"wob": require_nonnegative, "duration": require_positive,
-                 "setpoint_filter": require_nonnegative, "setpoint_ramp": require_nonnegative}.get(field, require_finite)
+        on_bottom = overrides.get("on_bottom", scenario.on_bottom)
+        check = {"wob": require_positive if on_bottom is not False else require_nonnegative,
+                 "duration": require_positive, "setpoint_filter": require_nonnegative,
+                 "setpoint_ramp": require_nonnegative}.get(field, require_finite)
         changes[field] = check(key, value) * scale
         if field in _LIMITS:  # named as typed, in the unit typed
             _bounded(key, changes[field] / scale, _LIMITS[field] / scale, _UNITS[key])
