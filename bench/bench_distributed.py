@@ -49,7 +49,7 @@ def main() -> None:
     ours = result.signals["torque_surface"][1:]
     agreement = float(np.max(np.abs(ours - surface)) / np.max(np.abs(surface)))
     cells = grid_for(plant, DT)[1].n_cells
-    compiled = _best_of(lambda: _run(plant, scenario, DURATION))
+    compiled = _best_of(lambda: _run(plant, scenario, DURATION), repeats=5)
     print(f"\n### Distributed string: {DURATION:g} s of Well B's start-up ({cells} cells, "
           f"loop step {DT * 1e3:.3f} ms), one core\n")
     print("| implementation | wall [s] | speed-up | target |")

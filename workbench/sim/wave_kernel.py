@@ -41,7 +41,7 @@ STATUS_EVENTS = 2
 #: A compiled controller's command was not finite.
 STATUS_COMMAND = 4
 #: The ``energy`` array's entries [J]: dissipated by the friction along the string, by the string's viscous
-#: (these two the kernel keeps per node, as power sums over the steps: :func:`_interior`; the engine adds them up)
+#: (these two the kernel keeps per node, as power sums over the steps, ``_interior``; the engine adds them up)
 #: damping, by the bit's friction, by the bit's and the top drive's viscous damping to ground; and the work the
 #: top drive's torque did on the main shaft (all by the trapezoid rule over each step, but the nodes' exact sums).
 ENERGY_TERMS = ("string_friction", "string_viscous", "bit_friction", "bit_viscous", "top_drive_viscous", "work_in")
@@ -240,7 +240,7 @@ def advance(n_steps, h, t0, u, st, grid, td, bitp, fr, on_bottom, band, rec, log
 
     ``st``: (w⁺ [n], w⁻ [n], node speeds [n+1], top-drive state, scalars: bit speed, bit stuck flag, bit
     friction, twist, arrived w⁺ at the bit, arrived w⁻ at the top, step counter; then two work arrays); ``grid``: (impedance [n],
-    static torque [n+1], kinetic torque [n+1], the node arrays of :func:`_interior`); ``td``: (Φ, Γ_u, Γ_B0, Γ_B1, (kind,
+    static torque [n+1], kinetic torque [n+1], the node arrays of ``_interior``); ``td``: (Φ, Γ_u, Γ_B0, Γ_B1, (kind,
     torque gain, damping), Z_0); ``bitp``: (e, p1, p2, a, 1/J) for the step; ``fr``: (T_s, T_c∞, γ, D_v) at the
     scenario's WOB; ``rec``: (every, Y, F, S, row counter); ``log``: (events, count); ``prof``: (the step counts
     at which to keep a profile, ascending; rows of node speeds, rows of torques, row counter). Returns (status, time)."""
