@@ -38,8 +38,10 @@ LINEAR_DISKS = 200
 MAX_CELLS = 10_000_000
 #: Bytes a cell costs: its characteristic values, node arrays and the cell layout while it is built.
 BYTES_PER_CELL = 400.0
-#: Sub-samples per cell for the integral of the friction along the string.
+#: Sub-intervals of the trapezoid rule for the friction along the string over one piece of it ...
 _FRICTION_QUADRATURE = 8
+#: ... and the longest piece [m] when the whole string is integrated.
+_FRICTION_PIECE = 0.5
 
 
 @dataclass(frozen=True)
@@ -134,21 +136,12 @@ class DistributedPlant:
 
     def static_friction_torque(self) -> float:
         """τ_max = ∫ f_s dx over the string [N·m]: the torque that turns the whole string off bottom."""
-        return float(sum(self._friction_integral(s, a, a + s.length) for s, a in zip(self.sections, self._tops())))
-
-    def _tops(self) -> list[float]:
-        tops, depth = [], 0.0
+        total, top = 0.0, 0.0
         for s in self.sections:
-            tops.append(depth)
-            depth += s.length
-        return tops
-
-    def _friction_integral(self, section: StringSection, lo: float, hi: float) -> float:
-        n = max(_FRICTION_QUADRATURE, int(math.ceil((hi - lo) / 0.5)))
-        x = np.linspace(lo, hi, n + 1)
-        f = static_torque_per_metre(self.well, self.string_friction, x, section.area, section.outer_radius,
-                                    section.density)
-        return float(np.sum((f[1:] + f[:-1]) * np.diff(x)) / 2.0)
+            edges = np.linspace(top, top + s.length, int(math.ceil(s.length / _FRICTION_PIECE)) + 1)
+            total += float(np.sum(_friction_over(self, s, edges[:-1], edges[1:])))
+            top += s.length
+        return total
 
     def lumped(self, disks: int = LINEAR_DISKS) -> LumpedPlant:
         """The lumped chain of the same sections (``disks`` disks in all, the inner ones shared by length;
@@ -239,6 +232,17 @@ class WaveGrid:
         return len(self.impedance)
 
 
+def _friction_over(plant: DistributedPlant, section: StringSection, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """∫ f_s dx [N·m] over each interval [lo, hi] [m] of ``section`` (the trapezoid rule on sub-samples)."""
+    weights = np.ones(_FRICTION_QUADRATURE + 1)
+    weights[[0, -1]] = 0.5
+    weights /= _FRICTION_QUADRATURE
+    x = lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, _FRICTION_QUADRATURE + 1)
+    f = static_torque_per_metre(plant.well, plant.string_friction, x, section.area, section.outer_radius,
+                                section.density)
+    return (f @ weights) * (hi - lo)
+
+
 def cells_for(plant: DistributedPlant, dt_cell: float) -> list[int]:
     """Each section's cell count for the cell step ``dt_cell`` [s] (at least 1: a wave crosses one per step)."""
     return [max(1, round(s.travel_time / dt_cell)) for s in plant.sections]
@@ -267,16 +271,10 @@ def wave_grid(plant: DistributedPlant, dt_cell: float) -> WaveGrid:
     sec = np.array(sec_of)
     lo, hi = depth[:-1], depth[1:]
     mid = 0.5 * (lo + hi)
-    weights = np.ones(_FRICTION_QUADRATURE + 1)
-    weights[[0, -1]] = 0.5
-    weights /= _FRICTION_QUADRATURE
     for part_lo, part_hi, node in ((lo, mid, np.arange(n)), (mid, hi, np.arange(1, n + 1))):
-        # each half segment goes to its nearer node: the trapezoid rule on sub-samples of it
-        x = part_lo[:, None] + (part_hi - part_lo)[:, None] * np.linspace(0.0, 1.0, _FRICTION_QUADRATURE + 1)
-        for i, s in enumerate(plant.sections):
+        for i, s in enumerate(plant.sections):  # each half segment goes to its nearer node
             rows = sec == i
-            f = static_torque_per_metre(plant.well, plant.string_friction, x[rows], s.area, s.outer_radius, s.density)
-            np.add.at(static, node[rows], (f @ weights) * (part_hi - part_lo)[rows])
+            np.add.at(static, node[rows], _friction_over(plant, s, part_lo[rows], part_hi[rows]))
             np.add.at(viscous, node[rows], s.density * s.polar_moment * s.damping * (part_hi - part_lo)[rows])
     # The end nodes are the top drive and the bit, whose own laws act there: their half cells' friction
     # and damping go to the nearest string node (a shift of half a cell, so that the integral is kept).

@@ -17,6 +17,7 @@ Without ``[well]`` the well is vertical; without ``[string_friction]`` there is 
 from __future__ import annotations
 
 from plants.distributed import DistributedPlant, StringSection
+from plants.file_tables import COMMON_TABLES, check_top_drive
 from plants.friction import FrictionLaw
 from plants.plant import Bit
 from plants.topdrive import TopDrive
@@ -25,12 +26,10 @@ from plants.well import VERTICAL, StringFriction, Survey
 
 __all__ = ["distributed_from_table"]
 
-_DC_KEYS = ("inductance", "resistance", "motor_constant", "gear_ratio")
 _SECTION = (("length", "shear_modulus", "density"),
             ("outer_diameter", "inner_diameter", "polar_moment", "area", "outer_radius", "damping"))
 _TABLES = {
-    "bit": (("inertia", "damping", "radius"), ()),
-    "friction": (("mu_static", "mu_coulomb", "stribeck_decay"), ("velocity_threshold",)),
+    **COMMON_TABLES,
     "well": (("measured_depth", "inclination"), ("azimuth", "mud_density")),
     "string_friction": (("mu_static", "kinetic_ratio"), ("speed_band",)),
 }
@@ -62,8 +61,7 @@ def distributed_from_table(table: dict, where: str, default_name: str, parameter
     check_keys(where, table, ("kind", "top_drive", "string", "bit", "friction"),
                ("name", "well", "string_friction"))
     td = table["top_drive"]
-    dc = isinstance(td, dict) and td.get("kind") == "dc-motor"
-    check_keys(f"{where} [top_drive]", td, ("kind", "inertia", "damping") + (_DC_KEYS if dc else ()), ())
+    check_top_drive(where, td)
     for name, keys in _TABLES.items():
         if name in table:
             check_keys(f"{where} [{name}]", table[name], *keys)

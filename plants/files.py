@@ -21,6 +21,7 @@ from pathlib import Path
 
 from plants.chain import Chain
 from plants.distributed_files import distributed_from_table
+from plants.file_tables import COMMON_TABLES, check_top_drive
 from plants.friction import FrictionLaw
 from plants.plant import Bit, LumpedPlant
 from plants.sections import PipeSection, chain_from_sections, tube_polar_moment
@@ -29,11 +30,8 @@ from plants.validation import ConfigError, check_keys, read_toml
 
 __all__ = ["load_plant_file", "read_plant_table", "plant_from_table", "flatten_table", "apply_table_overrides"]
 
-_DC_KEYS = ("inductance", "resistance", "motor_constant", "gear_ratio")
 _SCHEMA = {
-    "top_drive": (("kind", "inertia", "damping"), _DC_KEYS),
-    "bit": (("inertia", "damping", "radius"), ()),
-    "friction": (("mu_static", "mu_coulomb", "stribeck_decay"), ("velocity_threshold",)),
+    **COMMON_TABLES,
     "chain": (("inertias", "stiffness", "damping"), ("ground_damping",)),
     "rom": ((), ("order", "tolerance", "channels", "of")),
 }
@@ -94,8 +92,7 @@ def plant_from_table(table: dict, where: str, default_name: str):
     table = {k: v for k, v in table.items() if k != "kind"}
     check_keys(where, table, ("top_drive", "bit", "friction"), ("name", "string", "chain", "rom"))
     td = table["top_drive"]
-    dc = isinstance(td, dict) and td.get("kind") == "dc-motor"
-    check_keys(f"{where} [top_drive]", td, ("kind", "inertia", "damping") + (_DC_KEYS if dc else ()), () if dc else ())
+    check_top_drive(where, td)
     for name in ("bit", "friction"):
         check_keys(f"{where} [{name}]", table[name], *_SCHEMA[name])
     try:

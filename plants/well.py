@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plants.chain import _numbers
 from plants.validation import ConfigError, require_finite, require_nonnegative, require_positive
 
 __all__ = ["Survey", "StringFriction", "static_torque_per_metre", "GRAVITY", "VERTICAL"]
@@ -87,12 +88,6 @@ class StringFriction:
         if not 0.0 < ratio <= 1.0:
             raise ConfigError(f"string_friction.kinetic_ratio = {self.kinetic_ratio!r}: expected a ratio in (0, 1]")
         require_positive("string_friction.speed_band", self.speed_band)
-
-
-def _numbers(field: str, values) -> tuple[float, ...]:
-    if isinstance(values, (int, float)):
-        raise ConfigError(f"{field} = {values!r}: expected a list of numbers")
-    return tuple(require_finite(f"{field}[{i}]", v) for i, v in enumerate(values))
 
 
 def static_torque_per_metre(survey: Survey, friction: StringFriction, md, area, outer_radius, density) -> np.ndarray:

@@ -143,7 +143,8 @@ def test_well_b_startup_matches_aarsnes_shor():
 def test_energy_balance_with_friction_along_the_string(on_bottom):
     """Work in by the top drive (from the recorded torque and speed, trapezoid at every step) equals what friction
     along the string, the viscous damping and the bit dissipated plus the energy stored at the end. Measured
-    residuals: 1.6e-6 off bottom, 2.5e-5 on bottom (100 kN); bound 2e-4, the issue's 0.5 % far above."""
+    residuals (the 20 kg·m² bit): 1.6e-5 off bottom, 1.4e-5 on bottom (100 kN); bound 2e-4, the issue's 0.5 % far
+    above."""
     over = {"on_bottom": True, "wob_kN": 100.0} if on_bottom else {}
     _, engine, result = _well_b_startup(scenario_overrides=over, record_interval=1e-3)
     power = result.signals["torque_td"] * result.signals["omega_td"]

@@ -98,7 +98,7 @@ class DistributedEngine:
             scal[0], scal[1] = x0[-1], 0.0
             scal[4], scal[5] = wp[-1], wm[0]
         om = np.zeros(n + 1)
-        self.state = (wp, wm, om, x, scal, np.zeros(len(x)), np.zeros(3))
+        self.state = (wp, wm, om, x, scal, np.zeros(len(x)))
         g = self.grid
         z_above = np.concatenate([[0.0], g.impedance])
         z_below = np.concatenate([g.impedance, [0.0]])

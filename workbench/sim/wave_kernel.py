@@ -239,7 +239,7 @@ def advance(n_steps, h, t0, u, st, grid, td, bitp, fr, on_bottom, band, rec, log
     """Advance ``n_steps`` steps of ``h`` [s] from ``t0`` at the held command ``u``.
 
     ``st``: (w⁺ [n], w⁻ [n], node speeds [n+1], top-drive state, scalars: bit speed, bit stuck flag, bit
-    friction, twist, arrived w⁺ at the bit, arrived w⁻ at the top, step counter; then two work arrays); ``grid``: (impedance [n],
+    friction, twist, arrived w⁺ at the bit, arrived w⁻ at the top, step counter; then the top drive's work array); ``grid``: (impedance [n],
     static torque [n+1], kinetic torque [n+1], the node arrays of ``_interior``); ``td``: (Φ, Γ_u, Γ_B0, Γ_B1, (kind,
     torque gain, damping), Z_0); ``bitp``: (e, p1, p2, a, 1/J) for the step; ``fr``: (T_s, T_c∞, γ, D_v) at the
     scenario's WOB; ``rec``: (every, Y, F, S, row counter); ``log``: (events, count); ``prof``: (the step counts
@@ -255,7 +255,6 @@ def advance(n_steps, h, t0, u, st, grid, td, bitp, fr, on_bottom, band, rec, log
     n = imp.shape[0]
     m = x.shape[0]
     xn = st[5]
-    bit_state = st[6]
     e_bit = 0.0
     done = int(scal[6])
     rec_left = every - done % every
@@ -286,12 +285,10 @@ def advance(n_steps, h, t0, u, st, grid, td, bitp, fr, on_bottom, band, rec, log
         # The bit: the arriving w⁺ goes from scal[4] to a1.
         a0 = scal[4]
         w_bit0 = scal[0]
-        bit_state[0], bit_state[1], bit_state[2] = scal[0], scal[1], scal[2]
-        spent = _bit_step(bit_state, a0, a1, bitp, fr, on_bottom, t, h, events, n_events, diag)
+        spent = _bit_step(scal, a0, a1, bitp, fr, on_bottom, t, h, events, n_events, diag)  # scal[0:3]: the bit
         if spent < 0.0:
             return 2, t
         e_bit += spent
-        scal[0], scal[1], scal[2] = bit_state[0], bit_state[1], bit_state[2]
         w_bit = scal[0]
         energy[3] += 0.5 * bitp[5] * (w_bit0 * w_bit0 + w_bit * w_bit) * h
         om[n] = w_bit
@@ -327,17 +324,14 @@ def advance_in(n_steps, substeps, h, st, grid, td, bitp, fr, on_bottom, band, re
                y_now, f_now, s_now):
     """:func:`advance` under a compiled controller (:mod:`workbench.sim.compiled_loop`): every ``program[0]``
     loop steps of ``substeps`` cell steps, from step 0, the controller samples the outputs (as the Python loop's
-    engine hands them over: :func:`record` into ``y_now``, the friction torque after them) and sets the held
+    engine hands them over: :func:`record` into ``y_now``) and sets the held
     input; record 0 is written at the first sample. Returns (status, time, the input then held)."""
     every = program[0]
     u = 0.0
     n_samples = -(-n_steps // every)
     for k in range(n_samples):
         record(0, u, st, td, grid, y_now, f_now, s_now)
-        seen = np.empty(y_now.shape[1] + 1)
-        seen[: y_now.shape[1]] = y_now[0]
-        seen[y_now.shape[1]] = f_now[0]
-        u, finite = sample(k, seen, program)
+        u, finite = sample(k, y_now[0], program)
         if not finite:
             return STATUS_COMMAND, k * every * substeps * h, u
         if k == 0:
