@@ -157,29 +157,86 @@ def _sum4(terms, m):
 
 
 @njit(cache=True, fastmath=_FAST)
-def _slip_update(z, a, bu, pep, pr, f0, f1, qa, terms):
+def _re_dot_split(qr, qi, zr, zi):
+    """:func:`_re_dot` of q and z held as real and imaginary parts."""
+    m = zr.shape[0]
+    n4 = m - m % 4
+    s0 = s1 = s2 = s3 = 0.0
+    for i in range(0, n4, 4):
+        s0 += qr[i] * zr[i] - qi[i] * zi[i]
+        s1 += qr[i + 1] * zr[i + 1] - qi[i + 1] * zi[i + 1]
+        s2 += qr[i + 2] * zr[i + 2] - qi[i + 2] * zi[i + 2]
+        s3 += qr[i + 3] * zr[i + 3] - qi[i + 3] * zi[i + 3]
+    for i in range(n4, m):
+        s0 += qr[i] * zr[i] - qi[i] * zi[i]
+    return (s0 + s1) + (s2 + s3)
+
+
+@njit(cache=True, fastmath=_FAST)
+def _slip_update(z, hot, f0, f1, terms):
     """z ← a∘z + bu + pep·f0 + pr·f1 (one slipping step); returns Re Σ qa·z of the new z without
     its f1 term (Re Σ qa·pr·f1, added by the caller), in four partial sums as :func:`_re_dot`.
-    The update loop writes each term into ``terms`` (at least as long as z): free of the sums'
-    dependency chains, it vectorises; :func:`_sum4` then sums them."""
-    m = z.shape[0]
+
+    The hot loop's layout: z = (Re z, Im z) and ``hot`` = (Re a, Im a, Re bu, Im bu, Re pep, Im pep,
+    Re pr, Im pr, Re qa, Im qa) as rows (:func:`_prepare`), so that the loop runs on real vectors. It
+    writes each mode's term into ``terms`` (at least as long as z): free of the sums' dependency chains,
+    it vectorises; :func:`_sum4` then sums them."""
+    m = z.shape[1]
     for i in range(m):
-        zb = a[i] * z[i] + bu[i] + pep[i] * f0
-        z[i] = zb + pr[i] * f1
-        terms[i] = qa[i].real * zb.real - qa[i].imag * zb.imag
+        xr = z[0, i]
+        xi = z[1, i]
+        ar = hot[0, i]
+        ai = hot[1, i]
+        br = ar * xr - ai * xi + hot[2, i] + hot[4, i] * f0
+        bi = ar * xi + ai * xr + hot[3, i] + hot[5, i] * f0
+        z[0, i] = br + hot[6, i] * f1
+        z[1, i] = bi + hot[7, i] * f1
+        terms[i] = hot[8, i] * br - hot[9, i] * bi
     return _sum4(terms, m)
 
 
 @njit(cache=True, fastmath=_FAST)
-def _stick_update(z, a, bu, qa, terms):
-    """z ← a∘z + bu (one stuck step); returns Re Σ qa·z of the new z, in four partial sums
-    (``terms`` as for :func:`_slip_update`)."""
-    m = z.shape[0]
+def _stick_update(z, hot, terms):
+    """z ← a∘z + bu (one stuck step); returns Re Σ qa·z of the new z, in four partial sums (the layout of
+    :func:`_slip_update`, ``hot`` = (Re a, Im a, Re bu, Im bu, Re qa, Im qa))."""
+    m = z.shape[1]
     for i in range(m):
-        zn = a[i] * z[i] + bu[i]
-        z[i] = zn
-        terms[i] = qa[i].real * zn.real - qa[i].imag * zn.imag
+        xr = z[0, i]
+        xi = z[1, i]
+        ar = hot[0, i]
+        ai = hot[1, i]
+        nr = ar * xr - ai * xi + hot[2, i]
+        ni = ar * xi + ai * xr + hot[3, i]
+        z[0, i] = nr
+        z[1, i] = ni
+        terms[i] = hot[4, i] * nr - hot[5, i] * ni
     return _sum4(terms, m)
+
+
+@njit(cache=True)
+def _split(z, parts):
+    """parts = (Re z, Im z)."""
+    for i in range(z.shape[0]):
+        parts[0, i] = z[i].real
+        parts[1, i] = z[i].imag
+
+
+@njit(cache=True)
+def _join(parts, z):
+    """z = parts[0] + i·parts[1]."""
+    for i in range(z.shape[0]):
+        z[i] = complex(parts[0, i], parts[1, i])
+
+
+@njit(cache=True)
+def _join_live(state, zs_split, zk_split):
+    """The current mode's complex modal state from the hot loop's split one (every other function reads
+    the complex state)."""
+    zs, zk, sc = state
+    if sc[0] == STICK:
+        _join(zk_split, zk)
+    else:
+        _join(zs_split, zs)
 
 
 @njit(cache=True)
@@ -249,23 +306,37 @@ def _project(x, cb, bf, cbe):
 
 
 @njit(cache=True, fastmath=_FAST)
-def _prepare(a, pb, pe, pr, q, u, qa, bu, pep):
-    """Per-call (command held) products for the hot loop: qa = q∘a, bu = pb·u, pep = pe − pr,
-    and the scalars Re Σ q·bu, Re Σ q·pe, Re Σ q·pr (the row q read through the step) and
-    Re Σ qa·pr (the end friction's share of the next step's Re Σ qa·z)."""
-    c_bu = 0.0
-    c_pe = 0.0
-    c_pr = 0.0
-    c_qpr = 0.0
+def _prepare(a, pb, pe, pr, q, qa, hot):
+    """The hot loop's coefficients that do not depend on the command (:func:`_slip_update`'s ``hot``: a,
+    pep = pe − pr, pr, qa = q∘a) and the scalars Re Σ q·pb (times the command: its share of the row q
+    read through the step), Re Σ q·pe, Re Σ q·pr and Re Σ qa·pr (the end friction's share of the next
+    step's Re Σ qa·z), each in four partial sums as :func:`_re_dot`. With ``hot`` of 6 rows, the stuck
+    form's (a, bu, qa; pe and pr are zero)."""
+    stuck = hot.shape[0] == 6
+    row_qa = 4 if stuck else 8
     for i in range(a.shape[0]):
         qa[i] = q[i] * a[i]
+        hot[0, i] = a[i].real
+        hot[1, i] = a[i].imag
+        hot[row_qa, i] = qa[i].real
+        hot[row_qa + 1, i] = qa[i].imag
+        if not stuck:
+            pep = pe[i] - pr[i]
+            hot[4, i] = pep.real
+            hot[5, i] = pep.imag
+            hot[6, i] = pr[i].real
+            hot[7, i] = pr[i].imag
+    return _re_dot(q, pb), _re_dot(q, pe), _re_dot(q, pr), _re_dot(qa, pr)
+
+
+@njit(cache=True, fastmath=_FAST)
+def _hold(pb, u, bu, hot):
+    """bu = pb·u: the held command's input over a step, also into the hot rows 2 and 3 (recomputed at each
+    new command)."""
+    for i in range(pb.shape[0]):
         bu[i] = pb[i] * u
-        pep[i] = pe[i] - pr[i]
-        c_bu += (q[i] * bu[i]).real
-        c_pe += (q[i] * pe[i]).real
-        c_pr += (q[i] * pr[i]).real
-        c_qpr += (qa[i] * pr[i]).real
-    return c_bu, c_pe, c_pr, c_qpr
+        hot[2, i] = bu[i].real
+        hot[3, i] = bu[i].imag
 
 
 @njit(cache=True)
@@ -278,13 +349,22 @@ def _log_event(events, n_events, time, kind):
 
 @njit(cache=True, fastmath=_FAST)
 def _outputs(C, z, d_out, u, stuck, bit_out, out):
-    """out = Re(C·z) + d·u; the bit speed is exactly zero while stuck. Returns the sum of
-    the outputs before that (plain arithmetic: non-finite if any output is)."""
+    """out = Re(C·z) + d·u (each row's sum in the four partial sums of :func:`_re_dot`); the bit speed is
+    exactly zero while stuck. Returns the sum of the outputs before that (plain arithmetic: non-finite if
+    any output is)."""
     total = 0.0
+    m = z.shape[0]
+    n4 = m - m % 4
     for j in range(C.shape[0]):
-        acc = d_out[j] * u
-        for i in range(z.shape[0]):
-            acc += (C[j, i] * z[i]).real
+        s0 = s1 = s2 = s3 = 0.0
+        for i in range(0, n4, 4):
+            s0 += C[j, i].real * z[i].real - C[j, i].imag * z[i].imag
+            s1 += C[j, i + 1].real * z[i + 1].real - C[j, i + 1].imag * z[i + 1].imag
+            s2 += C[j, i + 2].real * z[i + 2].real - C[j, i + 2].imag * z[i + 2].imag
+            s3 += C[j, i + 3].real * z[i + 3].real - C[j, i + 3].imag * z[i + 3].imag
+        for i in range(n4, m):
+            s0 += C[j, i].real * z[i].real - C[j, i].imag * z[i].imag
+        acc = d_out[j] * u + ((s0 + s1) + (s2 + s3))
         out[j] = acc
         total += acc
     if stuck:
@@ -300,6 +380,17 @@ def _current_outputs(state, slip, stick, bit, u, out):
         _outputs(stick[8], zk, bit[0], u, True, bit[1], out)
     else:
         _outputs(slip[12], zs, bit[0], u, False, bit[1], out)
+
+
+@njit(cache=True, fastmath=_FAST)
+def _outputs_now(recorded, state, slip, stick, bit, u, rec, out):
+    """:func:`_current_outputs`, copied from the record row the last step wrote if it did (the same numbers)."""
+    if recorded:
+        Y, row = rec[2], rec[5][0] - 1
+        for j in range(out.shape[0]):
+            out[j] = Y[row, j]
+    else:
+        _current_outputs(state, slip, stick, bit, u, out)
 
 
 @njit(cache=True, fastmath=_FAST)
@@ -428,7 +519,8 @@ def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, 
 
     Arguments are grouped in tuples (see :class:`workbench.sim.modal_engine.ModalEngine`):
 
-    - ``state`` = (zs, zk, sc): slip/stick modal coordinates, sc = [mode, σ, T_f];
+    - ``state`` = (zs, zk, sc): slip/stick modal coordinates, sc = [mode, σ, T_f, carried, wa] (the last
+      two: whether wa holds Re Σ (q∘a)·z for the next step, kept from call to call; start with 0);
     - ``slip`` = (λ, b, e, a, p_b, p_e, p_r, q_b, q_te, V, w, W, C): the slipping modal form, its step
       coefficients for ``h``, the bit-speed and constraint-torque rows and the (weighted) output rows;
     - ``stick`` = (λ, b, a, p_b, q_te, V, w, W, C): the same for the stuck bit;
@@ -451,15 +543,17 @@ def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, 
 @njit(cache=True)
 def work_for(state, slip, stick):
     """The scratch arrays of :func:`advance_in` for these modal forms: the step coefficients the loop reads
-    (copies of the step's, replaced after a transition for the rest of the step and restored at its end)
-    and work vectors."""
+    (copies of the step's, replaced after a transition for the rest of the step and restored at its end),
+    the hot loop's coefficients and states split into real and imaginary parts (:func:`_slip_update`) and
+    work vectors."""
     zs, zk, _ = state
     ms, mk, n = zs.shape[0], zk.shape[0], slip[9].shape[0]
     c = np.complex128
     return (np.zeros(mk, dtype=c), np.empty(ms, dtype=c), np.empty(ms, dtype=c), np.empty(mk, dtype=c), np.empty(n),
             np.empty(mk, dtype=c), np.empty(mk, dtype=c), slip[3].copy(), slip[4].copy(), slip[5].copy(),
-            slip[6].copy(), stick[2].copy(), stick[3].copy(), np.empty(ms, c), np.empty(ms, c), np.empty(ms, c),
-            np.empty(mk, c), np.empty(mk, c), np.empty(mk, c), np.empty(max(ms, mk)))
+            slip[6].copy(), stick[2].copy(), stick[3].copy(), np.empty(ms, c), np.empty(ms, c), np.empty(mk, c),
+            np.empty(mk, c), np.empty((10, ms)), np.empty((6, mk)), np.empty((2, ms)), np.empty((2, mk)),
+            np.empty(max(ms, mk)))
 
 
 @njit(cache=True, fastmath=_FAST)
@@ -482,15 +576,22 @@ def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limit
     # path); after a transition they are recomputed for the rest of the step, then restored.
     # (allocated here, not passed in: the loop ran 10-15 % slower on the 2-DOF with its scratch arrays
     # coming from the caller)
-    (zero_e, zf, tmp_s, tmp_k, x, c_pe_k, c_pr_k, a_s, p_b, p_e, p_r, a_k, p_bk, qa_s, bu_s, pep_s, qa_k, bu_k,
-     pep_k, terms) = work_for(state, slip, stick)
+    (zero_e, zf, tmp_s, tmp_k, x, c_pe_k, c_pr_k, a_s, p_b, p_e, p_r, a_k, p_bk, qa_s, bu_s, qa_k, bu_k,
+     hot_s, hot_k, zs_split, zk_split, terms) = work_for(state, slip, stick)
     slip_work = (zf, tmp_s, x, max_root, diag)
     stick_work = (tmp_k, zero_e, x, max_root, diag)
-    c_bu, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
-    c_bu_k, _, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
+    c_pb, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, qa_s, hot_s)
+    c_pb_k = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, qa_k, hot_k)[0]
+    _hold(p_b, u, bu_s, hot_s)
+    _hold(p_bk, u, bu_k, hot_k)
+    _split(zs, zs_split)
+    _split(zk, zk_split)
     replaced = False
-    carried = False  # wa holds Re Σ (q∘a)·z of the current mode's state and step coefficients
-    wa = 0.0
+    # wa holds Re Σ (q∘a)·z of the current mode's state and the step's coefficients when ``carried``; it
+    # does not depend on the command, so it is carried over samples and from call to call (sc[3], sc[4]).
+    carried = sc[3] == 1.0
+    wa = sc[4]
+    recorded = False  # the last step wrote a record: y_now is that row
     next_sample = n_steps if program is None else 0  # the step at which the controller samples next
     t_call = t0  # where the current hold of u began (a sample), and its step
     first = 0
@@ -498,25 +599,29 @@ def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limit
         if step == next_sample and program is not None:
             next_sample += program[0]
             if step > 0:  # what the Python loop's advance call for the previous sample ends with
-                _current_outputs(state, slip, stick, bit, u, y_now)
+                if not recorded:
+                    _join_live(state, zs_split, zk_split)
+                _outputs_now(recorded, state, slip, stick, bit, u, rec, y_now)
                 if n_events[0] >= events.shape[0]:
                     return STATUS_EVENTS, t0 + step * h, u
             u, finite = sample(step // program[0], y_now, program)
             if not finite:
+                _join_live(state, zs_split, zk_split)
                 return STATUS_COMMAND, t0 + step * h, u
             if step == 0:
                 record_start(u, state, slip, stick, bit, rec)
-            c_bu, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
-            c_bu_k, _, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
-            carried = False
+            _hold(p_b, u, bu_s, hot_s)
+            _hold(p_bk, u, bu_k, hot_k)
             t_call = t0 + step * h
             first = step
         t_step = t_call + (step - first) * h
         remaining = h
+        recorded = False
         for sub in range(max_sub + 1):
             if remaining <= 1e-12 * h:
                 break
             if sub == max_sub:
+                _join_live(state, zs_split, zk_split)
                 return STATUS_SUBSTEPS, t_step, u
             t_here = t_step + (h - remaining)
             use_carry = carried and sub == 0
@@ -524,17 +629,20 @@ def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limit
             if sub > 0:
                 phi_coefficients(ls, remaining, bs, es, a_s, p_b, p_e, p_r)
                 phi_coefficients(lk, remaining, bk, zero_e, a_k, p_bk, c_pe_k, c_pr_k)
-                c_bu, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
-                c_bu_k, _, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
+                c_pb, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, qa_s, hot_s)
+                c_pb_k = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, qa_k, hot_k)[0]
+                _hold(p_b, u, bu_s, hot_s)
+                _hold(p_bk, u, bu_k, hot_k)
                 replaced = True
             if sc[0] == SLIP:
                 sigma = sc[1]
                 f0 = sc[2]
                 # ω_b at the end of the interval with the friction held at f0.
                 if not use_carry:
-                    wa = _re_dot(qa_s, zs)
-                wf = wa + c_bu + c_pe * f0
+                    wa = _re_dot_split(hot_s[8], hot_s[9], zs_split[0], zs_split[1])
+                wf = wa + c_pb * u + c_pe * f0
                 if not math.isfinite(wf):
+                    _join_live(state, zs_split, zk_split)
                     return STATUS_NONFINITE, t_here, u
                 # Implicit end friction: ω1 = wf + s2·(σ·T_c(σ·ω1) − f0). With Δ = ω1 − wf and
                 # T_c'' = −γ·T_c' (exponential law), to second order in Δ:
@@ -558,26 +666,33 @@ def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limit
                     w1, f1 = _end_friction_newton(wf, w1, f1, f0, sigma, s2, e_ref, fric, max_newton, diag)
                 if sigma * w1 > dv:  # the common case: still slipping at the end of the step
                     # and the next step's Re(q∘a·z), in the same pass (its f1 part apart)
-                    wa = _slip_update(zs, a_s, bu_s, pep_s, p_r, f0, f1, qa_s, terms) + c_qpr * f1
+                    wa = _slip_update(zs_split, hot_s, f0, f1, terms) + c_qpr * f1
                     carried = sub == 0
                     sc[2] = f1
                     remaining = 0.0
                     continue
+                _join(zs_split, zs)
                 remaining = _slip_into_band(remaining, t_here, u, f0, f1, a_s, bu_s, p_e, p_r, state, slip, stick,
                                             bit, fric, slip_work, log)
+                _split(zs, zs_split)
+                _split(zk, zk_split)
             else:
                 if not use_carry:
-                    wa = _re_dot(qa_k, zk)
-                te = wa + c_bu_k + te_cmd * u  # T_e at the end of the interval
+                    wa = _re_dot_split(hot_k[4], hot_k[5], zk_split[0], zk_split[1])
+                te = wa + c_pb_k * u + te_cmd * u  # T_e at the end of the interval
                 if not math.isfinite(te):
+                    _join_live(state, zs_split, zk_split)
                     return STATUS_NONFINITE, t_here, u
                 if abs(te) <= ts:
-                    wa = _stick_update(zk, a_k, bu_k, qa_k, terms)  # and the next step's Re(q∘a·z)
+                    wa = _stick_update(zk_split, hot_k, terms)  # and the next step's Re(q∘a·z)
                     carried = sub == 0
                     sc[2] = te
                     remaining = 0.0
                     continue
+                _join(zk_split, zk)
                 remaining = _break_away(remaining, t_here, u, te, state, slip, stick, bit, fric, stick_work, log)
+                _split(zs, zs_split)
+                _split(zk, zk_split)
         if replaced:  # coefficients were replaced after a transition: restore the step's
             a_s[:] = ad_s
             p_b[:] = pb_s
@@ -585,14 +700,17 @@ def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limit
             p_r[:] = pr_s
             a_k[:] = ad_k
             p_bk[:] = pb_k
-            c_bu, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, u, qa_s, bu_s, pep_s)
-            c_bu_k, _, _, _ = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, u, qa_k, bu_k, pep_k)
+            c_pb, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, qa_s, hot_s)
+            c_pb_k = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, qa_k, hot_k)[0]
+            _hold(p_b, u, bu_s, hot_s)
+            _hold(p_bk, u, bu_k, hot_k)
             replaced = False
         rec_state[0] += 1
         if rec_state[0] >= rec_every:
             rec_state[0] = 0
             row = rec_pos[0]
             if row < Y.shape[0]:
+                _join_live(state, zs_split, zk_split)
                 if sc[0] == STICK:
                     total = _outputs(Ck, zk, d_out, u, True, bit_out, Y[row])
                     S[row] = 1.0
@@ -601,11 +719,15 @@ def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limit
                     S[row] = 0.0
                 F[row] = sc[2]
                 rec_pos[0] = row + 1
+                recorded = True
                 # Every record also checks the state through all its outputs (the step itself
                 # checks only the bit-speed or constraint-torque row).
                 if not math.isfinite(total):
-                    return STATUS_NONFINITE, t_step, u
-    _current_outputs(state, slip, stick, bit, u, y_now)
+                    return STATUS_NONFINITE, t_step, u  # (the state joined just above)
+    _join_live(state, zs_split, zk_split)
+    _outputs_now(recorded, state, slip, stick, bit, u, rec, y_now)
+    sc[3] = 1.0 if carried else 0.0
+    sc[4] = wa
     if n_events[0] >= events.shape[0]:
         return STATUS_EVENTS, t0 + n_steps * h, u
     return STATUS_OK, t0 + n_steps * h, u

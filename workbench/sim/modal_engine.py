@@ -145,7 +145,7 @@ class ModalEngine:
         self.record_states = record_states
         zs = np.zeros(slip.lam.shape[0], dtype=complex)
         zk = np.zeros(stick.lam.shape[0], dtype=complex)
-        sc = np.array([kernel.STICK, 1.0, 0.0])
+        sc = np.array([kernel.STICK, 1.0, 0.0, 0.0, 0.0])
         if initial_state is not None:
             x0 = np.asarray(initial_state, dtype=float)
             if x0.shape != (self.n_states,) or not np.all(np.isfinite(x0)):
@@ -155,7 +155,7 @@ class ModalEngine:
                 raise ConfigError(f"initial_state: omega_bit = {w0!r}; expected a slipping bit, |omega_bit| > D_v")
             sigma = 1.0 if w0 > 0 else -1.0
             zs[:] = slip.W @ x0
-            sc[:] = (kernel.SLIP, sigma, sigma * self._sliding(w0))
+            sc[:3] = (kernel.SLIP, sigma, sigma * self._sliding(w0))
         self.Y = np.zeros((n_records, len(d_out)))
         self.F = np.zeros(n_records)
         self.S = np.zeros(n_records)
