@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 from workbench.analysis.verdict import CRITERIA, PASS, Thresholds, applies, failures
 
-__all__ = ["judge", "criterion_column", "Cell", "verdict_matrix", "findings", "MISMATCH_METRICS", "grid_columns"]
+__all__ = ["judge", "criterion_column", "Cell", "verdict_matrix", "findings", "MISMATCH_METRICS", "grid_columns",
+           "Row", "each_row"]
 
 #: Metrics whose largest difference from the reference the findings name: (metric, label, unit, scale).
 MISMATCH_METRICS = (
@@ -23,6 +24,23 @@ MISMATCH_METRICS = (
     ("torque_oscillation", "surface-torque oscillation", "", 1.0),
     ("saturation_fraction", "time at the torque limit", "% of the window", 100.0),
 )
+
+
+class Row(dict):
+    """One case of a frame as a mapping from column to value that also reads its columns as attributes
+    (``row.plant``, ``row["grid.wob_kN"]``)."""
+
+    def __getattr__(self, name):
+        try:
+            return self[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+
+def each_row(frame) -> list[Row]:
+    """The rows of ``frame`` in order, as :class:`Row` (what ``DataFrame.iterrows`` gives, 20-50× faster:
+    it builds a Series per row)."""
+    return [Row(r) for r in frame.to_dict("records")]
 
 
 def criterion_column(criterion) -> str:
@@ -41,7 +59,7 @@ def judge(frame, thresholds: Thresholds):
     apply (its metric is missing: no drive, no solver) or the run failed."""
     frame = frame.copy()
     verdicts, columns = [], {criterion_column(c): [] for c in CRITERIA}
-    for _, row in frame.iterrows():
+    for row in each_row(frame):
         metrics = {c.metric: row.get(c.metric) for c in CRITERIA}
         ok = row.status == "ok"
         failed = failures(metrics, thresholds) if ok else ()
@@ -90,7 +108,7 @@ def verdict_matrix(judged, reference: str, plants: list[str]) -> dict:
     """{(controller, scenario): [Cell per plant in ``plants`` order]} over the cases of ``judged``
     (:func:`judge`), each compared with ``reference`` case by case (same controller, scenario, grid point)."""
     grid = grid_columns(judged)
-    ref = {_key(r, grid): r.verdict for _, r in judged[judged.plant == reference].iterrows()}
+    ref = {_key(r, grid): r.verdict for r in each_row(judged[judged.plant == reference])}
     matrix = {}
     for (controller, scenario), group in judged.groupby(["controller", "scenario"], sort=False):
         cells = []
@@ -98,7 +116,7 @@ def verdict_matrix(judged, reference: str, plants: list[str]) -> dict:
             g = group[group.plant == plant]
             ran = g[g.status == "ok"]
             passed = int((ran.verdict == PASS).sum())
-            pairs = [(r.verdict, ref.get(_key(r, grid))) for _, r in ran.iterrows()]
+            pairs = [(r.verdict, ref.get(_key(r, grid))) for r in each_row(ran)]
             pairs = [(v, w) for v, w in pairs if w not in (None, "run failed")]
             disagree = sum((v == PASS) != (w == PASS) for v, w in pairs)
             single = len(g) == 1
@@ -132,9 +150,9 @@ def _misleads(judged, reference: str, plant: str, grid) -> str | None:
     if plant == reference:
         return None
     ok = judged[judged.status == "ok"]
-    ref = {_key(r, grid): r for _, r in ok[ok.plant == reference].iterrows()}
+    ref = {_key(r, grid): r for r in each_row(ok[ok.plant == reference])}
     optimistic, pessimistic, compared = [], [], 0
-    for _, r in ok[ok.plant == plant].iterrows():
+    for r in each_row(ok[ok.plant == plant]):
         base = ref.get(_key(r, grid))
         if base is None:
             continue
@@ -160,13 +178,13 @@ def _misleads(judged, reference: str, plant: str, grid) -> str | None:
 
 def _largest_mismatches(judged, reference: str, grid) -> list[str]:
     ok = judged[judged.status == "ok"]
-    ref = {_key(r, grid): r for _, r in ok[ok.plant == reference].iterrows()}
+    ref = {_key(r, grid): r for r in each_row(ok[ok.plant == reference])}
     out = []
     for metric, label, unit, scale in MISMATCH_METRICS:
         if metric not in ok.columns:
             continue
         best = None
-        for _, r in ok[ok.plant != reference].iterrows():
+        for r in each_row(ok[ok.plant != reference]):
             base = ref.get(_key(r, grid))
             if base is None:
                 continue

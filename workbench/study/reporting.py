@@ -21,7 +21,7 @@ import numpy as np
 
 from workbench.analysis.verdict import CRITERIA, PASS
 from workbench.study import report_html as web
-from workbench.study.findings import findings, grid_columns, judge, verdict_matrix
+from workbench.study.findings import each_row, findings, grid_columns, judge, verdict_matrix
 
 __all__ = ["collect", "write_report", "METRICS", "TIMINGS", "CASE_COLUMNS"]
 
@@ -91,18 +91,26 @@ def _percent(ratio) -> str:
     return "–" if math.isnan(ratio) else f"{100 * ratio:.1f} %"
 
 
+def _group_key(values) -> tuple:
+    """A grouping and sorting key of grid values: NaN as None, sorted last (as pandas' groupby sorts)."""
+    return tuple((True, 0) if v is None or (isinstance(v, float) and math.isnan(v)) else (False, v) for v in values)
+
+
 def _mismatch_rows(judged, reference):
-    """Per (controller, scenario, grid point): every plant's metrics next to the reference's."""
+    """Per (controller, scenario, grid point), in sorted order: every plant's metrics next to the reference's."""
     grid = grid_columns(judged)
-    ok = judged[judged.status == "ok"]
+    groups: dict = {}
+    for r in each_row(judged[judged.status == "ok"]):
+        groups.setdefault(_group_key([r.controller, r.scenario, *[r[g] for g in grid]]), []).append(r)
     rows = []
-    for key, group in ok.groupby(["controller", "scenario", *grid], sort=True, dropna=False):
-        ref = group[group.plant == reference]
-        if ref.empty:
+    for key in sorted(groups):
+        group = groups[key]
+        ref = next((r for r in group if r.plant == reference), None)
+        if ref is None:
             continue
-        ref = ref.iloc[0]
-        for _, r in group.iterrows():
-            cells = {"controller": key[0], "scenario": key[1], "grid": ", ".join(f"{g[5:]}={r[g]}" for g in grid),
+        for r in group:
+            cells = {"controller": r.controller, "scenario": r.scenario,
+                     "grid": ", ".join(f"{g[5:]}={r[g]}" for g in grid),
                      "plant": r.plant, "differs": (r.verdict == PASS) != (ref.verdict == PASS), "verdict": r.verdict,
                      "id": r.id}
             for m in METRICS:
@@ -137,7 +145,7 @@ def _figure_overlays(judged, out, figures: dict) -> None:
     for (controller, scenario), group in ok.groupby(["controller", "scenario"], sort=True):
         fig, axes = new_figure(3, 1, figsize=(8, 6.5), sharex=True)
         rates = {}
-        for _, r in group.iterrows():
+        for r in each_row(group):
             record = _stored(out, r.id)
             if record.get("fatigue"):
                 rates[r.plant] = {k: np.asarray(v) for k, v in record["fatigue"].items()}
@@ -192,7 +200,7 @@ def _figure_maps(judged, out, figures: dict, ssi_threshold: float) -> None:
             g = group[group.plant == plant]
             xs, ys = np.sort(g[xk].unique()), np.sort(g[yk].unique())
             z = np.full((len(ys), len(xs)), np.nan)
-            for _, r in g.iterrows():
+            for r in each_row(g):
                 z[np.searchsorted(ys, r[yk]), np.searchsorted(xs, r[xk])] = r.ssi
             ax = axes[0, i]
             mesh = ax.pcolormesh(xs, ys, np.clip(z, 0, 2), shading="nearest", cmap="magma_r", vmin=0, vmax=2)
@@ -225,7 +233,7 @@ def _design_matrix(judged):
         if group.design.nunique() < 2 and (group.design == "").all():
             continue
         cells = {}
-        for _, r in group.iterrows():
+        for r in each_row(group):
             cells.setdefault((r.design or "own plant", r.plant), []).append((r.verdict == PASS, float(r.ssi)))
         designs = sorted({d for d, _ in cells})
         plants = sorted({p for _, p in cells})
@@ -302,10 +310,10 @@ def write_report(spec, out, reference: str, command: str) -> Path:
     """Write cases.csv, figures, report.md and report.html into ``out``; returns the HTML path."""
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
-    frame = collect(out)
+    timed = collect(out, timings=True)  # each case's file read once (a case keeps its time series there)
+    frame = timed.drop(columns=[c for c in TIMINGS if c in timed.columns])
     judged = judge(frame, spec.verdict) if not frame.empty else frame
     judged.to_csv(out / "cases.csv", index=False, float_format="%.10g")
-    timed = collect(out, timings=True)
     if not timed.empty:
         columns = ["id", "plant", "controller", "scenario", *[c for c in TIMINGS if c in timed.columns]]
         timed[columns].to_csv(out / "timings.csv", index=False, float_format="%.6g")
@@ -359,7 +367,7 @@ def _markdown(c: _Contents) -> list[str]:
     failed = judged[judged.status != "ok"]
     if len(failed):
         md += ["## Failed cases", ""] + [f"- {r.plant} / {r.controller} / {r.scenario}: {r.error}"
-                                         for _, r in failed.iterrows()]
+                                         for r in each_row(failed)]
     md += ["", "## Provenance", ""] + _provenance(judged, c.command)
     return md
 
@@ -378,7 +386,7 @@ def _case_rows(judged) -> tuple[list[str], list[list]]:
     columns = ["controller", "scenario", *[g[5:] for g in grid], "plant", "verdict",
                *[header for metric, header, _ in CASE_COLUMNS if metric in judged.columns], "case"]
     rows = []
-    for _, r in judged.iterrows():
+    for r in each_row(judged):
         values = [r.controller, r.scenario, *[r[g] for g in grid], r.plant, r.verdict]
         for metric, _, scale in CASE_COLUMNS:
             if metric in judged.columns:
@@ -435,7 +443,7 @@ def _html(c: _Contents) -> str:
     if len(failed):
         body.append("<h2>Failed cases</h2>" + web.table("failed", ["plant", "controller", "scenario", "error"],
                                                         [[r.plant, r.controller, r.scenario, r.error]
-                                                         for _, r in failed.iterrows()], "Cases that did not run"))
+                                                         for r in each_row(failed)], "Cases that did not run"))
     body.append("<h2>Provenance</h2>" + "".join(f"<p>{web.inline(line)}</p>"
                                                 for line in _provenance(judged, c.command) if line))
     return web.page(f"Study: {spec.name}", body)
