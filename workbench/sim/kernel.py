@@ -348,23 +348,22 @@ def _log_event(events, n_events, time, kind):
 
 
 @njit(cache=True, fastmath=_FAST)
-def _outputs(C, z, d_out, u, stuck, bit_out, out):
-    """out = Re(C·z) + d·u (each row's sum in the four partial sums of :func:`_re_dot`); the bit speed is
-    exactly zero while stuck. Returns the sum of the outputs before that (plain arithmetic: non-finite if
-    any output is)."""
+def _outputs(CT, z, d_out, u, stuck, bit_out, out):
+    """out = Re(C·z) + d·u for the split state z = (Re z, Im z) and the output rows C as CT = (Re Cᵀ, Im Cᵀ)
+    (modes × outputs: each mode's contribution to every output is one vector operation, every output's
+    sum still runs over the modes in order); the bit speed is exactly zero while stuck. Returns the sum
+    of the outputs before that (plain arithmetic: non-finite if any output is)."""
+    n_out = out.shape[0]
+    for j in range(n_out):
+        out[j] = 0.0
+    for i in range(z.shape[1]):
+        zr = z[0, i]
+        zi = z[1, i]
+        for j in range(n_out):
+            out[j] = out[j] + CT[0, i, j] * zr - CT[1, i, j] * zi
     total = 0.0
-    m = z.shape[0]
-    n4 = m - m % 4
-    for j in range(C.shape[0]):
-        s0 = s1 = s2 = s3 = 0.0
-        for i in range(0, n4, 4):
-            s0 += C[j, i].real * z[i].real - C[j, i].imag * z[i].imag
-            s1 += C[j, i + 1].real * z[i + 1].real - C[j, i + 1].imag * z[i + 1].imag
-            s2 += C[j, i + 2].real * z[i + 2].real - C[j, i + 2].imag * z[i + 2].imag
-            s3 += C[j, i + 3].real * z[i + 3].real - C[j, i + 3].imag * z[i + 3].imag
-        for i in range(n4, m):
-            s0 += C[j, i].real * z[i].real - C[j, i].imag * z[i].imag
-        acc = d_out[j] * u + ((s0 + s1) + (s2 + s3))
+    for j in range(n_out):
+        acc = d_out[j] * u + out[j]
         out[j] = acc
         total += acc
     if stuck:
@@ -373,24 +372,17 @@ def _outputs(C, z, d_out, u, stuck, bit_out, out):
 
 
 @njit(cache=True, fastmath=_FAST)
-def _current_outputs(state, slip, stick, bit, u, out):
-    """The outputs now, at the held command ``u``, into ``out``."""
-    zs, zk, sc = state
-    if sc[0] == STICK:
-        _outputs(stick[8], zk, bit[0], u, True, bit[1], out)
-    else:
-        _outputs(slip[12], zs, bit[0], u, False, bit[1], out)
-
-
-@njit(cache=True, fastmath=_FAST)
-def _outputs_now(recorded, state, slip, stick, bit, u, rec, out):
-    """:func:`_current_outputs`, copied from the record row the last step wrote if it did (the same numbers)."""
+def _outputs_now(recorded, sc, zs_split, zk_split, slip, stick, bit, u, rec, out):
+    """The outputs now, at the held command ``u``, into ``out``: copied from the record row the last step
+    wrote if it did (the same numbers), else computed from the split state of the current mode."""
     if recorded:
         Y, row = rec[2], rec[5][0] - 1
         for j in range(out.shape[0]):
             out[j] = Y[row, j]
+    elif sc[0] == STICK:
+        _outputs(stick[8], zk_split, bit[0], u, True, bit[1], out)
     else:
-        _current_outputs(state, slip, stick, bit, u, out)
+        _outputs(slip[12], zs_split, bit[0], u, False, bit[1], out)
 
 
 @njit(cache=True, fastmath=_FAST)
@@ -406,7 +398,9 @@ def record_start(u, state, slip, stick, bit, rec):
         Y[0, bit_out] = 0.0
         S[0] = 1.0
     else:
-        _outputs(slip[12], zs, d_out, u, False, bit_out, Y[0])
+        parts = np.empty((2, zs.shape[0]))
+        _split(zs, parts)
+        _outputs(slip[12], parts, d_out, u, False, bit_out, Y[0])
         F[0] = sc[2]
 
 
@@ -521,9 +515,10 @@ def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, 
 
     - ``state`` = (zs, zk, sc): slip/stick modal coordinates, sc = [mode, σ, T_f, carried, wa] (the last
       two: whether wa holds Re Σ (q∘a)·z for the next step, kept from call to call; start with 0);
-    - ``slip`` = (λ, b, e, a, p_b, p_e, p_r, q_b, q_te, V, w, W, C): the slipping modal form, its step
-      coefficients for ``h``, the bit-speed and constraint-torque rows and the (weighted) output rows;
-    - ``stick`` = (λ, b, a, p_b, q_te, V, w, W, C): the same for the stuck bit;
+    - ``slip`` = (λ, b, e, a, p_b, p_e, p_r, q_b, q_te, V, w, W, CT): the slipping modal form, its step
+      coefficients for ``h``, the bit-speed and constraint-torque rows and the (weighted) output rows C as
+      CT = (Re Cᵀ, Im Cᵀ), modes × outputs;
+    - ``stick`` = (λ, b, a, p_b, q_te, V, w, W, CT): the same for the stuck bit;
     - ``bit`` = (d_out, bit_out, c_b, B_f, c_b·B_f, te_command): feedthrough, index of ω_b, the rows
       that hold the bit;
     - ``fric`` = (T_s, T_c, γ, D_v): the Karnopp–Stribeck law;
@@ -599,9 +594,7 @@ def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limit
         if step == next_sample and program is not None:
             next_sample += program[0]
             if step > 0:  # what the Python loop's advance call for the previous sample ends with
-                if not recorded:
-                    _join_live(state, zs_split, zk_split)
-                _outputs_now(recorded, state, slip, stick, bit, u, rec, y_now)
+                _outputs_now(recorded, sc, zs_split, zk_split, slip, stick, bit, u, rec, y_now)
                 if n_events[0] >= events.shape[0]:
                     return STATUS_EVENTS, t0 + step * h, u
             u, finite = sample(step // program[0], y_now, program)
@@ -710,12 +703,11 @@ def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limit
             rec_state[0] = 0
             row = rec_pos[0]
             if row < Y.shape[0]:
-                _join_live(state, zs_split, zk_split)
                 if sc[0] == STICK:
-                    total = _outputs(Ck, zk, d_out, u, True, bit_out, Y[row])
+                    total = _outputs(Ck, zk_split, d_out, u, True, bit_out, Y[row])
                     S[row] = 1.0
                 else:
-                    total = _outputs(Cs, zs, d_out, u, False, bit_out, Y[row])
+                    total = _outputs(Cs, zs_split, d_out, u, False, bit_out, Y[row])
                     S[row] = 0.0
                 F[row] = sc[2]
                 rec_pos[0] = row + 1
@@ -723,9 +715,10 @@ def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limit
                 # Every record also checks the state through all its outputs (the step itself
                 # checks only the bit-speed or constraint-torque row).
                 if not math.isfinite(total):
-                    return STATUS_NONFINITE, t_step, u  # (the state joined just above)
+                    _join_live(state, zs_split, zk_split)
+                    return STATUS_NONFINITE, t_step, u
     _join_live(state, zs_split, zk_split)
-    _outputs_now(recorded, state, slip, stick, bit, u, rec, y_now)
+    _outputs_now(recorded, sc, zs_split, zk_split, slip, stick, bit, u, rec, y_now)
     sc[3] = 1.0 if carried else 0.0
     sc[4] = wa
     if n_events[0] >= events.shape[0]:

@@ -99,6 +99,11 @@ def max_time_step(plant, wob: float, dt: float = 1e-3) -> float:
     return min(h_local, h_contract)
 
 
+def _transposed_parts(rows: np.ndarray) -> np.ndarray:
+    """Complex output rows (outputs × modes) as the kernel reads them: (Re, Im) of their transpose."""
+    return np.ascontiguousarray(np.stack([rows.real.T, rows.imag.T]))
+
+
 class ModalEngine:
     """The modal-exact engine for ``plant`` at the scenario's weight on bit, step ``dt`` [s]
     (:class:`workbench.sim.engine.Engine`); it runs linear controllers' closed loops compiled, and records
@@ -168,9 +173,9 @@ class ModalEngine:
         qte_s = (pair.te_row @ slip.V) * slip.weight
         qte_k = (pair.te_row @ stick.V) * stick.weight
         self.slip = (slip.lam, slip.b, slip.e, *disc.slip_coeffs, slip.outputs[bit], qte_s,
-                     slip.V, slip.weight, slip.W, out_s)
+                     slip.V, slip.weight, slip.W, _transposed_parts(out_s))
         self.stick = (stick.lam, stick.b, disc.stick_coeffs[0], disc.stick_coeffs[1], qte_k,
-                      stick.V, stick.weight, stick.W, out_k)
+                      stick.V, stick.weight, stick.W, _transposed_parts(out_k))
         self.bit = (d_out, bit, pair.bit_speed, pair.friction_column, float(pair.bit_speed @ pair.friction_column),
                     pair.te_command)
         self.rec = (rec_every, np.zeros(1, dtype=np.int64), self.Y, self.F, self.S, np.ones(1, dtype=np.int64),
