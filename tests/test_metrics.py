@@ -25,6 +25,13 @@ def test_ssi_of_a_sinusoid():
     assert metrics.tracking_rms(r) == pytest.approx(4 / math.sqrt(2), rel=1e-4)
 
 
+def test_ssi_of_a_bit_turning_backwards_on_average_is_infinite():
+    """mean ω_bit = −2 rad/s: (max − min)/(2·mean) would be −1.5, which an ssi threshold would pass."""
+    t = np.linspace(0, 100, 100001)
+    assert metrics.ssi(_result(t, -2 + 6 * np.sin(2 * np.pi * 0.5 * t))) == math.inf
+    assert metrics.ssi(_result(t, np.zeros_like(t))) == math.inf
+
+
 def test_stick_fraction_and_period_from_events():
     t = np.linspace(0, 100, 10001)
     stuck = (t % 5.0) < 1.0  # stuck 1 s in every 5 s

@@ -48,10 +48,11 @@ def window_mask(result, window: float = DEFAULT_WINDOW) -> np.ndarray:
 
 def ssi(result, window: float = DEFAULT_WINDOW) -> float:
     """Stick–slip severity (max ω_bit − min ω_bit)/(2·mean ω_bit) over the last ``window`` seconds
-    (dimensionless)."""
+    (dimensionless); infinite where the bit does not turn forward on average (mean ω_bit <= 0: the formula,
+    made for a drilling bit, would give a harmless-looking or negative value)."""
     w = result["omega_bit"][window_mask(result, window)]
     mean = float(np.mean(w))
-    return float((np.max(w) - np.min(w)) / (2.0 * mean)) if mean != 0.0 else math.inf
+    return float((np.max(w) - np.min(w)) / (2.0 * mean)) if mean > 0.0 else math.inf
 
 
 def stick_fraction(result, window: float = DEFAULT_WINDOW) -> float:
@@ -148,7 +149,9 @@ def energy_in(result, window: float = DEFAULT_WINDOW) -> float:
 
 def solver_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
     """For a model-predictive controller (its log has ``solve_time``): solve time median, p95 and max [s]
-    over the whole run, ``nmpc_failures`` (samples whose solve did not succeed, whole run); over the
+    over the whole run; the samples whose solve did not succeed over the whole run, counted apart for the
+    start-up from the stuck bit (``nmpc_failures_startup``: samples before the bit first slips; all of them
+    if it never does) and after it (``nmpc_failures``, steady operation); over the
     window, ``nmpc_failure_fraction`` (the fraction of samples whose solve failed) and ``fallback_fraction``
     (the fraction whose command came from the fallback controller or was held, not from an optimised
     plan); and, when the controller logs ``omega_bit_est``, ``estimator_rms_omega_bit``: the RMS of the
@@ -160,12 +163,16 @@ def solver_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
     t = np.asarray(log["t"])
     mask = t >= result.t[-1] - window - 1e-9
     failed = np.asarray(log["success"]) == 0.0
+    slipping = np.flatnonzero(np.asarray(result["stuck"]) == 0.0)
+    breakaway = result.t[slipping[0]] if slipping.size else math.inf
+    startup = t < breakaway
     fallback = np.array([str(s).startswith("fallback") or s == "hold" for s in log["source"]], dtype=bool)
     out = {
         "solve_time_median": float(np.median(times)),
         "solve_time_p95": float(np.percentile(times, 95)),
         "solve_time_max": float(np.max(times)),
-        "nmpc_failures": int(np.sum(failed)),
+        "nmpc_failures_startup": int(np.sum(failed & startup)),
+        "nmpc_failures": int(np.sum(failed & ~startup)),
         "nmpc_failure_fraction": float(np.mean(failed[mask])),
         "fallback_fraction": float(np.mean(fallback[mask])),
     }
