@@ -63,7 +63,7 @@ def against_model_size(scenario, duration: float = 3.0) -> None:
 def main() -> None:
     scenario = get_scenario("phase2-stick-slip")
     print("| prediction model | solver | plant | simulated [s] | solve median [ms] | p95 [ms] | max [ms] "
-          "| failures | real-time factor |")
+          "| failures: start-up / steady | real-time factor |")
     print("|---|---|---|---:|---:|---:|---:|---:|---:|")
     for label, settings, (kind, name, overrides) in CASES:
         for solver in SOLVERS:
@@ -79,7 +79,7 @@ def main() -> None:
             plant_label = "its own model" if name != "multi-dof" else "multi-dof (200)"
             cut = "" if duration == DURATION else f" (cut: {DURATION:g} s would take ~{wall * DURATION / PROBE / 60:.0f} min)"
             print(f"| {label} | {solver} | {plant_label} | {duration:g}{cut} | {1e3 * m['solve_time_median']:.2f} | "
-                  f"{1e3 * m['solve_time_p95']:.2f} | {1e3 * m['solve_time_max']:.1f} | {m['nmpc_failures']} | "
+                  f"{1e3 * m['solve_time_p95']:.2f} | {1e3 * m['solve_time_max']:.1f} | {m['nmpc_failures_startup']} / {m['nmpc_failures']} | "
                   f"{wall / duration:.3f} |", flush=True)
     print(f"\nTargets (2-DOF prediction model): median <= 5 ms, max < the sample period ({1e3 * SAMPLE_PERIOD:g} ms).")
     print("Real-time factor < 1: the closed loop runs faster than real time.")

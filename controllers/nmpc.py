@@ -14,7 +14,10 @@ with F the prediction model carrying the estimated bit-torque disturbance d
 s = max(|r|, 1 rad/s), T_n = T_s (the model's static friction torque), T*_−1 the
 torque applied last. The soft floor (``speed_floor``, a fraction of r)
 discourages the bit from stalling. The NLP is built once (SX, expanded) and
-solved warm-started from the shifted previous solution.
+solved warm-started from the shifted previous solution. A solve that stops at its iteration limit
+still leaves its last iterate as the next sample's warm start (not as a plan): from a stuck bit the
+first solves do not converge in ``max_iter`` iterations from a cold start, and carrying the iterate
+over lets the iterations of successive samples add up instead of starting again each time.
 
 It never raises in the loop. When a solve fails (solver status not a
 success, non-finite measurements or estimate, or — with ``deadline`` [s] —
@@ -178,6 +181,7 @@ class Nmpc:
         self.w0 = np.zeros(len(self.lbw))
         self.lam_x0 = np.zeros(len(self.lbw))
         self.lam_g0 = np.zeros(len(self.lbg))
+        self.warm = False  # w0 and the multipliers hold a (shifted) iterate to start the next solve from
         self.plan: np.ndarray | None = None
         self.solution: np.ndarray | None = None
         self.plan_index = 0
@@ -210,7 +214,7 @@ class Nmpc:
 
     def _solve(self, x_hat, r, info) -> tuple[float | None, bool]:
         p = np.concatenate([x_hat, [r, self.applied, self.estimator.disturbance]])
-        w0 = self.w0.copy() if self.solution is not None else self._rollout(x_hat)
+        w0 = self.w0.copy() if self.warm else self._rollout(x_hat)
         nx = self.layout[0]
         w0[:nx] = x_hat
         start = time.perf_counter()
@@ -230,16 +234,21 @@ class Nmpc:
                     solve_time=elapsed, late=late)
         if late:
             info["status"] += " (late)"
+        else:  # converged or stopped at the iteration limit in time: the next solve starts from here
+            self._keep_iterate(wv, sol)
         if not ok or late:
             return None, False
         self.solution = wv
-        self.w0 = self._shifted(wv)
-        self.lam_x0 = np.array(sol["lam_x"]).ravel()
-        self.lam_g0 = np.array(sol["lam_g"]).ravel()
         _, U = self._unpack(wv)
         self.plan, self.plan_index = U, 1
         info["success"] = True
         return float(U[0]), True
+
+    def _keep_iterate(self, wv: np.ndarray, sol) -> None:
+        """Warm-start the next solve from this one's iterate, shifted one interval (if it is finite)."""
+        lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
+        if np.all(np.isfinite(wv)) and np.all(np.isfinite(lam_x)) and np.all(np.isfinite(lam_g)):
+            self.w0, self.lam_x0, self.lam_g0, self.warm = self._shifted(wv), lam_x, lam_g, True
 
     def _recover(self, fallback_u, info) -> float:
         if self.plan is not None and self.plan_index < len(self.plan):

@@ -55,12 +55,12 @@ def _run_case(design: str, estimator: str, scenario_name: str, evaluated_on: str
 
 def _table(rows: list[dict]) -> str:
     lines = ["| design model | estimator | scenario | run on | ssi | stick fraction | tracking RMS [rad/s] "
-             "| solve median [ms] | failures |",
+             "| solve median [ms] | failures: start-up / steady |",
              "|---|---|---|---|---:|---:|---:|---:|---:|"]
     for r in sorted(rows, key=lambda r: (r["design"], r["estimator"], r["scenario"], r["evaluated_on"] != f"{r['design']} (own)")):
         lines.append(f"| {r['design']} | {r['estimator']} | {r['scenario']} | {r['evaluated_on']} | {r['ssi']:.3f} | "
                      f"{r['stick_fraction']:.3f} | {r['tracking_rms']:.3f} | {1e3 * r['solve_time_median']:.1f} | "
-                     f"{r['nmpc_failures']} |")
+                     f"{r['nmpc_failures_startup']} / {r['nmpc_failures']} |")
     return "\n".join(lines) + "\n"
 
 

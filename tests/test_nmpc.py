@@ -123,13 +123,34 @@ def test_nmpc_with_ekf_converges_and_still_mitigates(scenario_name):
     assert len(_stuck_after(result, START_UP)) == 0
 
 
+def _failures_around_breakaway(result) -> tuple[int, int]:
+    """Failed solves before the bit first slips and after, counted from the log and the stuck flag."""
+    breakaway = result.t[np.argmax(result["stuck"] == 0.0)]
+    failed = result.log["success"] == 0.0
+    before = result.log["t"] < breakaway
+    return int(np.sum(failed & before)), int(np.sum(failed & ~before))
+
+
+@pytest.mark.parametrize("scenario", ["phase1-stick-slip", "phase2-stick-slip"])
+def test_start_up_from_the_stuck_bit_and_steady_operation_have_no_failed_solves(scenario):
+    """With each solve's last iterate carried to the next sample, only the first (cold) solve fails: measured
+    1 start-up failure in each scenario, where a cold start after every failure failed 10 (phase 1) and 39
+    (phase 2) solves, all while the bit was still stuck; steady operation has none."""
+    result = nmpc_run(scenario, "true")
+    metrics = all_metrics(result)
+    startup, steady = _failures_around_breakaway(result)
+    assert (metrics["nmpc_failures_startup"], metrics["nmpc_failures"]) == (startup, steady)
+    assert steady == 0
+    assert 1 <= startup <= 3  # the t = 0 solve starts cold from a held-command rollout of the stuck bit
+
+
 def test_solver_metrics_are_reported():
     result = nmpc_run("phase2-stick-slip", "true")
     metrics = all_metrics(result)
     times = result.log["solve_time"]
     assert metrics["solve_time_median"] == pytest.approx(np.median(times))
     assert metrics["solve_time_max"] >= metrics["solve_time_p95"] >= metrics["solve_time_median"] > 0.0
-    assert metrics["nmpc_failures"] == int(np.sum(result.log["success"] == 0.0))
+    assert metrics["nmpc_failures_startup"] + metrics["nmpc_failures"] == int(np.sum(result.log["success"] == 0.0))
     assert len(times) == round(60.0 / 0.05)  # one solve per sample
 
 
@@ -141,7 +162,9 @@ def test_iteration_limit_zero_runs_on_the_fallback():
     result = simulate(plant, scenario, controller, duration=5.0)
     n = round(5.0 / 0.05)
     assert len(result.log["t"]) == n
-    assert all_metrics(result)["nmpc_failures"] == n
+    metrics = all_metrics(result)
+    assert metrics["nmpc_failures_startup"] + metrics["nmpc_failures"] == n
+    assert (metrics["nmpc_failures_startup"], metrics["nmpc_failures"]) == _failures_around_breakaway(result)
     assert set(result.log["source"]) == {"fallback soft-speed"}
     assert np.all(np.isfinite(result["omega_td"]))
 
@@ -178,7 +201,9 @@ def test_nan_measurements_use_the_shifted_plan_and_are_counted(estimator):
     assert all(log["status"][i] == "measurement not finite" for i in np.flatnonzero(bad))
     assert all(log["source"][i] == "shifted plan" for i in np.flatnonzero(bad))  # a 40-move plan covers 10 samples
     assert np.all(log["success"][bad] == 0.0)
-    assert all_metrics(result)["nmpc_failures"] == int(np.sum(log["success"] == 0.0))
+    startup, steady = _failures_around_breakaway(result)
+    assert all_metrics(result)["nmpc_failures"] == steady >= 10  # the NaN samples, long after the break-away
+    assert all_metrics(result)["nmpc_failures_startup"] == startup
     after = log["t"] >= 16.0
     assert np.all(log["success"][after] == 1.0)  # it recovers
     assert not np.any(result["stuck"][result.t > START_UP])

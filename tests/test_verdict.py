@@ -29,6 +29,7 @@ def _result(omega_bit=None, omega_td=None, torque=None, limits=None, log=None) -
         "omega_td": np.full_like(T, OMEGA_D) if omega_td is None else omega_td,
         "torque_surface": np.full_like(T, TORQUE) if torque is None else torque,
         "torque_td": np.full_like(T, TORQUE),
+        "stuck": np.zeros_like(T),
     }
     ticks = np.arange(0.0, DURATION, DT)
     drive = {"t": ticks, "rate_limited": np.zeros_like(ticks), "torque_limited": np.zeros_like(ticks),
@@ -75,7 +76,22 @@ def test_new_metrics_equal_their_closed_forms():
     assert m["rate_limit_fraction"] == pytest.approx(0.07, abs=1.0 / 4000)
     assert m["nmpc_failure_fraction"] == pytest.approx(0.10, abs=1.0 / 800)
     assert m["fallback_fraction"] == pytest.approx(0.04, abs=1.0 / 800)
-    assert m["nmpc_failures"] == int(failed.sum())  # the whole run, window or not
+    assert m["nmpc_failures"] == int(failed.sum())  # the whole run, window or not (the bit slips throughout)
+    assert m["nmpc_failures_startup"] == 0
+
+
+def test_failed_solves_are_counted_apart_before_and_after_the_break_away():
+    """Stuck until 2 s: the failures at 0, 0.05 and 1.95 s are the start-up's, those at 2.0 s (the first record
+    with the bit slipping) and 50 s steady operation's; a bit that never slips makes them all start-up."""
+    samples = np.arange(0.0, DURATION, CONTROLLER_DT)
+    failed = np.isin(np.round(samples, 6), [0.0, 0.05, 1.95, 2.0, 50.0]).astype(float)
+    result = _result(log={"success": 1.0 - failed})
+    result.signals["stuck"] = (T < 2.0 - DT / 2).astype(float)
+    m = metrics.all_metrics(result, WINDOW)
+    assert (m["nmpc_failures_startup"], m["nmpc_failures"]) == (3, 2)
+    result.signals["stuck"] = np.ones_like(T)
+    m = metrics.all_metrics(result, WINDOW)
+    assert (m["nmpc_failures_startup"], m["nmpc_failures"]) == (5, 0)
 
 
 def test_constant_signals_and_runs_without_drive_or_solver():
