@@ -10,6 +10,7 @@ import pytest
 import plants
 from workbench.cli import main
 from workbench.errors import SimulationError
+from workbench.provenance import code_fingerprint
 from workbench.sim import kernel
 from workbench.sim.loop import simulate
 from workbench.sim.scenarios import get_scenario
@@ -17,6 +18,14 @@ from workbench.sim.scenarios import get_scenario
 pytestmark = pytest.mark.timeout(120)
 
 SCENARIO = get_scenario("phase2-stick-slip")
+
+
+@pytest.fixture(autouse=True)
+def _no_fingerprint_of_lowered_limits():
+    """The code fingerprint (cached per process) includes kernel.LIMITS: one computed while a test has
+    lowered them must not outlive the test (a later study in this process would stamp its cases with it)."""
+    yield
+    code_fingerprint.cache_clear()
 
 
 @pytest.fixture(scope="module")
