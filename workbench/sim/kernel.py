@@ -339,6 +339,20 @@ def _hold(pb, u, bu, hot):
         hot[3, i] = bu[i].imag
 
 
+@njit(cache=True, fastmath=_FAST)
+def _prepare_forms(u, forms):
+    """:func:`_prepare` and :func:`_hold` for both forms, ``forms`` = ((a, p_b, p_e, p_r, q_b, qa, hot, bu) of
+    the slipping form, (a, p_b, zero, q_te, qa, hot, bu) of the stuck one): returns Re Σ q_b·p_b, Re Σ q_b·p_e,
+    Re Σ q_b·p_r and Re Σ qa·p_r of the slipping form and Re Σ q_te·p_b of the stuck one."""
+    a_s, p_b, p_e, p_r, qb_s, qa_s, hot_s, bu_s = forms[0]
+    a_k, p_bk, zero_e, qte_k, qa_k, hot_k, bu_k = forms[1]
+    c_pb, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, qa_s, hot_s)
+    c_pb_k = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, qa_k, hot_k)[0]
+    _hold(p_b, u, bu_s, hot_s)
+    _hold(p_bk, u, bu_k, hot_k)
+    return c_pb, c_pe, s2, c_qpr, c_pb_k
+
+
 @njit(cache=True)
 def _log_event(events, n_events, time, kind):
     if n_events[0] < events.shape[0]:
@@ -575,10 +589,8 @@ def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limit
      hot_s, hot_k, zs_split, zk_split, terms) = work_for(state, slip, stick)
     slip_work = (zf, tmp_s, x, max_root, diag)
     stick_work = (tmp_k, zero_e, x, max_root, diag)
-    c_pb, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, qa_s, hot_s)
-    c_pb_k = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, qa_k, hot_k)[0]
-    _hold(p_b, u, bu_s, hot_s)
-    _hold(p_bk, u, bu_k, hot_k)
+    forms = ((a_s, p_b, p_e, p_r, qb_s, qa_s, hot_s, bu_s), (a_k, p_bk, zero_e, qte_k, qa_k, hot_k, bu_k))
+    c_pb, c_pe, s2, c_qpr, c_pb_k = _prepare_forms(u, forms)
     _split(zs, zs_split)
     _split(zk, zk_split)
     replaced = False
@@ -622,10 +634,7 @@ def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limit
             if sub > 0:
                 phi_coefficients(ls, remaining, bs, es, a_s, p_b, p_e, p_r)
                 phi_coefficients(lk, remaining, bk, zero_e, a_k, p_bk, c_pe_k, c_pr_k)
-                c_pb, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, qa_s, hot_s)
-                c_pb_k = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, qa_k, hot_k)[0]
-                _hold(p_b, u, bu_s, hot_s)
-                _hold(p_bk, u, bu_k, hot_k)
+                c_pb, c_pe, s2, c_qpr, c_pb_k = _prepare_forms(u, forms)
                 replaced = True
             if sc[0] == SLIP:
                 sigma = sc[1]
@@ -693,10 +702,7 @@ def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limit
             p_r[:] = pr_s
             a_k[:] = ad_k
             p_bk[:] = pb_k
-            c_pb, c_pe, s2, c_qpr = _prepare(a_s, p_b, p_e, p_r, qb_s, qa_s, hot_s)
-            c_pb_k = _prepare(a_k, p_bk, zero_e, zero_e, qte_k, qa_k, hot_k)[0]
-            _hold(p_b, u, bu_s, hot_s)
-            _hold(p_bk, u, bu_k, hot_k)
+            c_pb, c_pe, s2, c_qpr, c_pb_k = _prepare_forms(u, forms)
             replaced = False
         rec_state[0] += 1
         if rec_state[0] >= rec_every:

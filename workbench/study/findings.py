@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from workbench.analysis.verdict import CRITERIA, PASS, Thresholds, applies, failures
 
 __all__ = ["judge", "criterion_column", "Cell", "verdict_matrix", "findings", "MISMATCH_METRICS", "grid_columns",
-           "Row", "each_row"]
+           "Row", "each_row", "case_key"]
 
 #: Metrics whose largest difference from the reference the findings name: (metric, label, unit, scale).
 MISMATCH_METRICS = (
@@ -100,7 +100,8 @@ class Cell:
         return "pass" if self.passed == ran else "fail" if self.passed == 0 else "mixed"
 
 
-def _key(row, grid) -> tuple:
+def case_key(row, grid) -> tuple:
+    """(controller, scenario, grid values) of a case: what makes two plants' cases the same case."""
     return (row.controller, row.scenario, *[row[g] for g in grid])
 
 
@@ -108,7 +109,7 @@ def verdict_matrix(judged, reference: str, plants: list[str]) -> dict:
     """{(controller, scenario): [Cell per plant in ``plants`` order]} over the cases of ``judged``
     (:func:`judge`), each compared with ``reference`` case by case (same controller, scenario, grid point)."""
     grid = grid_columns(judged)
-    ref = {_key(r, grid): r.verdict for r in each_row(judged[judged.plant == reference])}
+    ref = {case_key(r, grid): r.verdict for r in each_row(judged[judged.plant == reference])}
     matrix = {}
     for (controller, scenario), group in judged.groupby(["controller", "scenario"], sort=False):
         cells = []
@@ -116,7 +117,7 @@ def verdict_matrix(judged, reference: str, plants: list[str]) -> dict:
             g = group[group.plant == plant]
             ran = g[g.status == "ok"]
             passed = int((ran.verdict == PASS).sum())
-            pairs = [(r.verdict, ref.get(_key(r, grid))) for r in each_row(ran)]
+            pairs = [(r.verdict, ref.get(case_key(r, grid))) for r in each_row(ran)]
             pairs = [(v, w) for v, w in pairs if w not in (None, "run failed")]
             disagree = sum((v == PASS) != (w == PASS) for v, w in pairs)
             single = len(g) == 1
@@ -150,10 +151,10 @@ def _misleads(judged, reference: str, plant: str, grid) -> str | None:
     if plant == reference:
         return None
     ok = judged[judged.status == "ok"]
-    ref = {_key(r, grid): r for r in each_row(ok[ok.plant == reference])}
+    ref = {case_key(r, grid): r for r in each_row(ok[ok.plant == reference])}
     optimistic, pessimistic, compared = [], [], 0
     for r in each_row(ok[ok.plant == plant]):
-        base = ref.get(_key(r, grid))
+        base = ref.get(case_key(r, grid))
         if base is None:
             continue
         compared += 1
@@ -178,14 +179,14 @@ def _misleads(judged, reference: str, plant: str, grid) -> str | None:
 
 def _largest_mismatches(judged, reference: str, grid) -> list[str]:
     ok = judged[judged.status == "ok"]
-    ref = {_key(r, grid): r for r in each_row(ok[ok.plant == reference])}
+    ref = {case_key(r, grid): r for r in each_row(ok[ok.plant == reference])}
     out = []
     for metric, label, unit, scale in MISMATCH_METRICS:
         if metric not in ok.columns:
             continue
         best = None
         for r in each_row(ok[ok.plant != reference]):
-            base = ref.get(_key(r, grid))
+            base = ref.get(case_key(r, grid))
             if base is None:
                 continue
             value, against = float(r[metric]), float(base[metric])

@@ -21,7 +21,7 @@ import numpy as np
 
 from workbench.analysis.verdict import CRITERIA, PASS
 from workbench.study import report_html as web
-from workbench.study.findings import each_row, findings, grid_columns, judge, verdict_matrix
+from workbench.study.findings import case_key, each_row, findings, grid_columns, judge, verdict_matrix
 
 __all__ = ["collect", "write_report", "METRICS", "TIMINGS", "CASE_COLUMNS"]
 
@@ -101,7 +101,7 @@ def _mismatch_rows(judged, reference):
     grid = grid_columns(judged)
     groups: dict = {}
     for r in each_row(judged[judged.status == "ok"]):
-        groups.setdefault(_group_key([r.controller, r.scenario, *[r[g] for g in grid]]), []).append(r)
+        groups.setdefault(_group_key(case_key(r, grid)), []).append(r)
     rows = []
     for key in sorted(groups):
         group = groups[key]
