@@ -1,10 +1,12 @@
 """NMPC benchmarks: per-step solve time over a closed loop, by prediction model and solver.
 
 Prints a Markdown table: for each prediction model (``two-dof``; ``rom`` of
-order 16, balanced with the drive closed) and solver option, a closed loop of
+order 16, balanced with the drive closed) and scheme (the converged NLP with each
+NLP solver, the real-time iteration with each QP solver this CasADi has), a closed loop of
 phase2-stick-slip at the default horizon (2 s, 40 intervals of 50 ms) with the
-true state, on the design model itself and (the ROM) on the 200-DOF. Solve
-time is the wall time of one NLP solve; the real-time factor is the closed
+true state, on the design model itself and (the ROM) on the 200-DOF, all on one BLAS thread. The time
+per sample is the wall time of one NLP solve (converged) or of one iteration's rollout, condensing and QP
+(rti): median, p95, p99 and max, and how many exceeded the sample period; the real-time factor is the closed
 loop's wall time (solves, estimator, plant) over the simulated time. A run
 whose projected wall time exceeds ``MAX_WALL`` is cut to a shorter loop and
 says so. A second table gives the median IPOPT solve against the prediction model's states
@@ -14,14 +16,21 @@ says so. A second table gives the median IPOPT solve against the prediction mode
 
 from __future__ import annotations
 
+import os
+import sys
 import time
+from contextlib import contextmanager
+
+import numpy as np
 
 from controllers import build_controller
 from controllers.nmpc import SOLVERS
+from controllers.rti import QP_SOLVERS, missing_qp_plugin
 from plants.sources import PlantSource
 from workbench.analysis.metrics import solver_metrics
 from workbench.sim.loop import simulate
 from workbench.sim.scenarios import get_scenario
+from workbench.threads import one_blas_thread
 
 DURATION = 60.0  # s of simulated closed loop
 PROBE = 0.5  # s simulated first, to project the wall time
@@ -36,10 +45,26 @@ CASES = (  # (label, NMPC settings, truth plant source)
 )
 
 
+@contextmanager
+def _no_c_stdout():
+    """Drops what C libraries print to the process's stdout meanwhile (qpOASES's licence banner, printed when a
+    solver is built)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 1)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
 def _closed_loop(settings, source, scenario, duration):
     kind, name, overrides = source
     plant = PlantSource(kind, name).build(scenario.phase, overrides)
-    controller = build_controller("nmpc", plant, scenario, settings)
+    with _no_c_stdout():
+        controller = build_controller("nmpc", plant, scenario, settings)
     start = time.perf_counter()
     result = simulate(plant, scenario, controller, duration=duration)
     return result, time.perf_counter() - start
@@ -50,7 +75,7 @@ def against_model_size(scenario, duration: float = 3.0) -> None:
     plant = PlantSource("catalog", "multi-dof").build(scenario.phase, {})
     print(f"\n| prediction model | states | NLP build [s] | solve median [ms] | p95 [ms] |  ({duration:g} s on the 200-DOF, ipopt)")
     print("|---|---:|---:|---:|---:|")
-    models = [("two-dof", {"model": "two-dof"})] + [(f"rom {k}", {"model": "rom", "model_order": k}) for k in (8, 16, 32, 64)]
+    models = [("two-dof", {"model": "two-dof", "scheme": "converged"})] + [(f"rom {k}", {"model": "rom", "model_order": k, "scheme": "converged"}) for k in (8, 16, 32, 64)]
     for label, settings in models:
         start = time.perf_counter()
         controller = build_controller("nmpc", plant, scenario, settings)
@@ -60,30 +85,39 @@ def against_model_size(scenario, duration: float = 3.0) -> None:
               f"{1e3 * m['solve_time_median']:.1f} | {1e3 * m['solve_time_p95']:.1f} |", flush=True)
 
 
+def _schemes():
+    """(label, settings) of every scheme this CasADi offers: the converged NLP per solver, the RTI per QP solver."""
+    rows = [(f"converged {solver}", {"scheme": "converged", "solver": solver}) for solver in SOLVERS]
+    return rows + [(f"rti {qp}", {"scheme": "rti", "qp_solver": qp}) for qp in QP_SOLVERS if not missing_qp_plugin(qp)]
+
+
 def main() -> None:
     scenario = get_scenario("phase2-stick-slip")
-    print("| prediction model | solver | plant | simulated [s] | solve median [ms] | p95 [ms] | max [ms] "
-          "| failures: start-up / steady | real-time factor |")
-    print("|---|---|---|---:|---:|---:|---:|---:|---:|")
-    for label, settings, (kind, name, overrides) in CASES:
-        for solver in SOLVERS:
-            s = {**settings, "solver": solver}
-            source = (kind, name, overrides)
-            result, wall = _closed_loop(s, source, scenario, PROBE)
-            duration = DURATION
-            if wall * DURATION / PROBE > MAX_WALL:
-                duration = PROBE
-            else:
-                result, wall = _closed_loop(s, source, scenario, DURATION)
-            m = solver_metrics(result)
-            plant_label = "its own model" if name != "multi-dof" else "multi-dof (200)"
-            cut = "" if duration == DURATION else f" (cut: {DURATION:g} s would take ~{wall * DURATION / PROBE / 60:.0f} min)"
-            print(f"| {label} | {solver} | {plant_label} | {duration:g}{cut} | {1e3 * m['solve_time_median']:.2f} | "
-                  f"{1e3 * m['solve_time_p95']:.2f} | {1e3 * m['solve_time_max']:.1f} | {m['nmpc_failures_startup']} / {m['nmpc_failures']} | "
-                  f"{wall / duration:.3f} |", flush=True)
-    print(f"\nTargets (2-DOF prediction model): median <= 5 ms, max < the sample period ({1e3 * SAMPLE_PERIOD:g} ms).")
-    print("Real-time factor < 1: the closed loop runs faster than real time.")
-    against_model_size(scenario)
+    with one_blas_thread():
+        print("| prediction model | scheme | plant | simulated [s] | median [ms] | p95 [ms] | p99 [ms] | max [ms] "
+              f"| failures: start-up / steady | over {1e3 * SAMPLE_PERIOD:g} ms | real-time factor |")
+        print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+        for label, settings, (kind, name, overrides) in CASES:
+            for scheme, extra in _schemes():
+                s = {**settings, **extra}
+                source = (kind, name, overrides)
+                result, wall = _closed_loop(s, source, scenario, PROBE)
+                duration = DURATION
+                if wall * DURATION / PROBE > MAX_WALL:
+                    duration = PROBE
+                else:
+                    result, wall = _closed_loop(s, source, scenario, DURATION)
+                m = solver_metrics(result)
+                over = int(np.sum(np.asarray(result.log["solve_time"]) > SAMPLE_PERIOD))
+                plant_label = "its own model" if name != "multi-dof" else "multi-dof (200)"
+                cut = "" if duration == DURATION else f" (cut: {DURATION:g} s would take ~{wall * DURATION / PROBE / 60:.0f} min)"
+                print(f"| {label} | {scheme} | {plant_label} | {duration:g}{cut} | {1e3 * m['solve_time_median']:.3f} | "
+                      f"{1e3 * m['solve_time_p95']:.3f} | {1e3 * m['solve_time_p99']:.3f} | {1e3 * m['solve_time_max']:.2f} | "
+                      f"{m['nmpc_failures_startup']} / {m['nmpc_failures']} | {over} | {wall / duration:.3f} |", flush=True)
+        print("\nTargets: RTI on ROM 16 median <= 1 ms and p99 <= 5 ms, on the 2-DOF median <= 0.3 ms; steady failures 0.")
+        print("Times are per sample: the converged scheme's NLP solve; the RTI's rollout, condensing and QP.")
+        print("Real-time factor < 1: the closed loop runs faster than real time.")
+        against_model_size(scenario)
 
 
 if __name__ == "__main__":

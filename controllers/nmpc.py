@@ -38,9 +38,14 @@ import numpy as np
 
 from controllers.estimators import ExtendedKalman, TrueState
 from controllers.prediction import PredictionModel
+from controllers.rti import RealTimeIteration
 from plants.drive import DRIVE_KEYS, DriveLimits
 
-__all__ = ["Nmpc", "NMPC_DEFAULTS", "SOLVERS"]
+__all__ = ["Nmpc", "NMPC_DEFAULTS", "SCHEMES", "SOLVERS"]
+
+#: The schemes: ``converged`` solves the NLP each sample (``solver``, up to ``max_iter`` iterations);
+#: ``rti`` takes one real-time iteration (:mod:`controllers.rti`, QP solver ``qp_solver``).
+SCHEMES = ("converged", "rti")
 
 #: Solver options offered: name → (CasADi plugin, its options).
 SOLVERS = {
@@ -63,7 +68,9 @@ NMPC_DEFAULTS = {
     "weight_bit": 1.0, "weight_td": 0.1, "weight_rate": 0.1, "weight_floor": 100.0, "speed_floor": 0.3,
     "friction_smoothing": 0.1, "torque_limit": DriveLimits.torque_limit,
     "torque_rate_limit": DriveLimits.torque_rate_limit, "voltage_limit": DriveLimits.voltage_limit,
-    "current_time_constant": DriveLimits.current_time_constant, "solver": "ipopt", "max_iter": 25, "deadline": None,
+    "current_time_constant": DriveLimits.current_time_constant, "scheme": "rti", "qp_solver": "daqp",
+    "rti_iterations": 4, "rti_tolerance": 1e-3,
+    "solver": "ipopt", "max_iter": 25, "deadline": None,
     "estimator": "true", "fallback": "soft-speed",
     "ekf_sigma_speed": 0.1, "ekf_sigma_torque": 1000.0, "ekf_sigma_current": 50.0, "ekf_sigma_mwd": 0.2,
     "ekf_sigma_bit": 2000.0, "ekf_sigma_td": 500.0, "ekf_sigma_disturbance": 500.0,
@@ -85,7 +92,10 @@ class Nmpc:
         self.fallback, self.description = fallback, description
         self.n = round(s["horizon"] / s["dt"])
         self.torque_scale = max(model.t_static, 1.0)
-        self._build_nlp()
+        self.rti = RealTimeIteration(model, self.n, s, self.torque_scale) if s["scheme"] == "rti" else None
+        self._nlp = None
+        if self.rti is None:
+            self._build_nlp()
         if s["estimator"] == "true":
             self.estimator = TrueState(model)
         else:
@@ -98,6 +108,8 @@ class Nmpc:
 
     # -- the NLP ------------------------------------------------------------------------------
     def _build_nlp(self) -> None:
+        """The multiple-shooting NLP and its solver (the converged scheme; built on demand for the RTI's
+        :meth:`linearised_law`)."""
         m, s, n = self.model, self.settings, self.n
         x0, r, u_last, dist = ca.SX.sym("x0", m.nx), ca.SX.sym("r"), ca.SX.sym("u_last"), ca.SX.sym("d")
         scale = ca.fmax(ca.fabs(r), 1.0)
@@ -176,11 +188,14 @@ class Nmpc:
     def reset(self) -> None:
         """Clear the plan, the warm start, the estimator and the fallback controller before a run."""
         self.estimator.reset()
+        if self.rti is not None:
+            self.rti.reset()
         if self.fallback is not None:
             self.fallback.reset()
-        self.w0 = np.zeros(len(self.lbw))
-        self.lam_x0 = np.zeros(len(self.lbw))
-        self.lam_g0 = np.zeros(len(self.lbg))
+        if self._nlp is not None:
+            self.w0 = np.zeros(len(self.lbw))
+            self.lam_x0 = np.zeros(len(self.lbw))
+            self.lam_g0 = np.zeros(len(self.lbg))
         self.warm = False  # w0 and the multipliers hold a (shifted) iterate to start the next solve from
         self.plan: np.ndarray | None = None
         self.solution: np.ndarray | None = None
@@ -196,11 +211,12 @@ class Nmpc:
         finite = all(math.isfinite(float(v)) for k, v in y.items() if k not in ("truth", "omega_bit_mwd_time"))
         if self.fallback is not None and finite:
             fallback_u, _ = self.fallback.step(t, y, r)
-        info = {"success": False, "status": "", "iterations": 0, "solve_time": 0.0,
+        info = {"success": False, "status": "", "iterations": 0, "solve_time": 0.0, "late": False,
+                "friction_unconverged": 0,
                 "omega_bit_est": float(self.model.output("omega_bit", x_hat, self.applied)),
                 "disturbance_est": float(self.estimator.disturbance), "source": "nmpc"}
         if measured and finite and np.all(np.isfinite(x_hat)):
-            command, ok = self._solve(x_hat, r, info)
+            command, ok = self._solve(x_hat, r, info) if self.rti is None else self._iterate(x_hat, r, info)
         else:
             info["status"] = "measurement not finite"
             command, ok = None, False
@@ -244,6 +260,20 @@ class Nmpc:
         info["success"] = True
         return float(U[0]), True
 
+    def _iterate(self, x_hat, r, info) -> tuple[float | None, bool]:
+        """One real-time iteration; like a solve, a failed or late one applies no command of its own."""
+        plan = self.rti.step(x_hat, r, self.applied, self.estimator.disturbance, info)
+        deadline = self.settings["deadline"]
+        late = deadline is not None and info["solve_time"] > deadline
+        info["late"] = late
+        if late:
+            info["status"] += " (late)"
+        if plan is None or late:
+            return None, False
+        self.plan, self.plan_index = plan, 1
+        info["success"] = True
+        return float(plan[0]), True
+
     def _keep_iterate(self, wv: np.ndarray, sol) -> None:
         """Warm-start the next solve from this one's iterate, shifted one interval (if it is finite)."""
         lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
@@ -271,6 +301,8 @@ class Nmpc:
         state), ``reference`` (∂T*/∂r [N·m·s/rad]), ``last`` (∂T*/∂T*_−1) and ``disturbance`` (∂T*/∂d).
         Each step is ``rel_step`` of the quantity's scale (its magnitude at the point, at least 1).
         """
+        if self._nlp is None:
+            self._build_nlp()
         precise = ca.nlpsol("nmpc_precise", "ipopt", self._nlp, {
             **SOLVERS["ipopt"][1], "expand": True, "ipopt.tol": 1e-12, "ipopt.acceptable_tol": 1e-12,
             "ipopt.max_iter": 500, "ipopt.mu_init": 1e-8})

@@ -23,8 +23,12 @@ Settings (``--set controller.KEY=VALUE``; SI units):
   [N·m] (default ∓torque_limit), ``torque_rate_limit`` [N·m/s], ``voltage_limit``
   [V], ``current_time_constant`` [s]: the drive's (default
   :class:`plants.drive.DriveLimits`); the simulator refuses a run whose ``drive.*`` differ.
-- ``solver`` (ipopt | sqp; refused where the installed CasADi lacks its plug-ins), ``max_iter`` (>= 0), ``deadline`` [s] or
-  none (a slower solve counts as failed: real-time emulation, not deterministic).
+- ``scheme``: ``rti`` (default: one real-time iteration per sample, a condensed QP with the friction
+  linearised along the prediction, :mod:`controllers.rti`, solved by ``qp_solver``: one of
+  :data:`controllers.rti.QP_SOLVERS`) or ``converged`` (the NLP solved each sample by ``solver``,
+  ipopt | sqp, up to ``max_iter`` (>= 0) iterations). A solver or QP solver whose plug-in the installed
+  CasADi lacks is refused. ``deadline`` [s] or none: a slower sample counts as failed (real-time
+  emulation, not deterministic).
 - ``estimator`` (true | ekf) and the EKF's ``ekf_sigma_*`` (speed [rad/s],
   torque [N·m], current [A], mwd [rad/s], bit and td process torques [N·m], disturbance
   drift [N·m/√s]).
@@ -41,8 +45,9 @@ import casadi
 
 from controllers.estimators import ESTIMATORS
 from controllers.industrial import INDUSTRIAL, build_industrial
-from controllers.nmpc import NMPC_DEFAULTS, SOLVERS, Nmpc
+from controllers.nmpc import NMPC_DEFAULTS, SCHEMES, SOLVERS, Nmpc
 from controllers.prediction import PredictionModel
+from controllers.rti import QP_SOLVERS, missing_qp_plugin
 from plants.catalog import PLANTS
 from plants.friction import FrictionLaw
 from plants.rom import RomPlant, reduce_plant
@@ -87,7 +92,7 @@ NMPC_KEYS = tuple(NMPC_DEFAULTS)
 _POSITIVE = ("dt", "horizon", "drive_dt", "weight_bit", "weight_rate", "friction_smoothing", "torque_limit",
              "torque_rate_limit", "voltage_limit", "current_time_constant", "ekf_sigma_speed",
              "ekf_sigma_torque", "ekf_sigma_current", "ekf_sigma_mwd")
-_NONNEGATIVE = ("weight_td", "weight_floor", "speed_floor", "ekf_sigma_bit", "ekf_sigma_td", "ekf_sigma_disturbance")
+_NONNEGATIVE = ("rti_tolerance", "weight_td", "weight_floor", "speed_floor", "ekf_sigma_bit", "ekf_sigma_td", "ekf_sigma_disturbance")
 
 
 def _validated(settings: dict) -> dict:
@@ -118,14 +123,24 @@ def _validated(settings: dict) -> dict:
     if lo < -s["torque_limit"] or hi > s["torque_limit"]:
         raise ConfigError(f"controller.torque_min/torque_max = {lo!r}/{hi!r}: expected within "
                           f"±controller.torque_limit = {s['torque_limit']!r} N·m")
+    if s["scheme"] not in SCHEMES:
+        raise ConfigError(f"controller.scheme = {s['scheme']!r}: unknown; expected one of {', '.join(SCHEMES)}")
+    if s["qp_solver"] not in QP_SOLVERS:
+        raise ConfigError(f"controller.qp_solver = {s['qp_solver']!r}: unknown; expected one of {', '.join(QP_SOLVERS)}")
+    if s["scheme"] == "rti" and (plugin := missing_qp_plugin(s["qp_solver"])):
+        present = [name for name in QP_SOLVERS if not missing_qp_plugin(name)]
+        raise ConfigError(f"controller.qp_solver = {s['qp_solver']!r}: the installed CasADi {casadi.__version__} lacks "
+                          f"the {plugin} plug-in; available here: {', '.join(present) or 'none'}")
     if s["solver"] not in SOLVERS:
         raise ConfigError(f"controller.solver = {s['solver']!r}: unknown; expected one of {', '.join(SOLVERS)}")
-    if missing := _missing_plugins(s["solver"]):
+    if s["scheme"] == "converged" and (missing := _missing_plugins(s["solver"])):
         present = [name for name in SOLVERS if not _missing_plugins(name)]
         raise ConfigError(f"controller.solver = {s['solver']!r}: the installed CasADi {casadi.__version__} lacks the "
                           f"{' and '.join(missing)} plug-in; available here: {', '.join(present) or 'none'}")
     if s["estimator"] not in ESTIMATORS:
         raise ConfigError(f"controller.estimator = {s['estimator']!r}: unknown; expected one of {', '.join(ESTIMATORS)}")
+    if isinstance(s["rti_iterations"], bool) or not isinstance(s["rti_iterations"], int) or s["rti_iterations"] < 1:
+        raise ConfigError(f"controller.rti_iterations = {s['rti_iterations']!r}: expected an integer >= 1")
     if isinstance(s["max_iter"], bool) or not isinstance(s["max_iter"], int) or s["max_iter"] < 0:
         raise ConfigError(f"controller.max_iter = {s['max_iter']!r}: expected an integer >= 0")
     if s["deadline"] is not None and s["deadline"] != "none":

@@ -55,6 +55,10 @@ CASES = [
     (["--controller", "nmpc", "--set", "controller.torque_min=5000", "--set", "controller.torque_max=1000"],
      ["controller.torque_min", "5000", "controller.torque_max", "infeasible"]),
     (["--controller", "nmpc", "--set", "controller.solver=snopt"], ["controller.solver", "snopt", "ipopt"]),
+    (["--controller", "nmpc", "--set", "controller.scheme=sqp-rti"], ["controller.scheme", "sqp-rti", "converged, rti"]),
+    (["--controller", "nmpc", "--set", "controller.qp_solver=gurobi"], ["controller.qp_solver", "gurobi", "daqp"]),
+    (["--controller", "nmpc", "--set", "controller.rti_iterations=0"], ["controller.rti_iterations", "0", "integer >= 1"]),
+    (["--controller", "nmpc", "--set", "controller.rti_tolerance=-1"], ["controller.rti_tolerance", "-1"]),
     (["--controller", "nmpc", "--set", "controller.estimator=ukf"], ["controller.estimator", "ukf", "ekf"]),
     (["--controller", "nmpc", "--set", "controller.fallback=open-loop"], ["controller.fallback", "open-loop"]),
     (["--controller", "nmpc", "--set", "controller.model=three-dof"], ["controller.model", "three-dof", "two-dof"]),
@@ -96,10 +100,26 @@ def test_a_solver_whose_casadi_plugin_is_missing_gives_one_line_and_status_2(sol
     has_nlpsol, has_conic = casadi.has_nlpsol, casadi.has_conic
     monkeypatch.setattr(casadi, "has_nlpsol", lambda name: name not in lacking and has_nlpsol(name))
     monkeypatch.setattr(casadi, "has_conic", lambda name: name not in lacking and has_conic(name))
-    status = _run(["--controller", "nmpc", "--set", f"controller.solver={solver}"], tmp_path)
+    status = _run(["--controller", "nmpc", "--set", "controller.scheme=converged", "--set", f"controller.solver={solver}"],
+                  tmp_path)
     lines = capsys.readouterr().err.strip().splitlines()
     assert status == 2 and len(lines) == 1, lines
     for word in words:
+        assert word in lines[0], (word, lines[0])
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_qp_solver_whose_casadi_plugin_is_missing_gives_one_line_and_status_2(tmp_path, capsys, monkeypatch):
+    """The real-time iteration's QP solver, as on a CasADi build without daqp."""
+    import casadi
+
+    has_conic = casadi.has_conic
+    monkeypatch.setattr(casadi, "has_conic", lambda name: name != "daqp" and has_conic(name))
+    status = _run(["--controller", "nmpc", "--set", "controller.scheme=rti", "--set", "controller.qp_solver=daqp"],
+                  tmp_path)
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(lines) == 1, lines
+    for word in ["controller.qp_solver", "'daqp'", "lacks the daqp plug-in", "available here: qpoases"]:
         assert word in lines[0], (word, lines[0])
     assert not any(tmp_path.iterdir())
 

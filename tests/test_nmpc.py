@@ -20,10 +20,12 @@ START_UP = 10.0
 
 
 @lru_cache(maxsize=None)
-def nmpc_run(scenario_name: str, estimator: str, duration: float = 60.0):
+def nmpc_run(scenario_name: str, estimator: str, duration: float = 60.0, scheme: str = "converged"):
+    """The NMPC on the 2-DOF predicting with itself; the converged scheme unless ``scheme`` says otherwise (the
+    real-time iteration's own tests are in tests/test_rti.py)."""
     scenario = get_scenario(scenario_name)
     plant = plants.build_plant("two-dof", scenario.phase)
-    controller = build_controller("nmpc", plant, scenario, {"estimator": estimator})
+    controller = build_controller("nmpc", plant, scenario, {"estimator": estimator, "scheme": scheme})
     return simulate(plant, scenario, controller, duration=duration)
 
 
@@ -158,7 +160,7 @@ def test_iteration_limit_zero_runs_on_the_fallback():
     """Every solve fails: the run completes on soft-speed, every sample is counted, nothing raises."""
     scenario = get_scenario("phase2-stick-slip")
     plant = plants.build_plant("two-dof", 2)
-    controller = build_controller("nmpc", plant, scenario, {"max_iter": 0})
+    controller = build_controller("nmpc", plant, scenario, {"scheme": "converged", "max_iter": 0})
     result = simulate(plant, scenario, controller, duration=5.0)
     n = round(5.0 / 0.05)
     assert len(result.log["t"]) == n

@@ -148,8 +148,10 @@ def energy_in(result, window: float = DEFAULT_WINDOW) -> float:
 
 
 def solver_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
-    """For a model-predictive controller (its log has ``solve_time``): solve time median, p95 and max [s]
-    over the whole run; the samples whose solve did not succeed over the whole run, counted apart for the
+    """For a model-predictive controller (its log has ``solve_time``): solve time median, p95, p99 and max [s]
+    over the whole run; ``deadline_misses``, the samples slower than the controller's ``deadline`` (counted as
+    failed; 0 without a deadline); ``prediction_friction_unconverged``, the real-time iteration's rollout nodes
+    whose implicit friction solve hit its iteration limit (0 for the converged scheme); the samples whose solve did not succeed over the whole run, counted apart for the
     start-up from the stuck bit (``nmpc_failures_startup``: samples before the bit first slips; all of them
     if it never does) and after it (``nmpc_failures``, steady operation); over the
     window, ``nmpc_failure_fraction`` (the fraction of samples whose solve failed) and ``fallback_fraction``
@@ -170,7 +172,10 @@ def solver_metrics(result, window: float = DEFAULT_WINDOW) -> dict:
     out = {
         "solve_time_median": float(np.median(times)),
         "solve_time_p95": float(np.percentile(times, 95)),
+        "solve_time_p99": float(np.percentile(times, 99)),
         "solve_time_max": float(np.max(times)),
+        "deadline_misses": int(np.sum(np.asarray(log["late"], dtype=bool))) if "late" in log else 0,
+        "prediction_friction_unconverged": int(np.sum(log["friction_unconverged"])) if "friction_unconverged" in log else 0,
         "nmpc_failures_startup": int(np.sum(failed & startup)),
         "nmpc_failures": int(np.sum(failed & ~startup)),
         "nmpc_failure_fraction": float(np.mean(failed[mask])),

@@ -49,7 +49,7 @@ CASE_COLUMNS = (
 _ID = ("id", "plant", "controller", "design", "scenario")
 #: Measurements of the machine, not of the case: in timings.csv, not in cases.csv (which is then
 #: identical wherever the cases ran).
-TIMINGS = ("wall_time", "solve_time_median", "solve_time_p95", "solve_time_max")
+TIMINGS = ("wall_time", "solve_time_median", "solve_time_p95", "solve_time_p99", "solve_time_max", "deadline_misses")
 
 
 def collect(out, timings: bool = False):

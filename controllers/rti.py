@@ -1,0 +1,352 @@
+"""The NMPC's real-time iteration: one condensed QP per sample, the friction linearised along the prediction.
+
+The prediction model (:mod:`controllers.prediction`) is linear but for the bit friction, so over the horizon
+every state is an affine function of the torque commands U = (T*_0..T*_N−1) and the friction values
+F = (T̃_f,0..T̃_f,N) at the shooting nodes (each F_k an input of the linear part):
+
+    x_k = Φ^k·x̂ + X_u[k]·U + X_f[k]·F + X_d[k]·d,
+
+with X_u, X_f, X_d built once from Φ, Γ_T, Γ_0, Γ_1 (Markov parameters). Only the bit speed φ_k = c_b·x_k feeds the
+friction back. Each sample:
+
+1. **Rollout**: from x̂ with the previous plan shifted one interval, the nonlinear prediction is run forward
+   (φ_k = q_k + L[k,:k]·F + β·T̃_f(φ_k), a scalar implicit equation per node solved by safeguarded Newton), giving
+   the trajectory φ̄, T̃_f(φ̄) and the friction's slopes s_k along it.
+2. **Condensing**: with F_k ≈ T̃_f(φ̄_k) + s_k·(φ_k − φ̄_k), the bit speeds solve a lower-triangular N×N system
+   (I − L·diag(s))·φ = …, so φ = φ_0 + W·U, and every output the cost and constraints read is y_0 + W_y·U. The cost
+   is linear least squares in the outputs, U and the floor slacks, so the QP's Hessian is exact (Gauss–Newton).
+   The cost of this step grows with N³ (N = 40 intervals), not with the model's order, which only enters the
+   free response O·x̂.
+3. **QP**: 2N variables (U/T_n and the slacks σ/s), the torque-rate, speed-floor and (dc-motor) voltage rows,
+   solved by a CasADi ``conic`` plug-in (:data:`QP_SOLVERS`), warm-started from the shifted previous solution.
+
+Its fixed point at a steady operating point is the converged NMPC's, since the QP there is the NLP's
+Newton step with an exact Hessian of a least-squares cost whose constraints' curvature is only the friction's.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numba import njit
+
+from controllers.prediction import PredictionModel
+
+__all__ = ["QP_SOLVERS", "Condensed", "RealTimeIteration", "missing_qp_plugin"]
+
+#: QP solvers offered for the real-time iteration: name → (CasADi conic plug-in, its options). The QP is
+#: condensed (dense, N variables), so HPIPM — whose CasADi interface takes only the uncondensed optimal-control
+#: structure — is not among them.
+QP_SOLVERS = {
+    "daqp": ("daqp", {"error_on_fail": False}),
+    "qpoases": ("qpoases", {"error_on_fail": False, "printLevel": "none", "sparse": False}),
+    "qrqp": ("qrqp", {"error_on_fail": False, "print_iter": False, "print_header": False, "print_info": False,
+                      "max_iter": 200}),
+    "osqp": ("osqp", {"error_on_fail": False, "warm_start_primal": True, "warm_start_dual": True,
+                      "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 20000,
+                               "polish": False}}),
+    "proxqp": ("proxqp", {"error_on_fail": False, "proxqp": {"eps_abs": 1e-7, "max_iter": 1000}}),
+}
+
+
+def missing_qp_plugin(name: str) -> str | None:
+    """The CasADi conic plug-in QP solver ``name`` needs if this CasADi lacks it, else None."""
+    plugin = QP_SOLVERS[name][0]
+    return None if ca.has_conic(plugin) else plugin
+
+
+@dataclass(frozen=True)
+class Condensed:
+    """The horizon's affine maps of one prediction model, N intervals.
+
+    For the bit-speed argument of the friction (φ_k = c_b·x_k, k = 1..N) and the outputs the NMPC reads —
+    ω_bit and ω_td at x_k+1 with T*_k's feedthrough, and (dc-motor) the voltage at x_k with T*_k — each map is
+    ``free`` (N × nx, times x̂), ``f0`` (N, times T̃_f,0), ``u`` (N × N, times U), ``f`` (N × N, times F_1..F_N,
+    lower triangular) and ``d`` (N, times the disturbance d [N·m]). Stacked as rows 0 (φ), 1 (ω_bit), 2 (ω_td),
+    3 (voltage, zeros for a torque drive).
+    """
+
+    n: int
+    free: np.ndarray   # (4, N, nx)
+    f0: np.ndarray     # (4, N)
+    u: np.ndarray      # (4, N, N)
+    f: np.ndarray      # (4, N, N)
+    d: np.ndarray      # (4, N)
+    bit_row: np.ndarray
+    beta: float
+    has_voltage: bool
+
+    @classmethod
+    def of(cls, m: PredictionModel, n: int) -> "Condensed":
+        """The maps of ``m`` over ``n`` intervals, by the recursion x_k+1 = Φ·x_k + Γ_T·T*_k + Γ_0·(F_k + d) +
+        Γ_1·(F_k+1 + d)."""
+        nx = m.nx
+        ox, xu = [np.eye(nx)], [np.zeros((nx, n))]
+        xf, xd = [np.zeros((nx, n + 1))], [np.zeros(nx)]
+        for k in range(n):
+            ox.append(m.phi @ ox[k])
+            u = m.phi @ xu[k]
+            u[:, k] += m.gamma_torque
+            f = m.phi @ xf[k]
+            f[:, k] += m.gamma_start
+            f[:, k + 1] += m.gamma_end
+            xu.append(u)
+            xf.append(f)
+            xd.append(m.phi @ xd[k] + m.gamma_start + m.gamma_end)
+        for name in ("omega_bit", "omega_td", "voltage"):
+            if name in m.friction_feed:
+                raise ValueError(f"prediction model {m.name!r}: output {name} has a friction feedthrough, which "
+                                 "the real-time iteration's condensing does not carry")
+        rows = [(m.bit_row, 0.0, 1), m.outputs["omega_bit"] + (1,), m.outputs["omega_td"] + (1,)]
+        rows.append(tuple(m.voltage) + (0,) if m.voltage is not None else (np.zeros(nx), 0.0, 0))
+        free, f0, uu, ff, dd = (np.zeros((4, n, nx)), np.zeros((4, n)), np.zeros((4, n, n)),
+                                np.zeros((4, n, n)), np.zeros((4, n)))
+        for i, (row, feed, lead) in enumerate(rows):
+            row = np.asarray(row, dtype=float)
+            for k in range(n):
+                j = k + lead  # the state node this output reads at interval k
+                free[i, k] = row @ ox[j]
+                uu[i, k] = row @ xu[j]
+                uu[i, k, k] += feed if i > 0 else 0.0
+                fj = row @ xf[j]
+                f0[i, k], ff[i, k] = fj[0], fj[1:]
+                dd[i, k] = row @ xd[j]
+        return cls(n, free, f0, uu, ff, dd, np.asarray(m.bit_row, dtype=float), float(m.bit_row @ m.gamma_end),
+                   m.voltage is not None)
+
+
+@njit(cache=True)
+def _friction(w, ts, tc, gamma, eps):
+    root = math.sqrt(w * w + eps * eps)
+    decay = math.exp(-gamma * (root - eps))
+    level = tc + (ts - tc) * decay
+    th = math.tanh(w / eps)
+    return th * level, (1.0 - th * th) / eps * level - th * (ts - tc) * decay * gamma * w / root
+
+
+@njit(cache=True)
+def _rollout(q, u_map, f_map, beta, U, ts, tc, gamma, eps, phi, fr, slope):
+    """φ_k, T̃_f(φ_k) and its slope for k = 1..N along the nonlinear prediction with commands U (in place);
+    ``q`` the free part of φ (x̂, T̃_f,0 and d). Returns the number of nodes whose Newton solve hit its limit."""
+    n = q.shape[0]
+    unconverged = 0
+    for k in range(n):
+        c = q[k]
+        for j in range(k + 1):
+            c += u_map[k, j] * U[j]
+        for j in range(k):
+            c += f_map[k, j] * fr[j]
+        # w = c + β·T̃(w), β < 0: g(w) = w − c − β·T̃(w) increases; the root lies in c ± |β|·T_s
+        lo, hi = c - abs(beta) * ts, c + abs(beta) * ts
+        w = c + beta * (fr[k - 1] if k > 0 else 0.0)
+        w = min(max(w, lo), hi)
+        done = False
+        for _ in range(60):
+            f, s = _friction(w, ts, tc, gamma, eps)
+            g = w - c - beta * f
+            if abs(g) <= 1e-13 * max(1.0, abs(w)):
+                done = True
+                break
+            if g > 0.0:
+                hi = w
+            else:
+                lo = w
+            trial = w - g / (1.0 - beta * s)
+            w = trial if lo <= trial <= hi else 0.5 * (lo + hi)
+            if hi - lo <= 1e-15 * max(1.0, abs(w)):
+                done = True
+                break
+        if not done:
+            unconverged += 1
+        f, s = _friction(w, ts, tc, gamma, eps)
+        phi[k], fr[k], slope[k] = w, f, s
+    return unconverged
+
+
+@njit(cache=True)
+def _condense(q, y_free, u_maps, f_maps, phi, fr, slope, y0, Y):
+    """Outputs y_i = y0[i] + Y[i]·U (i = ω_bit, ω_td, voltage) with the friction linearised at the rollout
+    (φ̄, T̃_f(φ̄), s) (in place). ``q`` and ``y_free`` the free parts of φ and of the outputs (x̂, T̃_f,0, d)."""
+    n = q.shape[0]
+    a = fr - slope * phi  # F ≈ a + s∘φ
+    L, Pu = f_maps[0], u_maps[0]
+    # φ = w0 + W·U: (I − L·diag(s))·[w0 W] = [q + L·a, Pu], forward substitution (lower triangular)
+    w0, W = np.zeros(n), np.zeros((n, n))
+    for k in range(n):
+        diag = 1.0 - L[k, k] * slope[k]
+        acc = q[k]
+        for j in range(k + 1):
+            acc += L[k, j] * a[j]
+        for j in range(k):
+            acc += L[k, j] * slope[j] * w0[j]
+        w0[k] = acc / diag
+        for c in range(k + 1):  # φ_k depends on T*_0..T*_k only
+            acc = Pu[k, c]
+            for j in range(c, k):
+                acc += L[k, j] * slope[j] * W[j, c]
+            W[k, c] = acc / diag
+    fw0 = a + slope * w0
+    sW = W * slope.reshape(n, 1)
+    for i in range(3):
+        y0[i] = y_free[i] + f_maps[i + 1] @ fw0
+        Y[i] = u_maps[i + 1] + f_maps[i + 1] @ sW
+
+
+@njit(cache=True)
+def _qp_data(y0, Y, guess, r, u_last, tn, weights, limits, has_voltage, H, g, At, lba, uba, lbx, ubx):
+    """The QP in z_k = (T*_k − T*_k−1)/T_n (in place): ``H`` (N × N), ``g``, ``At`` (N × rows: A transposed,
+    i.e. A column-major), the row bounds and the variable bounds. Rows: T*_k within the torque limits, then
+    (dc-motor) |V_k| within the voltage limit. The soft speed floor's penalty w_floor·max(0, r_f − ω_b)²
+    acts at the nodes where the bit speed along ``guess`` is below the floor r_f. Returns the number of
+    such nodes."""
+    n = y0.shape[1]
+    wb, wt, wr, wf, floor = weights[0], weights[1], weights[2], weights[3], weights[4]
+    t_min, t_max, rate, vmax = limits[0], limits[1], limits[2], limits[3]
+    scale = max(abs(r), 1.0)
+    # y = y0' + T_n·(Y·C)·z with C the lower-triangular ones (U = u_last + T_n·C·z)
+    G = np.zeros((3, n, n))
+    base = np.zeros((3, n))
+    for i in range(3):
+        for k in range(n):
+            acc = 0.0
+            for j in range(n - 1, -1, -1):
+                acc += Y[i, k, j]
+                G[i, k, j] = acc * tn
+            base[i, k] = y0[i, k] + u_last * acc
+    bit_guess = y0[0] + Y[0] @ guess
+    active = np.zeros(n)
+    n_active = 0
+    for k in range(n):
+        if bit_guess[k] < floor * r:
+            active[k] = 1.0
+            n_active += 1
+    gb, gt = G[0] / scale, G[1] / scale
+    eb, et, ef = (base[0] - r) / scale, (base[1] - r) / scale, (base[0] - floor * r) / scale
+    gba = gb * active.reshape(n, 1)
+    H[:, :] = 2.0 * (wb * (gb.T @ gb) + wt * (gt.T @ gt) + wf * (gba.T @ gba))
+    g[:] = 2.0 * (wb * (gb.T @ eb) + wt * (gt.T @ et) + wf * (gba.T @ ef))
+    for k in range(n):
+        H[k, k] += 2.0 * wr
+        lbx[k], ubx[k] = -rate / tn, rate / tn
+        for j in range(n):  # torque rows: T*_k = u_last + T_n·Σ_{j<=k} z_j
+            At[j, k] = 1.0 if j <= k else 0.0
+        lba[k], uba[k] = (t_min - u_last) / tn, (t_max - u_last) / tn
+    if has_voltage:
+        for k in range(n):
+            for j in range(n):
+                At[j, n + k] = G[2, k, j] / vmax
+            lba[n + k], uba[n + k] = (-vmax - base[2, k]) / vmax, (vmax - base[2, k]) / vmax
+    return n_active
+
+
+class RealTimeIteration:
+    """One real-time iteration per sample for the NMPC's problem (its cost, limits and soft floor)."""
+
+    def __init__(self, model: PredictionModel, n: int, settings: dict, torque_scale: float):
+        s = settings
+        self.model, self.n, self.tn = model, n, torque_scale
+        self.iterations, self.tolerance = s["rti_iterations"], s["rti_tolerance"] * torque_scale
+        self.c = Condensed.of(model, n)
+        self.weights = np.array([s["weight_bit"], s["weight_td"], s["weight_rate"], s["weight_floor"],
+                                 s["speed_floor"]])
+        self.limits = np.array([s["torque_min"], s["torque_max"], s["torque_rate_limit"] * s["dt"],
+                                s["voltage_limit"]])
+        rows = 2 * n if self.c.has_voltage else n
+        plugin, options = QP_SOLVERS[s["qp_solver"]]
+        self.qp = ca.conic("rti", plugin, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(rows, n)},
+                           dict(options))
+        self.buffer, self.evaluate = self.qp.buffer()
+        # the QP's arguments and results, shared with CasADi without copies
+        self.H, self.g, self.At = np.zeros((n, n)), np.zeros(n), np.zeros((n, rows))
+        self.lba, self.uba, self.lbx, self.ubx = np.zeros(rows), np.zeros(rows), np.zeros(n), np.zeros(n)
+        self.z0, self.lam_x0, self.lam_a0 = np.zeros(n), np.zeros(n), np.zeros(rows)
+        self.z, self.cost, self.lam_x, self.lam_a = np.zeros(n), np.zeros(1), np.zeros(n), np.zeros(rows)
+        args = {"h": self.H, "g": self.g, "a": self.At, "lba": self.lba, "uba": self.uba, "lbx": self.lbx,
+                "ubx": self.ubx, "x0": self.z0, "lam_x0": self.lam_x0, "lam_a0": self.lam_a0}
+        for i, name in enumerate(self.qp.name_in()):
+            if name in args:
+                self.buffer.set_arg(i, memoryview(args[name].reshape(-1)))
+        results = {"x": self.z, "cost": self.cost, "lam_x": self.lam_x, "lam_a": self.lam_a}
+        for i, name in enumerate(self.qp.name_out()):
+            self.buffer.set_res(i, memoryview(results[name]))
+        self._prepare_data(np.zeros(model.nx), 0.0, 0.0, 0.0, np.zeros(n))  # compiles the kernels, not in the loop
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the warm start and the plan."""
+        self.z0[:], self.lam_x0[:], self.lam_a0[:] = 0.0, 0.0, 0.0
+        self.plan: np.ndarray | None = None
+
+    def free_parts(self, x_hat: np.ndarray, disturbance: float) -> tuple[np.ndarray, np.ndarray]:
+        """The free parts (no U, no F_1..F_N) of φ and of the three outputs at x̂ with disturbance d [N·m]."""
+        c, m = self.c, self.model
+        f_start = float(m.friction(float(c.bit_row @ x_hat)))
+        free = c.free @ x_hat + c.f0 * f_start + c.d * disturbance  # (4, N)
+        return free[0], free[1:]
+
+    def trajectory(self, q: np.ndarray, U: np.ndarray):
+        """The nonlinear prediction's bit speed φ_k [rad/s], friction [N·m] and slope [N·m·s/rad] for k = 1..N
+        under commands U [N·m] from the free part ``q`` of φ, and the number of nodes whose implicit friction
+        solve did not converge."""
+        m, n = self.model, self.n
+        phi, fr, slope = np.zeros(n), np.zeros(n), np.zeros(n)
+        bad = _rollout(q, self.c.u[0], self.c.f[0], self.c.beta, np.ascontiguousarray(U, dtype=float),
+                       m.t_static, m.t_coulomb, m.gamma, m.eps, phi, fr, slope)
+        return phi, fr, slope, bad
+
+    def _prepare_data(self, x_hat, r, u_last, disturbance, guess) -> int:
+        """The QP's data of this sample in the shared arrays: rollout along ``guess``, condensing, cost and rows.
+        Returns the number of rollout nodes whose implicit friction solve hit its iteration limit."""
+        n = self.n
+        q, y_free = self.free_parts(x_hat, disturbance)
+        phi, fr, slope, unconverged = self.trajectory(q, guess)
+        y0, Y = np.zeros((3, n)), np.zeros((3, n, n))
+        _condense(q, y_free, self.c.u, self.c.f, phi, fr, slope, y0, Y)
+        _qp_data(y0, Y, guess, r, u_last, self.tn, self.weights, self.limits, self.c.has_voltage,
+                 self.H, self.g, self.At, self.lba, self.uba, self.lbx, self.ubx)
+        return unconverged
+
+    def step(self, x_hat: np.ndarray, r: float, u_last: float, disturbance: float, info: dict) -> np.ndarray | None:
+        """The plan U [N·m] of this sample, or None when a QP fails. The first iteration is linearised along the
+        shifted previous plan; while an iteration moves the plan by more than ``rti_tolerance``·T_n, another
+        follows, linearised along its plan, up to ``rti_iterations`` in all. ``info`` gets the QP's status,
+        the iterations taken, the time [s] (rollouts, condensing and QPs) and ``friction_unconverged``, the
+        rollout nodes whose friction solve hit its iteration limit (their last iterate is used)."""
+        n, tn = self.n, self.tn
+        start = time.perf_counter()
+        guess = self.plan if self.plan is not None else np.full(n, u_last)
+        unconverged, taken, ok, status = 0, 0, False, ""
+        while taken < self.iterations:
+            unconverged += self._prepare_data(x_hat, r, u_last, disturbance, guess)
+            self.evaluate()
+            taken += 1
+            stats = self.buffer.stats()
+            status = str(stats.get("return_status", ""))
+            ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(self.z)))
+            if not ok:
+                break
+            plan = u_last + tn * np.cumsum(self.z)
+            change = float(np.max(np.abs(plan - guess)))
+            guess = plan
+            if change <= self.tolerance:
+                break
+            self.z0[:] = self.z
+            self.lam_x0[:], self.lam_a0[:] = self.lam_x, self.lam_a
+        info.update(status=status, iterations=taken, solve_time=time.perf_counter() - start,
+                    friction_unconverged=unconverged)
+        if not ok:
+            self.plan = None
+            self.z0[:], self.lam_x0[:], self.lam_a0[:] = 0.0, 0.0, 0.0
+            return None
+        U, z = guess, self.z
+        self.plan = np.concatenate([U[1:], U[-1:]])
+        self.z0[:-1], self.z0[-1] = z[1:], 0.0
+        self.lam_x0[:-1], self.lam_x0[-1] = self.lam_x[1:], 0.0
+        for block in (slice(0, n), slice(n, len(self.lam_a))):
+            part = self.lam_a[block]
+            self.lam_a0[block] = np.concatenate([part[1:], part[-1:]])
+        return U

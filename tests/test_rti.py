@@ -1,0 +1,149 @@
+"""The NMPC's real-time iteration (controllers/rti.py) against independent references: the prediction model's
+own implicit step (a separate Newton solve, controllers/prediction.py), finite differences of that step, and
+the converged multiple-shooting NLP solved by IPOPT to 1e-12."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import plants
+from controllers import build_controller
+from controllers.nmpc import SOLVERS
+from controllers.rti import _condense
+from workbench.analysis.metrics import all_metrics
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
+
+SCENARIO = get_scenario("phase2-stick-slip")
+
+
+@lru_cache(maxsize=None)
+def _controller(model: str):
+    plant = plants.build_plant("two-dof", SCENARIO.phase)
+    settings = {"model": model, "scheme": "rti"}
+    if model == "rom":
+        settings["model_order"] = 16
+    return build_controller("nmpc", plant, SCENARIO, settings)
+
+
+def _stepped_outputs(model, x, U, d=0.0):
+    """ω_bit and ω_td at x_1..x_N and the voltage at x_0..x_N−1 by the prediction model's own step."""
+    bit, td, volts = [], [], []
+    for u in U:
+        if model.voltage is not None:
+            volts.append(model.output("voltage", x, u))
+        x = model.step(x, u, d)[0]
+        bit.append(model.output("omega_bit", x, u))
+        td.append(model.output("omega_td", x, u))
+    return np.array(bit), np.array(td), np.array(volts)
+
+
+def _commands(model, n, seed):
+    rng = np.random.default_rng(seed)
+    return model.t_static * (0.6 + 0.5 * np.cumsum(rng.uniform(-0.1, 0.1, n)))
+
+
+@pytest.mark.parametrize("model", ["two-dof", "rom"])
+@pytest.mark.parametrize("start", ["stuck", "sliding"])
+def test_rollout_is_the_prediction_models_implicit_step(model, start):
+    """φ_k along the rollout equals c_b·x_k from the model's own step (its own Newton): measured agreement
+    within 6.5e-13 rad/s (ω_D ≈ 10 rad/s); bound 1e-11 rad/s."""
+    nmpc = _controller(model)
+    m, rti = nmpc.model, nmpc.rti
+    x = np.zeros(m.nx) if start == "stuck" else m.steady_state(SCENARIO.omega_d)[0]
+    U = _commands(m, rti.n, 1)
+    for d in (0.0, 300.0):
+        q, _ = rti.free_parts(x, d)
+        phi, fr, slope, bad = rti.trajectory(q, U)
+        bit, _, _ = _stepped_outputs(m, x, U, d)
+        assert bad == 0
+        np.testing.assert_allclose(phi, bit, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(fr, m.friction(phi), rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("model", ["two-dof", "rom"])
+def test_condensed_outputs_are_exact_at_the_rollout_and_their_derivative_is_the_steps(model):
+    """At the linearisation point the condensed outputs equal the stepped ones (measured within 1e-14 of their
+    largest value; bound 1e-12); their columns W_y equal central differences of the stepped outputs in each
+    command (measured within 1.5e-6 relative, the differences' own truncation error; bound 1e-5)."""
+    nmpc = _controller(model)
+    m, rti = nmpc.model, nmpc.rti
+    n = rti.n
+    x = m.steady_state(0.5 * SCENARIO.omega_d)[0]
+    U = _commands(m, n, 2)
+    q, y_free = rti.free_parts(x, 0.0)
+    phi, fr, slope, _ = rti.trajectory(q, U)
+    y0, Y = np.zeros((3, n)), np.zeros((3, n, n))
+    _condense(q, y_free, rti.c.u, rti.c.f, phi, fr, slope, y0, Y)
+    stepped = _stepped_outputs(m, x, U)
+    for i, ref in enumerate(stepped[:2] + (stepped[2],) if m.voltage is not None else stepped[:2]):
+        np.testing.assert_allclose(y0[i] + Y[i] @ U, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+    h = 1e-3 * m.t_static
+    for j in (0, n // 2, n - 1):
+        up, down = U.copy(), U.copy()
+        up[j] += h
+        down[j] -= h
+        columns = [(a - b) / (2 * h) for a, b in zip(_stepped_outputs(m, x, up), _stepped_outputs(m, x, down))]
+        for i, column in enumerate(columns[:3] if m.voltage is not None else columns[:2]):
+            np.testing.assert_allclose(Y[i][:, j], column, rtol=1e-5, atol=1e-5 * np.max(np.abs(column)))
+
+
+@pytest.mark.parametrize("model", ["two-dof", "rom"])
+def test_rti_fixed_point_is_the_converged_nlp_solution(model):
+    """Iterated at one state without shifting, the RTI converges to the multiple-shooting NLP's solution solved
+    by IPOPT to 1e-12 (a separate formulation: states as variables, the friction step as equality
+    constraints, slacks for the floor). Measured: the plans agree within 5.5e-9 (2-DOF) and 4.2e-9 (ROM 16) of
+    the largest command; bound 1e-7."""
+    nmpc = _controller(model)
+    m, rti = nmpc.model, nmpc.rti
+    x, u = m.steady_state(0.6 * SCENARIO.omega_d)
+    info = {}
+    for _ in range(30):
+        U = rti.step(x, SCENARIO.omega_d, u, 0.0, info)
+        rti.plan = U.copy()  # iterate at the same sample
+        rti.z0[:] = 0.0
+    nmpc._build_nlp()
+    precise = ca.nlpsol("precise", "ipopt", nmpc._nlp, {
+        **SOLVERS["ipopt"][1], "expand": True, "ipopt.tol": 1e-12, "ipopt.acceptable_tol": 1e-12,
+        "ipopt.max_iter": 500, "ipopt.mu_init": 1e-8, "ipopt.warm_start_init_point": "no"})
+    nmpc.applied = u
+    start = nmpc._rollout(x)
+    sol = precise(x0=start, p=np.concatenate([x, [SCENARIO.omega_d, u, 0.0]]), lbx=nmpc.lbw, ubx=nmpc.ubw,
+                  lbg=nmpc.lbg, ubg=nmpc.ubg)
+    assert precise.stats()["success"]
+    _, reference = nmpc._unpack(np.array(sol["x"]).ravel())
+    assert np.max(np.abs(U - reference)) < 1e-7 * np.max(np.abs(reference))
+    rate = nmpc.settings["torque_rate_limit"] * nmpc.dt
+    limited = np.abs(np.abs(np.diff(np.concatenate([[u], reference]))) - rate) < 1e-6 * rate
+    assert model != "two-dof" or limited.sum() >= 2  # the 2-DOF's plan starts on the rate limit: active bounds agree
+    np.testing.assert_allclose(np.abs(np.diff(np.concatenate([[u], U])))[limited], rate, rtol=1e-9)
+
+
+@pytest.mark.parametrize("scenario_name", ["phase2-stick-slip", "phase1-stick-slip"])
+def test_rti_on_its_own_model_removes_stick_slip_without_failed_iterations(scenario_name):
+    """As the converged scheme (tests/test_nmpc.py): on the 2-DOF predicting with itself, from the stuck bit, no
+    stick–slip after the start-up and not one failed QP, start-up included."""
+    scenario = get_scenario(scenario_name)
+    plant = plants.build_plant("two-dof", scenario.phase)
+    nmpc = build_controller("nmpc", plant, scenario, {"scheme": "rti"})
+    result = simulate(plant, scenario, nmpc, duration=60.0)
+    metrics = all_metrics(result)
+    assert metrics["ssi"] < 1e-4
+    assert metrics["nmpc_failures_startup"] == metrics["nmpc_failures"] == 0
+    assert not np.any(result["stuck"][result.t > 10.0])
+    assert set(result.log["source"]) == {"nmpc"}
+
+
+def test_a_deadline_shorter_than_every_iteration_counts_every_sample_and_runs_on_the_fallback():
+    plant = plants.build_plant("two-dof", SCENARIO.phase)
+    nmpc = build_controller("nmpc", plant, SCENARIO, {"scheme": "rti", "deadline": 1e-9})
+    result = simulate(plant, SCENARIO, nmpc, duration=5.0)
+    metrics = all_metrics(result)
+    n = round(5.0 / 0.05)
+    assert metrics["deadline_misses"] == n
+    assert metrics["nmpc_failures_startup"] + metrics["nmpc_failures"] == n
+    assert set(result.log["source"]) == {"fallback soft-speed"}
