@@ -13,8 +13,9 @@ with F the prediction model carrying the estimated bit-torque disturbance d
 (offset-free: :class:`~controllers.estimators.ExtendedKalman`),
 s = max(|r|, 1 rad/s), T_n = T_s (the model's static friction torque), T*_−1 the
 torque applied last. The soft floor (``speed_floor``, a fraction of r)
-discourages the bit from stalling. The NLP is built once (SX, expanded) and
-solved warm-started from the shifted previous solution. A solve that stops at its iteration limit
+discourages the bit from stalling. ``scheme = rti`` (default) takes real-time iterations on the condensed
+problem (:mod:`controllers.rti`); ``scheme = converged`` builds the NLP once (SX, expanded) and
+solves it warm-started from the shifted previous solution. A converged solve that stops at its iteration limit
 still leaves its last iterate as the next sample's warm start (not as a plan): from a stuck bit the
 first solves do not converge in ``max_iter`` iterations from a cold start, and carrying the iterate
 over lets the iterations of successive samples add up instead of starting again each time.

@@ -35,6 +35,7 @@ import numpy as np
 from numba import njit
 
 from controllers.prediction import PredictionModel
+from plants.validation import ConfigError
 
 __all__ = ["QP_SOLVERS", "Condensed", "RealTimeIteration", "missing_qp_plugin"]
 
@@ -99,8 +100,9 @@ class Condensed:
             xd.append(m.phi @ xd[k] + m.gamma_start + m.gamma_end)
         for name in ("omega_bit", "omega_td", "voltage"):
             if name in m.friction_feed:
-                raise ValueError(f"prediction model {m.name!r}: output {name} has a friction feedthrough, which "
-                                 "the real-time iteration's condensing does not carry")
+                raise ConfigError(f"controller.scheme = rti: in the prediction model {m.name!r} the output {name} "
+                                  "reads the bit friction directly, which the condensing does not carry; expected "
+                                  "controller.scheme = converged for this model")
         rows = [(m.bit_row, 0.0, 1), m.outputs["omega_bit"] + (1,), m.outputs["omega_td"] + (1,)]
         rows.append(tuple(m.voltage) + (0,) if m.voltage is not None else (np.zeros(nx), 0.0, 0))
         free, f0, uu, ff, dd = (np.zeros((4, n, nx)), np.zeros((4, n)), np.zeros((4, n, n)),
