@@ -5,8 +5,10 @@ Settings (``--set controller.KEY=VALUE``; SI units):
 - ``model``: the prediction model — by default the run's plant, or, for a plant of more than
   :data:`controllers.nmpc_setup.MAX_DEFAULT_MODEL_STATES` states, its balanced ROM of ``model_order`` states (default 16,
   balanced with the drive closed: the 200-DOF's 400 states would take an estimated 37-160 s a solve);
-  ``plant`` (the run's plant itself, whatever its size: a large one warns with the expected solve
-  time, :func:`controllers.nmpc_setup.expected_solve_time`), a catalog name
+  ``plant`` (the run's plant itself, whatever its size: with the converged scheme a large one warns with
+  the expected solve time, :func:`controllers.nmpc_setup.expected_solve_time`; the real-time iteration's
+  time hardly grows with the model's order, 0.49 ms a sample (median) measured for the
+  200-DOF's 400 states over 10 s of phase-2 stick–slip), a catalog name
   (``two-dof``, ...), ``rom`` (balanced truncation of ``model_of``, default
   ``multi-dof``, to ``model_order`` states, default 16, balanced with its drive
   closed — ``rom.channels = torque`` — since that is the system the NMPC predicts)
@@ -69,7 +71,7 @@ _EXTRAPOLATION_EXPONENTS = (2.2, 3.0)
 
 
 class SlowModelWarning(UserWarning):
-    """A prediction model asked for explicitly whose solves will be far slower than its sample period."""
+    """A prediction model asked for explicitly whose converged solves will be far slower than its sample period."""
 
 
 def expected_solve_time(n_states: int) -> tuple[float, float]:
@@ -178,6 +180,8 @@ def _model_plant(plant, scenario, s: dict):
             return reduce_plant(plant, order=order, channels="torque"), (
                 f"the run's plant has {n} states, more than {MAX_DEFAULT_MODEL_STATES}: predicted with its "
                 f"balanced ROM of order {order}")
+        if s["scheme"] != "converged":  # the real-time iteration's cost hardly depends on the model's order
+            return plant, None
         low, high = expected_solve_time(n)
         span = f"{low:.2g} s" if low == high else f"{low:.2g}-{high:.2g} s"
         warnings.warn(f"controller.model = plant: {plant.name!r} has {n} states; expect about {span} per solve "

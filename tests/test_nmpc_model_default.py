@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -73,11 +74,15 @@ def test_asking_for_a_large_plant_itself_warns_with_the_expected_solve_time(tmp_
     n = plant.linear_part().nstates
     assert n > MAX_DEFAULT_MODEL_STATES
     with pytest.warns(SlowModelWarning, match=rf"{n} states; expect about {expected_solve_time(n)[0]:.2g} s per solve"):
-        nmpc = build_controller("nmpc", plant, SCENARIO, {"model": "plant"})
+        nmpc = build_controller("nmpc", plant, SCENARIO, {"model": "plant", "scheme": "converged"})
     assert nmpc.description["model_states"] >= n  # the plant itself
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the real-time iteration does not slow down with the order: no warning
+        assert build_controller("nmpc", plant, SCENARIO, {"model": "plant"}).description["model_states"] >= n
     proc = subprocess.run(
         [sys.executable, "-m", "workbench", "simulate", "--plant", "multi-dof", "--set", "n_dof=21", "--scenario", "phase2-stick-slip",
-         "--controller", "nmpc", "--set", "controller.model=plant", "--duration", "0.1", "--no-plots",
+         "--controller", "nmpc", "--set", "controller.model=plant", "--set", "controller.scheme=converged",
+         "--duration", "0.1", "--no-plots",
          "--out", str(tmp_path)], capture_output=True, text=True, timeout=200)
     assert proc.returncode == 0, proc.stderr
     warning = [line for line in proc.stderr.splitlines() if "warning" in line]
