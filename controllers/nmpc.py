@@ -200,6 +200,7 @@ class Nmpc:
         self.warm = False  # w0 and the multipliers hold a (shifted) iterate to start the next solve from
         self.plan: np.ndarray | None = None
         self.solution: np.ndarray | None = None
+        self.iterated: tuple | None = None  # the RTI's last good sample: (x̂, plan [N·m], disturbance [N·m])
         self.plan_index = 0
         self.applied = 0.0
 
@@ -272,6 +273,7 @@ class Nmpc:
         if plan is None or late:
             return None, False
         self.plan, self.plan_index = plan, 1
+        self.iterated = (x_hat.copy(), plan.copy(), float(self.estimator.disturbance))
         info["success"] = True
         return float(plan[0]), True
 
@@ -335,8 +337,18 @@ class Nmpc:
                 "last": float(derivative[nx + 1]), "disturbance": float(derivative[nx + 2])}
 
     def predicted(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The last successful solution: (states x_0..x_N, torque commands T*_0..T*_N−1 [N·m]), or None."""
-        return None if self.solution is None else self._unpack(self.solution)
+        """The last successful plan and its prediction: (states x_0..x_N, torque commands T*_0..T*_N−1 [N·m]),
+        or None. For the real-time iteration the states are the prediction model run from that sample's
+        estimate under the plan (the trajectory its next iteration linearises along)."""
+        if self.rti is None:
+            return None if self.solution is None else self._unpack(self.solution)
+        if self.iterated is None:
+            return None
+        x, plan, disturbance = self.iterated
+        states = [x]
+        for torque in plan:
+            states.append(self.model.step(states[-1], torque, disturbance)[0])
+        return np.array(states), plan
 
     def config(self) -> dict:
         """The resolved NMPC settings (weights, horizon [s], periods [s], limits, prediction model, estimator)."""

@@ -127,18 +127,8 @@ def _validated(settings: dict) -> dict:
                           f"±controller.torque_limit = {s['torque_limit']!r} N·m")
     if s["scheme"] not in SCHEMES:
         raise ConfigError(f"controller.scheme = {s['scheme']!r}: unknown; expected one of {', '.join(SCHEMES)}")
-    if s["qp_solver"] not in QP_SOLVERS:
-        raise ConfigError(f"controller.qp_solver = {s['qp_solver']!r}: unknown; expected one of {', '.join(QP_SOLVERS)}")
-    if s["scheme"] == "rti" and (plugin := missing_qp_plugin(s["qp_solver"])):
-        present = [name for name in QP_SOLVERS if not missing_qp_plugin(name)]
-        raise ConfigError(f"controller.qp_solver = {s['qp_solver']!r}: the installed CasADi {casadi.__version__} lacks "
-                          f"the {plugin} plug-in; available here: {', '.join(present) or 'none'}")
-    if s["solver"] not in SOLVERS:
-        raise ConfigError(f"controller.solver = {s['solver']!r}: unknown; expected one of {', '.join(SOLVERS)}")
-    if s["scheme"] == "converged" and (missing := _missing_plugins(s["solver"])):
-        present = [name for name in SOLVERS if not _missing_plugins(name)]
-        raise ConfigError(f"controller.solver = {s['solver']!r}: the installed CasADi {casadi.__version__} lacks the "
-                          f"{' and '.join(missing)} plug-in; available here: {', '.join(present) or 'none'}")
+    _require_solver(s, "qp_solver", QP_SOLVERS, _missing_qp_plugins, s["scheme"] == "rti")
+    _require_solver(s, "solver", SOLVERS, _missing_plugins, s["scheme"] == "converged")
     if s["estimator"] not in ESTIMATORS:
         raise ConfigError(f"controller.estimator = {s['estimator']!r}: unknown; expected one of {', '.join(ESTIMATORS)}")
     if isinstance(s["rti_iterations"], bool) or not isinstance(s["rti_iterations"], int) or s["rti_iterations"] < 1:
@@ -150,6 +140,23 @@ def _validated(settings: dict) -> dict:
     else:
         s["deadline"] = None
     return s
+
+
+def _require_solver(s: dict, key: str, choices, missing, used: bool) -> None:
+    """``controller.KEY`` names one of ``choices``, and, when the scheme ``used`` it, one whose CasADi plug-ins
+    (``missing(name)``: those this CasADi lacks) are all installed."""
+    if s[key] not in choices:
+        raise ConfigError(f"controller.{key} = {s[key]!r}: unknown; expected one of {', '.join(choices)}")
+    if used and (lacking := missing(s[key])):
+        present = [name for name in choices if not missing(name)]
+        raise ConfigError(f"controller.{key} = {s[key]!r}: the installed CasADi {casadi.__version__} lacks the "
+                          f"{' and '.join(lacking)} plug-in; available here: {', '.join(present) or 'none'}")
+
+
+def _missing_qp_plugins(qp_solver: str) -> list[str]:
+    """The CasADi conic plug-in that ``qp_solver`` needs, if this CasADi lacks it."""
+    plugin = missing_qp_plugin(qp_solver)
+    return [plugin] if plugin else []
 
 
 def _missing_plugins(solver: str) -> list[str]:

@@ -1,4 +1,4 @@
-"""The NMPC's real-time iteration: one condensed QP per sample, the friction linearised along the prediction.
+"""The NMPC's real-time iteration: condensed QPs, the friction linearised along the prediction.
 
 The prediction model (:mod:`controllers.prediction`) is linear but for the bit friction, so over the horizon
 every state is an affine function of the torque commands U = (T*_0..T*_N−1) and the friction values
@@ -13,15 +13,22 @@ friction back. Each sample:
    (φ_k = q_k + L[k,:k]·F + β·T̃_f(φ_k), a scalar implicit equation per node solved by safeguarded Newton), giving
    the trajectory φ̄, T̃_f(φ̄) and the friction's slopes s_k along it.
 2. **Condensing**: with F_k ≈ T̃_f(φ̄_k) + s_k·(φ_k − φ̄_k), the bit speeds solve a lower-triangular N×N system
-   (I − L·diag(s))·φ = …, so φ = φ_0 + W·U, and every output the cost and constraints read is y_0 + W_y·U. The cost
-   is linear least squares in the outputs, U and the floor slacks, so the QP's Hessian is exact (Gauss–Newton).
-   The cost of this step grows with N³ (N = 40 intervals), not with the model's order, which only enters the
+   (I − L·diag(s))·φ = …, so φ = φ_0 + W·U, and every output the cost and constraints read is y_0 + W_y·U. The
+   objective is least squares in those outputs and the moves, so its Hessian is the Gauss–Newton one. The cost of this step grows with N³ (N = 40 intervals), not with the model's order, which only enters the
    free response O·x̂.
-3. **QP**: 2N variables (U/T_n and the slacks σ/s), the torque-rate, speed-floor and (dc-motor) voltage rows,
-   solved by a CasADi ``conic`` plug-in (:data:`QP_SOLVERS`), warm-started from the shifted previous solution.
+3. **QP**: N variables, the moves z_k = (T*_k − T*_k−1)/T_n (the torque-rate limits are then bounds), the
+   torque limits and (dc-motor) the voltage limit as rows; the soft speed floor's penalty acts at the nodes
+   where the linearisation trajectory is below the floor. Solved by a CasADi ``conic`` plug-in
+   (:data:`QP_SOLVERS`), its arrays shared with CasADi without copies, warm-started from the shifted
+   previous solution.
 
-Its fixed point at a steady operating point is the converged NMPC's, since the QP there is the NLP's
-Newton step with an exact Hessian of a least-squares cost whose constraints' curvature is only the friction's.
+While an iteration moves the plan by more than ``rti_tolerance``·T_n, another follows, linearised along the
+new plan, up to ``rti_iterations``.
+
+Iterated at one state, it converges to the converged NMPC's solution: where the linearisation point is the
+QP's own solution, the QP's optimality conditions are the NLP's (the Gauss–Newton Hessian, which leaves out
+the friction's curvature, changes how fast the iterations get there, not where they stop);
+``tests/test_rti.py`` checks it against IPOPT at 1e-12.
 """
 
 from __future__ import annotations
