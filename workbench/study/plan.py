@@ -1,4 +1,5 @@
-"""A study's cases: the product of plants × controllers × scenarios × grid, each fully resolved.
+"""A study's cases: the product of plants × controllers × scenarios × grid (× the uncertainty's samples), each
+fully resolved.
 
 A case's identity is a hash of its resolved configuration (the plant's and the
 design plant's parameters, the controller and its settings, the scenario after
@@ -18,6 +19,7 @@ from plants.sources import PlantSource
 from plants.validation import ConfigError
 from workbench.sim.scenarios import SCENARIO_KEYS, apply_scenario_overrides, get_scenario, load_scenario_file
 from workbench.study.spec import StudySpec
+from workbench.study.uncertainty import SAMPLE_KEY, draw
 from workbench.threads import one_blas_thread
 
 __all__ = ["Case", "plan", "scenario_of", "plant_of", "reference_label"]
@@ -81,7 +83,7 @@ def _most_states(spec: StudySpec) -> str:
 
 
 def plan(spec: StudySpec) -> list[Case]:
-    """Every case of ``spec``, in a fixed order (plants, controllers, scenarios, grid).
+    """Every case of ``spec``, in a fixed order (plants, controllers, scenarios, grid, samples).
 
     Plants are built (and cached) on one BLAS thread, as :func:`workbench.study.runner.run_case`
     builds them, so a serial run reuses bit-identical plants."""
@@ -92,12 +94,16 @@ def plan(spec: StudySpec) -> list[Case]:
 def _plan(spec: StudySpec) -> list[Case]:
     keys = [k for k, _ in spec.grid]
     points = list(itertools.product(*[values for _, values in spec.grid])) or [()]
+    # each sample: its number and its sampled values, on top of the grid point
+    samples = [((SAMPLE_KEY, i), *values) for i, values in enumerate(draw(spec.uncertainty))] \
+        if spec.uncertainty is not None else [()]
     by_label = {p.label: p for p in spec.plants}
     cases = []
-    for plant, controller, scenario_name, point in itertools.product(spec.plants, spec.controllers, spec.scenarios, points):
-        grid = tuple(zip(keys, point))
+    for plant, controller, scenario_name, point, sample in itertools.product(spec.plants, spec.controllers,
+                                                                             spec.scenarios, points, samples):
+        grid = tuple(zip(keys, point)) + tuple(sample)
         scenario_over = {k: v for k, v in grid if k in SCENARIO_KEYS}
-        plant_over = {k: v for k, v in grid if k not in SCENARIO_KEYS}
+        plant_over = {k: v for k, v in grid if k not in SCENARIO_KEYS and k != SAMPLE_KEY}
         try:
             scenario = scenario_of(scenario_name, scenario_over)
         except ConfigError as exc:
@@ -107,7 +113,8 @@ def _plan(spec: StudySpec) -> list[Case]:
         for key in plant_over:
             if not any(key in PlantSource(q.kind, q.name).keys(scenario.phase, dict(q.overrides).get("rom.of"))
                        for q in spec.plants):
-                raise ConfigError(f"{spec.path}: grid.{key}: not a scenario key ({', '.join(SCENARIO_KEYS)}) "
+                table = "uncertainty.parameters" if spec.uncertainty and key in spec.uncertainty.keys else "grid"
+                raise ConfigError(f"{spec.path}: {table}.{key}: not a scenario key ({', '.join(SCENARIO_KEYS)}) "
                                   "nor a parameter of any plant of the study")
         try:
             built = plant_of(entry, scenario.phase, plant_over)

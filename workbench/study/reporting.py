@@ -22,6 +22,7 @@ import numpy as np
 from workbench.analysis.verdict import CRITERIA, PASS
 from workbench.study import report_html as web
 from workbench.study.findings import case_key, each_row, findings, grid_columns, judge, verdict_matrix
+from workbench.study.uncertainty import SAMPLE_KEY, rank_correlations, stick_slip_probability
 
 __all__ = ["collect", "write_report", "METRICS", "TIMINGS", "CASE_COLUMNS"]
 
@@ -144,7 +145,7 @@ def _figure_overlays(judged, out, figures: dict) -> None:
     along = {}
     for (controller, scenario), group in ok.groupby(["controller", "scenario"], sort=True):
         fig, axes = new_figure(3, 1, figsize=(8, 6.5), sharex=True)
-        rates = {}
+        rates, counts, labelled = {}, group.plant.value_counts(), set()
         for r in each_row(group):
             record = _stored(out, r.id)
             if record.get("fatigue"):
@@ -152,7 +153,10 @@ def _figure_overlays(judged, out, figures: dict) -> None:
             s = record.get("series")
             if not s:
                 continue
-            label = f"{r.plant}: {r.verdict}"
+            # one legend entry a plant: its verdict, or for several cases (samples) their number
+            label = "_nolegend_" if r.plant in labelled else (
+                f"{r.plant}: {r.verdict}" if counts[r.plant] == 1 else f"{r.plant}: {counts[r.plant]} cases")
+            labelled.add(r.plant)
             axes[0].plot(s["t"], s["omega_bit"], lw=0.9, label=label)
             axes[1].plot(s["t"], s["omega_td"], lw=0.9, label=label)
             axes[2].plot(s["t"], np.asarray(s["torque_surface"]) / 1e3, lw=0.9, label=label)
@@ -174,22 +178,25 @@ def _figure_overlays(judged, out, figures: dict) -> None:
     figures.update(along)
 
 
-def _map_axes(frame):
-    """(x key, y key) of a grid with a speed and a WOB axis, or None."""
-    grid = grid_columns(frame)
+def _map_axes(frame, uncertain=()):
+    """(x key, y key) of a grid with a speed and a WOB axis (neither of them an ``uncertain`` key), or None."""
+    grid = [g for g in grid_columns(frame) if g[5:] not in uncertain]
     speed = next((g for g in grid if g[5:] in ("omega_rpm", "omega_d")), None)
     wob = next((g for g in grid if g[5:] in ("wob_kN", "wob")), None)
     return (speed, wob) if speed and wob else None
 
 
-def _figure_maps(judged, out, figures: dict, ssi_threshold: float) -> None:
+def _figure_maps(judged, out, figures: dict, ssi_threshold: float, uncertain=()) -> None:
     """Per (controller, scenario): each plant's ssi over the WOB × speed grid, with its ssi threshold
-    contour and a cross where the whole-rig verdict fails, and the plants' contours overlaid."""
+    contour and a cross where the whole-rig verdict fails, and the plants' contours overlaid. With
+    ``uncertain`` keys (a study with samples per grid point), each plant's probability of stick–slip over
+    the grid instead, its 0.5 contour, a cross where any sample's verdict fails."""
     from workbench.plotting import new_figure
 
-    axes_keys = _map_axes(judged)
+    axes_keys = _map_axes(judged, uncertain)
     if axes_keys is None:
         return
+    sampled = bool(uncertain)
     xk, yk = axes_keys
     ok = judged[judged.status == "ok"]
     for (controller, scenario), group in ok.groupby(["controller", "scenario"], sort=True):
@@ -199,28 +206,61 @@ def _figure_maps(judged, out, figures: dict, ssi_threshold: float) -> None:
         for i, plant in enumerate(plants):
             g = group[group.plant == plant]
             xs, ys = np.sort(g[xk].unique()), np.sort(g[yk].unique())
-            z = np.full((len(ys), len(xs)), np.nan)
+            cells: dict = {}
             for r in each_row(g):
-                z[np.searchsorted(ys, r[yk]), np.searchsorted(xs, r[xk])] = r.ssi
+                cells.setdefault((np.searchsorted(ys, r[yk]), np.searchsorted(xs, r[xk])), []).append(r.ssi)
+            z = np.full((len(ys), len(xs)), np.nan)
+            for cell, values in cells.items():
+                z[cell] = np.mean(np.asarray(values) >= ssi_threshold) if sampled else values[-1]
+            top, level = (1.0, 0.5) if sampled else (2.0, ssi_threshold)
             ax = axes[0, i]
-            mesh = ax.pcolormesh(xs, ys, np.clip(z, 0, 2), shading="nearest", cmap="magma_r", vmin=0, vmax=2)
+            mesh = ax.pcolormesh(xs, ys, np.clip(z, 0, top), shading="nearest", cmap="magma_r", vmin=0, vmax=top)
             if len(xs) > 1 and len(ys) > 1:
-                ax.contour(xs, ys, z, levels=[ssi_threshold], colors="cyan", linewidths=1.5)
-                overlay.contour(xs, ys, z, levels=[ssi_threshold], colors=[f"C{i}"], linewidths=1.5)
+                ax.contour(xs, ys, z, levels=[level], colors="cyan", linewidths=1.5)
+                overlay.contour(xs, ys, z, levels=[level], colors=[f"C{i}"], linewidths=1.5)
             failing = g[g.verdict != PASS]
             ax.scatter(failing[xk], failing[yk], marker="x", s=14, c="tab:green", linewidths=0.9,
                        label="verdict fails")
             overlay.plot([], [], color=f"C{i}", label=plant)
-            ax.set_title(f"{plant}: ssi (× verdict fails)", fontsize=9)
+            ax.set_title(f"{plant}: {'P(stick–slip)' if sampled else 'ssi'} (× verdict fails)", fontsize=9)
             ax.set_xlabel(xk[5:])
             ax.set_ylabel(yk[5:])
             fig.colorbar(mesh, ax=ax, fraction=0.05)
-        overlay.set_title(f"ssi = {ssi_threshold:g} boundaries", fontsize=9)
+        overlay.set_title("P(stick–slip) = 0.5 boundaries" if sampled else f"ssi = {ssi_threshold:g} boundaries",
+                          fontsize=9)
         overlay.set_xlabel(xk[5:])
         overlay.legend(fontsize=8)
         fig.suptitle(f"{controller} — {scenario}", fontsize=10)
         figures[(controller, scenario)] = ("map", f"{controller} — {scenario} (map)",
                                            _save(fig, out, "map", controller, scenario))
+
+
+def _uncertainty_table(judged, spec):
+    """(columns, rows) of the uncertainty section: per plant, controller, scenario and grid point, over its
+    samples, the probability of stick–slip with its 95 % Wilson interval, ssi's percentiles and each
+    uncertain parameter's Spearman rank correlation with ssi; None without ``[uncertainty]``."""
+    if spec.uncertainty is None:
+        return None
+    keys = spec.uncertainty.keys
+    sampled = {f"grid.{k}" for k in (*keys, SAMPLE_KEY)}
+    point = [g for g in grid_columns(judged) if g not in sampled]
+    columns = ["plant", "controller", "scenario", *[g[5:] for g in point], "samples ran", "stick–slip",
+               "P(stick–slip) [95 % interval]", "ssi p5 / p50 / p95", *[f"ρ(ssi, {k})" for k in keys]]
+    rows = []
+    groups: dict = {}
+    for r in each_row(judged):
+        groups.setdefault(_group_key((r.plant, r.controller, r.scenario, *[r[g] for g in point])), []).append(r)
+    for _, members in sorted(groups.items()):
+        ssi = [m.ssi if m.status == "ok" else math.nan for m in members]
+        p = stick_slip_probability(ssi, spec.verdict.ssi)
+        rho = rank_correlations({k: [m[f"grid.{k}"] for m in members] for k in keys}, ssi)
+        first = members[0]
+        rows.append([first.plant, first.controller, first.scenario, *[f"{first[g]:g}" for g in point],
+                     f"{p['samples'] - p['missing']} / {p['samples']}", str(p["stick_slip"]),
+                     f"{_fmt(p['probability'], 2)} [{_fmt(p['low'], 2)}, {_fmt(p['high'], 2)}]",
+                     f"{_fmt(p['ssi_p5'])} / {_fmt(p['ssi_p50'])} / {_fmt(p['ssi_p95'])}",
+                     *[_fmt(rho[k], 2) for k in keys]])
+    return columns, rows
 
 
 def _design_matrix(judged):
@@ -304,6 +344,7 @@ class _Contents:
     rows: list
     designs: dict
     figures: dict
+    uncertainty: tuple | None
 
 
 def write_report(spec, out, reference: str, command: str) -> Path:
@@ -324,16 +365,18 @@ def write_report(spec, out, reference: str, command: str) -> Path:
         return out / "report.html"
     controllers, scenarios, plants = _order(judged, spec)
     figures: dict = {}
-    if _map_axes(judged) is None:
+    uncertain = spec.uncertainty.keys if spec.uncertainty is not None else ()
+    if _map_axes(judged, uncertain) is None:
         _figure_overlays(judged, out, figures)
-    _figure_maps(judged, out, figures, spec.verdict.ssi)
+    _figure_maps(judged, out, figures, spec.verdict.ssi, uncertain)
     n_ok = int((judged.status == "ok").sum())
     lede = (f"{len(judged)} cases ({n_ok} ran); reference plant **{reference}**; each case judged over the whole "
             f"rig (the bit, the top drive, the string, the actuator, the controller) over the last {spec.window:g} s "
             f"of {spec.duration:g} s; ssi = (max ω_bit − min ω_bit)/(2·mean ω_bit).")
     contents = _Contents(spec, out, judged, reference, command, lede, controllers, scenarios, plants,
                          verdict_matrix(judged, reference, plants), findings(judged, reference, plants),
-                         _mismatch_rows(judged, reference), _design_matrix(judged), figures)
+                         _mismatch_rows(judged, reference), _design_matrix(judged), figures,
+                         _uncertainty_table(judged, spec))
     (out / "report.md").write_text("\n".join(_markdown(contents)))
     (out / "report.html").write_text(_html(contents))
     return out / "report.html"
@@ -345,6 +388,15 @@ def _markdown(c: _Contents) -> list[str]:
     md += _md_matrix(c.matrix, c.controllers, c.scenarios, reference)
     md += ["", "## Findings", ""] + [f"- {line}" for line in c.findings] + [""]
     md += ["## Criteria", ""] + _thresholds_md(spec.verdict) + [""]
+    if c.uncertainty is not None:
+        u_columns, u_rows = c.uncertainty
+        u = spec.uncertainty
+        md += ["## Uncertainty", "", f"{u.samples} samples per point ({u.design}, seed {u.seed}) of "
+               + ", ".join(f"{p.key} ~ {p.distribution}({', '.join(f'{n}={v:g}' for n, v in p.values)})"
+                           for p in u.parameters)
+               + f"; stick–slip: ssi >= {spec.verdict.ssi:g}; interval: Wilson score, 95 %; ρ: Spearman's rank "
+               "correlation with ssi.", "", "| " + " | ".join(u_columns) + " |", "|" + "---|" * len(u_columns)]
+        md += ["| " + " | ".join(row) + " |" for row in u_rows] + [""]
     if designs:
         md += ["## Design versus evaluation (verdicts over the study's scenarios)", ""]
         for name, (design_labels, plants, cells) in designs.items():
@@ -427,6 +479,10 @@ def _html(c: _Contents) -> str:
     criteria = [[k.name, k.part, k.metric, f"{getattr(spec.verdict, k.metric):g}"] for k in CRITERIA]
     body.append("<h2>Criteria</h2>" + web.table("criteria", ["criterion", "judges", "fails when metric ≥",
                                                              "threshold [–]"], criteria, "Thresholds of this study"))
+    if c.uncertainty is not None:
+        u_columns, u_rows = c.uncertainty
+        body.append("<h2>Uncertainty</h2>" + web.table("uncertainty", u_columns, u_rows,
+                                                       f"P(stick–slip) over {spec.uncertainty.samples} samples per point"))
     columns, case_rows = _case_rows(judged)
     body.append("<h2>Cases</h2>" + web.table("cases", columns, case_rows, "Every case, judged"))
     for name, (design_labels, design_plants, cells) in c.designs.items():

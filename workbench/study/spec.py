@@ -24,6 +24,11 @@
     wob_kN = [40, 60]
     omega_rpm = [60, 90]
 
+    [uncertainty]               # optional: uncertain plant or scenario keys, sampled per grid point
+    samples = 16                # (workbench.study.uncertainty: distributions, designs, statistics)
+    [uncertainty.parameters]
+    "friction.mu_static" = { distribution = "uniform", low = 0.7, high = 0.9 }
+
     [verdict]                   # optional: thresholds of the whole-rig verdict, by metric
     ssi = 0.15                  # (workbench.analysis.verdict.Thresholds: the keys and their defaults)
     omega_td_oscillation = 0.15
@@ -41,11 +46,12 @@ from controllers import CONTROLLERS
 from plants.validation import ConfigError, check_keys, read_toml, require_positive
 from workbench.analysis.metrics import DEFAULT_WINDOW
 from workbench.analysis.verdict import Thresholds
+from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
 __all__ = ["PlantEntry", "ControllerEntry", "StudySpec", "load_study"]
 
 _TOP = ("name", "description", "duration", "window", "reference", "scenarios", "plants", "controllers", "grid",
-        "verdict")
+        "verdict", "uncertainty")
 _PLANT = ("name", "file", "label", "set", "dt")
 _CONTROLLER = ("name", "label", "design", "set")
 
@@ -76,7 +82,7 @@ class ControllerEntry:
 @dataclass(frozen=True)
 class StudySpec:
     """A validated study. ``grid``: ((key, (values...)), ...); durations in s; ``verdict``: the thresholds
-    the report judges each case by."""
+    the report judges each case by; ``uncertainty``: the sampled keys (None: none)."""
 
     path: str
     name: str
@@ -89,6 +95,7 @@ class StudySpec:
     window: float
     reference: str
     verdict: Thresholds = field(default_factory=Thresholds)
+    uncertainty: Uncertainty | None = None
 
 
 def _settings(where: str, value) -> tuple:
@@ -191,6 +198,11 @@ def load_study(path) -> StudySpec:
     reference = table.get("reference")
     if reference is not None and reference not in labels:
         raise ConfigError(f"{path}: reference = {reference!r}: not a plant label; expected one of {', '.join(labels)}")
+    grid = _grid(path, table.get("grid", {}))
+    uncertainty = parse_uncertainty(path, table["uncertainty"]) if "uncertainty" in table else None
+    if uncertainty is not None and (both := sorted(set(uncertainty.keys) & {k for k, _ in grid})):
+        raise ConfigError(f"{path}: uncertainty.parameters.{both[0]}: also a grid key; expected each key in one of "
+                          "grid and uncertainty")
     return StudySpec(str(path), str(table["name"]), str(table.get("description", "")), plants, controllers,
-                     scenarios, _grid(path, table.get("grid", {})), duration, window, reference or "",
-                     _thresholds(path, table.get("verdict", {})))
+                     scenarios, grid, duration, window, reference or "",
+                     _thresholds(path, table.get("verdict", {})), uncertainty)
