@@ -167,3 +167,26 @@ def test_the_command_line_refuses_a_bad_uncertainty_table_in_one_line(tmp_path):
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert "uncertainty.parameters.wob_kN.distribution = 'weibull'" in lines[0] and "Traceback" not in proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_a_wob_speed_grid_under_uncertain_friction_maps_the_probability(tmp_path):
+    """Samples of another key at every grid point: the map is the probability of stick–slip per grid point
+    (the fraction of its samples at or above the threshold): the figure is drawn, and the report's table
+    gives each grid point's count, checked against cases.csv."""
+    path = tmp_path / "map.toml"
+    path.write_text(STUDY.replace("omega_rpm = [120]", "omega_rpm = [60, 120]\nwob_kN = [60.0, 100.0]")
+                    .replace("samples = 32", "samples = 4").replace('design = "lhs"', 'design = "sobol"')
+                    .replace('wob_kN = { distribution = "uniform", low = 40.0, high = 120.0 }',
+                             '"friction.mu_static" = { distribution = "uniform", low = 0.6, high = 0.9 }')
+                    .replace("duration = 100.0", "duration = 20.0").replace("window = 40.0", "window = 10.0"))
+    study.run(study.load(path), tmp_path / "out", jobs=1, progress=False)
+    out = tmp_path / "out"
+    assert (out / "figures" / "map_open-loop_phase2-stick-slip.png").is_file()
+    cases = pd.read_csv(out / "cases.csv")
+    assert len(cases) == 16 and cases.groupby(["grid.omega_rpm", "grid.wob_kN"]).size().eq(4).all()
+    report = (out / "report.md").read_text()
+    for (rpm, wob), group in cases.groupby(["grid.omega_rpm", "grid.wob_kN"]):
+        k = int((group.ssi >= 0.15).sum())
+        row = next(line for line in report.splitlines()
+                   if line.startswith(f"| two-dof | open-loop | phase2-stick-slip | {rpm:g} | {wob:g} |"))
+        assert f"| 4 / 4 | {k} | {k / 4:.2f} [" in row
