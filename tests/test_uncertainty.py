@@ -144,8 +144,13 @@ def test_probability_of_stick_slip_over_an_uncertain_wob_across_a_located_bounda
     low, high = wilson_interval(k, 32)
     assert low <= truth <= high
     report = (tmp_path / "out" / "report.md").read_text()
-    row = next(line for line in report.splitlines() if line.startswith("| two-dof | open-loop | phase2-stick-slip | 120 |"))
-    assert f"| 32 / 32 | {k} | {k / 32:.2f} [{low:.2f}, {high:.2f}] |" in row
+    rows = [line for line in report.splitlines() if line.startswith("| two-dof | open-loop | phase2-stick-slip | 120 |")]
+    assert f"| 32 / 32 | {k} | {k / 32:.2f} [{low:.2f}, {high:.2f}] |" in rows[0]
+    # the bands: percentiles as sample values, p5 / p50 / p95 of 32 = the 2nd, 16th and 31st smallest
+    ordered = np.sort(cases.ssi.to_numpy())
+    assert f"| {ordered[1]:.3f} / {ordered[15]:.3f} / {ordered[30]:.3f} |" in rows[1]
+    ordered = np.sort(cases.stick_fraction.to_numpy())
+    assert f"| {ordered[1]:.3f} / {ordered[15]:.3f} / {ordered[30]:.3f} |" in rows[1]
 
 
 def test_a_sampled_key_that_no_plant_has_is_refused_naming_the_table(tmp_path):

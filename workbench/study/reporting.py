@@ -22,7 +22,7 @@ import numpy as np
 from workbench.analysis.verdict import CRITERIA, PASS
 from workbench.study import report_html as web
 from workbench.study.findings import case_key, each_row, findings, grid_columns, judge, verdict_matrix
-from workbench.study.uncertainty import SAMPLE_KEY, rank_correlations, stick_slip_probability
+from workbench.study.uncertainty import BANDS, SAMPLE_KEY, percentiles, rank_correlations, stick_slip_probability
 
 __all__ = ["collect", "write_report", "METRICS", "TIMINGS", "CASE_COLUMNS"]
 
@@ -235,32 +235,45 @@ def _figure_maps(judged, out, figures: dict, ssi_threshold: float, uncertain=())
                                            _save(fig, out, "map", controller, scenario))
 
 
-def _uncertainty_table(judged, spec):
-    """(columns, rows) of the uncertainty section: per plant, controller, scenario and grid point, over its
-    samples, the probability of stick–slip with its 95 % Wilson interval, ssi's percentiles and each
-    uncertain parameter's Spearman rank correlation with ssi; None without ``[uncertainty]``."""
-    if spec.uncertainty is None:
-        return None
-    keys = spec.uncertainty.keys
-    sampled = {f"grid.{k}" for k in (*keys, SAMPLE_KEY)}
+def _sample_groups(judged, spec):
+    """(the grid columns that make a point, [(the point's first row, its sample rows)] in sorted order) of a
+    study with ``[uncertainty]``: the samples of each plant, controller, scenario and grid point."""
+    sampled = {f"grid.{k}" for k in (*spec.uncertainty.keys, SAMPLE_KEY)}
     point = [g for g in grid_columns(judged) if g not in sampled]
-    columns = ["plant", "controller", "scenario", *[g[5:] for g in point], "samples ran", "stick–slip",
-               "P(stick–slip) [95 % interval]", "ssi p5 / p50 / p95", *[f"ρ(ssi, {k})" for k in keys]]
-    rows = []
     groups: dict = {}
     for r in each_row(judged):
         groups.setdefault(_group_key((r.plant, r.controller, r.scenario, *[r[g] for g in point])), []).append(r)
-    for _, members in sorted(groups.items()):
+    return point, [(members[0], members) for _, members in sorted(groups.items())]
+
+
+def _uncertainty_tables(judged, spec):
+    """The uncertainty section's two tables, each (columns, rows), per plant, controller, scenario and grid
+    point over its samples: the probability of stick–slip with its 95 % Wilson interval, ssi's percentiles
+    and each uncertain parameter's Spearman rank correlation with ssi; and the percentiles of every judged
+    metric (:data:`CASE_COLUMNS`). None without ``[uncertainty]``."""
+    if spec.uncertainty is None:
+        return None
+    keys = spec.uncertainty.keys
+    point, groups = _sample_groups(judged, spec)
+    ident = ["plant", "controller", "scenario", *[g[5:] for g in point]]
+    columns = [*ident, "samples ran", "stick–slip", "P(stick–slip) [95 % interval]", "ssi p5 / p50 / p95",
+               *[f"ρ(ssi, {k})" for k in keys]]
+    metrics = [(m, header, scale) for m, header, scale in CASE_COLUMNS if m in judged.columns]
+    band_columns = [*ident, *[f"{header}: p{' / p'.join(str(b) for b in BANDS)}" for _, header, _ in metrics]]
+    rows, bands = [], []
+    for first, members in groups:
+        ran = [m for m in members if m.status == "ok"]
         ssi = [m.ssi if m.status == "ok" else math.nan for m in members]
         p = stick_slip_probability(ssi, spec.verdict.ssi)
         rho = rank_correlations({k: [m[f"grid.{k}"] for m in members] for k in keys}, ssi)
-        first = members[0]
-        rows.append([first.plant, first.controller, first.scenario, *[f"{first[g]:g}" for g in point],
-                     f"{p['samples'] - p['missing']} / {p['samples']}", str(p["stick_slip"]),
+        where = [first.plant, first.controller, first.scenario, *[f"{first[g]:g}" for g in point]]
+        rows.append([*where, f"{p['samples'] - p['missing']} / {p['samples']}", str(p["stick_slip"]),
                      f"{_fmt(p['probability'], 2)} [{_fmt(p['low'], 2)}, {_fmt(p['high'], 2)}]",
                      f"{_fmt(p['ssi_p5'])} / {_fmt(p['ssi_p50'])} / {_fmt(p['ssi_p95'])}",
                      *[_fmt(rho[k], 2) for k in keys]])
-    return columns, rows
+        bands.append([*where, *[" / ".join(_fmt(v * scale) for v in percentiles([m[metric] for m in ran]))
+                                for metric, _, scale in metrics]])
+    return (columns, rows), (band_columns, bands)
 
 
 def _design_matrix(judged):
@@ -344,7 +357,7 @@ class _Contents:
     rows: list
     designs: dict
     figures: dict
-    uncertainty: tuple | None
+    uncertainty: tuple | None  # the uncertainty section's two tables (probability, metric bands), or None
 
 
 def write_report(spec, out, reference: str, command: str) -> Path:
@@ -376,7 +389,7 @@ def write_report(spec, out, reference: str, command: str) -> Path:
     contents = _Contents(spec, out, judged, reference, command, lede, controllers, scenarios, plants,
                          verdict_matrix(judged, reference, plants), findings(judged, reference, plants),
                          _mismatch_rows(judged, reference), _design_matrix(judged), figures,
-                         _uncertainty_table(judged, spec))
+                         _uncertainty_tables(judged, spec))
     (out / "report.md").write_text("\n".join(_markdown(contents)))
     (out / "report.html").write_text(_html(contents))
     return out / "report.html"
@@ -389,7 +402,7 @@ def _markdown(c: _Contents) -> list[str]:
     md += ["", "## Findings", ""] + [f"- {line}" for line in c.findings] + [""]
     md += ["## Criteria", ""] + _thresholds_md(spec.verdict) + [""]
     if c.uncertainty is not None:
-        u_columns, u_rows = c.uncertainty
+        (u_columns, u_rows), (b_columns, b_rows) = c.uncertainty
         u = spec.uncertainty
         md += ["## Uncertainty", "", f"{u.samples} samples per point ({u.design}, seed {u.seed}) of "
                + ", ".join(f"{p.key} ~ {p.distribution}({', '.join(f'{n}={v:g}' for n, v in p.values)})"
@@ -397,6 +410,9 @@ def _markdown(c: _Contents) -> list[str]:
                + f"; stick–slip: ssi >= {spec.verdict.ssi:g}; interval: Wilson score, 95 %; ρ: Spearman's rank "
                "correlation with ssi.", "", "| " + " | ".join(u_columns) + " |", "|" + "---|" * len(u_columns)]
         md += ["| " + " | ".join(row) + " |" for row in u_rows] + [""]
+        md += [f"Every judged metric over the samples (percentiles {', '.join(str(b) for b in BANDS)}):", "",
+               "| " + " | ".join(b_columns) + " |", "|" + "---|" * len(b_columns)]
+        md += ["| " + " | ".join(row) + " |" for row in b_rows] + [""]
     if designs:
         md += ["## Design versus evaluation (verdicts over the study's scenarios)", ""]
         for name, (design_labels, plants, cells) in designs.items():
@@ -480,9 +496,10 @@ def _html(c: _Contents) -> str:
     body.append("<h2>Criteria</h2>" + web.table("criteria", ["criterion", "judges", "fails when metric ≥",
                                                              "threshold [–]"], criteria, "Thresholds of this study"))
     if c.uncertainty is not None:
-        u_columns, u_rows = c.uncertainty
+        (u_columns, u_rows), (b_columns, b_rows) = c.uncertainty
         body.append("<h2>Uncertainty</h2>" + web.table("uncertainty", u_columns, u_rows,
-                                                       f"P(stick–slip) over {spec.uncertainty.samples} samples per point"))
+                                                       f"P(stick–slip) over {spec.uncertainty.samples} samples per point")
+                    + web.table("bands", b_columns, b_rows, "Every judged metric over the samples: percentiles"))
     columns, case_rows = _case_rows(judged)
     body.append("<h2>Cases</h2>" + web.table("cases", columns, case_rows, "Every case, judged"))
     for name, (design_labels, design_plants, cells) in c.designs.items():

@@ -35,7 +35,7 @@ from scipy.stats import qmc
 from plants.validation import ConfigError, check_keys, require_finite, require_positive
 
 __all__ = ["Parameter", "Uncertainty", "parse_uncertainty", "draw", "wilson_interval", "stick_slip_probability",
-           "rank_correlations", "DISTRIBUTIONS", "DESIGNS", "SAMPLE_KEY"]
+           "percentiles", "rank_correlations", "DISTRIBUTIONS", "DESIGNS", "SAMPLE_KEY", "BANDS"]
 
 #: distribution → its required parameters (uniform and truncnormal need low < high; normal and
 #: truncnormal std > 0; lognormal median > 0, sigma > 0: ln X ~ N(ln median, sigma²)).
@@ -47,6 +47,8 @@ DISTRIBUTIONS = {
 }
 #: The low-discrepancy designs.
 DESIGNS = ("sobol", "lhs")
+#: The percentiles the report gives of each metric over a point's samples.
+BANDS = (5, 50, 95)
 #: The grid key that numbers a case's sample (0..samples−1).
 SAMPLE_KEY = "sample"
 
@@ -153,6 +155,16 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def percentiles(values, q=BANDS) -> tuple[float, ...]:
+    """The ``q`` percentiles of ``values`` with NaN (cases that did not run) left out, as sample values
+    (the empirical inverse CDF: an infinite ssi stays one); NaN for each if none is left."""
+    values = np.asarray(values, dtype=float)
+    values = values[~np.isnan(values)]
+    if values.size == 0:
+        return tuple(math.nan for _ in q)
+    return tuple(float(v) for v in np.percentile(values, q, method="inverted_cdf"))
+
+
 def stick_slip_probability(ssi, threshold: float) -> dict:
     """Over one point's samples (their ssi; NaN = a case that did not run, left out and counted): the number
     of samples, how many stick–slip (ssi >= ``threshold``, an infinite ssi included), the probability and its
@@ -165,9 +177,9 @@ def stick_slip_probability(ssi, threshold: float) -> dict:
                 "ssi_p5": math.nan, "ssi_p50": math.nan, "ssi_p95": math.nan}
     k = int(np.sum(ran >= threshold))
     low, high = wilson_interval(k, ran.size)
-    p5, p50, p95 = np.percentile(ran, [5, 50, 95], method="inverted_cdf")  # sample values: an infinite ssi stays one
+    p5, p50, p95 = percentiles(ran, (5, 50, 95))
     return {**out, "stick_slip": k, "probability": k / ran.size, "low": low, "high": high,
-            "ssi_p5": float(p5), "ssi_p50": float(p50), "ssi_p95": float(p95)}
+            "ssi_p5": p5, "ssi_p50": p50, "ssi_p95": p95}
 
 
 def rank_correlations(samples: dict, ssi) -> dict:
