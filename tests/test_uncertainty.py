@@ -195,3 +195,16 @@ def test_a_wob_speed_grid_under_uncertain_friction_maps_the_probability(tmp_path
         row = next(line for line in report.splitlines()
                    if line.startswith(f"| two-dof | open-loop | phase2-stick-slip | {rpm:g} | {wob:g} |"))
         assert f"| 4 / 4 | {k} | {k / 4:.2f} [" in row
+
+
+def test_a_grid_of_words_under_uncertainty_keeps_its_points_apart(tmp_path):
+    """Grid values need not be numbers (a top-drive kind): each stays a point of its own in the table."""
+    path = tmp_path / "kinds.toml"
+    path.write_text(STUDY.replace("omega_rpm = [120]", '"top_drive.kind" = ["speed", "dc-motor"]')
+                    .replace("samples = 32", "samples = 4").replace("duration = 100.0", "duration = 10.0")
+                    .replace("window = 40.0", "window = 5.0"))
+    study.run(study.load(path), tmp_path / "out", jobs=1, progress=False)
+    report = (tmp_path / "out" / "report.md").read_text()
+    for kind in ("speed", "dc-motor"):
+        assert any(line.startswith(f"| two-dof | open-loop | phase2-stick-slip | {kind} | 4 / 4 |")
+                   for line in report.splitlines()), kind

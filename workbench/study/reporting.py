@@ -266,7 +266,8 @@ def _uncertainty_tables(judged, spec):
         ssi = [m.ssi if m.status == "ok" else math.nan for m in members]
         p = stick_slip_probability(ssi, spec.verdict.ssi)
         rho = rank_correlations({k: [m[f"grid.{k}"] for m in members] for k in keys}, ssi)
-        where = [first.plant, first.controller, first.scenario, *[f"{first[g]:g}" for g in point]]
+        where = [first.plant, first.controller, first.scenario,
+                 *[f"{first[g]:g}" if isinstance(first[g], (int, float)) else str(first[g]) for g in point]]
         rows.append([*where, f"{p['samples'] - p['missing']} / {p['samples']}", str(p["stick_slip"]),
                      f"{_fmt(p['probability'], 2)} [{_fmt(p['low'], 2)}, {_fmt(p['high'], 2)}]",
                      f"{_fmt(p['ssi_p5'])} / {_fmt(p['ssi_p50'])} / {_fmt(p['ssi_p95'])}",
