@@ -45,7 +45,7 @@ from plants.drive import DRIVE_KEYS, DriveLimits
 __all__ = ["Nmpc", "NMPC_DEFAULTS", "SCHEMES", "SOLVERS"]
 
 #: The schemes: ``converged`` solves the NLP each sample (``solver``, up to ``max_iter`` iterations);
-#: ``rti`` takes one real-time iteration (:mod:`controllers.rti`, QP solver ``qp_solver``).
+#: ``rti`` takes up to ``rti_iterations`` real-time iterations (:mod:`controllers.rti`, QP solver ``qp_solver``).
 SCHEMES = ("converged", "rti")
 
 #: Solver options offered: name → (CasADi plugin, its options).
@@ -246,13 +246,10 @@ class Nmpc:
         elapsed = time.perf_counter() - start
         wv = np.array(sol["x"]).ravel()
         ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(wv)))
-        deadline = self.settings["deadline"]
-        late = deadline is not None and elapsed > deadline
         info.update(status=str(stats.get("return_status", "")), iterations=int(stats.get("iter_count", 0)),
-                    solve_time=elapsed, late=late)
-        if late:
-            info["status"] += " (late)"
-        else:  # converged or stopped at the iteration limit in time: the next solve starts from here
+                    solve_time=elapsed)
+        late = self._late(info)
+        if not late:  # converged or stopped at the iteration limit in time: the next solve starts from here
             self._keep_iterate(wv, sol)
         if not ok or late:
             return None, False
@@ -265,17 +262,22 @@ class Nmpc:
     def _iterate(self, x_hat, r, info) -> tuple[float | None, bool]:
         """One real-time iteration; like a solve, a failed or late one applies no command of its own."""
         plan = self.rti.step(x_hat, r, self.applied, self.estimator.disturbance, info)
-        deadline = self.settings["deadline"]
-        late = deadline is not None and info["solve_time"] > deadline
-        info["late"] = late
-        if late:
-            info["status"] += " (late)"
+        late = self._late(info)
         if plan is None or late:
             return None, False
         self.plan, self.plan_index = plan, 1
         self.iterated = (x_hat.copy(), plan.copy(), float(self.estimator.disturbance))
         info["success"] = True
         return float(plan[0]), True
+
+    def _late(self, info) -> bool:
+        """Whether this sample's ``solve_time`` exceeded ``deadline`` (recorded in ``info``: ``late``, and the
+        status marked)."""
+        deadline = self.settings["deadline"]
+        info["late"] = late = deadline is not None and info["solve_time"] > deadline
+        if late:
+            info["status"] += " (late)"
+        return late
 
     def _keep_iterate(self, wv: np.ndarray, sol) -> None:
         """Warm-start the next solve from this one's iterate, shifted one interval (if it is finite)."""

@@ -25,9 +25,10 @@ Settings (``--set controller.KEY=VALUE``; SI units):
   [N·m] (default ∓torque_limit), ``torque_rate_limit`` [N·m/s], ``voltage_limit``
   [V], ``current_time_constant`` [s]: the drive's (default
   :class:`plants.drive.DriveLimits`); the simulator refuses a run whose ``drive.*`` differ.
-- ``scheme``: ``rti`` (default: one real-time iteration per sample, a condensed QP with the friction
-  linearised along the prediction, :mod:`controllers.rti`, solved by ``qp_solver``: one of
-  :data:`controllers.rti.QP_SOLVERS`) or ``converged`` (the NLP solved each sample by ``solver``,
+- ``scheme``: ``rti`` (default: real-time iterations, each a condensed QP with the friction linearised
+  along the prediction, :mod:`controllers.rti`, solved by ``qp_solver``: one of
+  :data:`controllers.rti.QP_SOLVERS`; another follows while one moves the plan by more than
+  ``rti_tolerance``·T_s, up to ``rti_iterations`` a sample) or ``converged`` (the NLP solved each sample by ``solver``,
   ipopt | sqp, up to ``max_iter`` (>= 0) iterations). A solver or QP solver whose plug-in the installed
   CasADi lacks is refused. ``deadline`` [s] or none: a slower sample counts as failed (real-time
   emulation, not deterministic).

@@ -206,15 +206,16 @@ def _condense(q, y_free, u_maps, f_maps, phi, fr, slope, y0, Y):
 
 
 @njit(cache=True)
-def _qp_data(y0, Y, guess, r, u_last, tn, weights, limits, has_voltage, H, g, At, lba, uba, lbx, ubx):
-    """The QP in z_k = (T*_k − T*_k−1)/T_n (in place): ``H`` (N × N), ``g``, ``At`` (N × rows: A transposed,
-    i.e. A column-major), the row bounds and the variable bounds. Rows: T*_k within the torque limits, then
-    (dc-motor) |V_k| within the voltage limit. The soft speed floor's penalty w_floor·max(0, r_f − ω_b)²
-    acts at the nodes where the bit speed along ``guess`` is below the floor r_f. Returns the number of
-    such nodes."""
+def _qp_data(y0, Y, guess, r, u_last, tn, weights, limits, has_voltage, H, g, At, lba, uba):
+    """The parts of the QP in z_k = (T*_k − T*_k−1)/T_n that change from one iteration to the next (in place):
+    ``H`` (N × N), ``g``, the voltage columns of ``At`` (N × rows: A transposed, i.e. A column-major) and the
+    row bounds. Rows: T*_k within the torque limits (their coefficients, and the bounds on z, are constant:
+    :class:`RealTimeIteration` sets them once), then (dc-motor) |V_k| within the voltage limit. The soft speed
+    floor's penalty w_floor·max(0, r_f − ω_b)² acts at the nodes where the bit speed along ``guess`` is below
+    the floor r_f."""
     n = y0.shape[1]
     wb, wt, wr, wf, floor = weights[0], weights[1], weights[2], weights[3], weights[4]
-    t_min, t_max, rate, vmax = limits[0], limits[1], limits[2], limits[3]
+    t_min, t_max, vmax = limits[0], limits[1], limits[3]
     scale = max(abs(r), 1.0)
     # y = y0' + T_n·(Y·C)·z with C the lower-triangular ones (U = u_last + T_n·C·z)
     G = np.zeros((3, n, n))
@@ -228,11 +229,9 @@ def _qp_data(y0, Y, guess, r, u_last, tn, weights, limits, has_voltage, H, g, At
             base[i, k] = y0[i, k] + u_last * acc
     bit_guess = y0[0] + Y[0] @ guess
     active = np.zeros(n)
-    n_active = 0
     for k in range(n):
         if bit_guess[k] < floor * r:
             active[k] = 1.0
-            n_active += 1
     gb, gt = G[0] / scale, G[1] / scale
     eb, et, ef = (base[0] - r) / scale, (base[1] - r) / scale, (base[0] - floor * r) / scale
     gba = gb * active.reshape(n, 1)
@@ -240,20 +239,17 @@ def _qp_data(y0, Y, guess, r, u_last, tn, weights, limits, has_voltage, H, g, At
     g[:] = 2.0 * (wb * (gb.T @ eb) + wt * (gt.T @ et) + wf * (gba.T @ ef))
     for k in range(n):
         H[k, k] += 2.0 * wr
-        lbx[k], ubx[k] = -rate / tn, rate / tn
-        for j in range(n):  # torque rows: T*_k = u_last + T_n·Σ_{j<=k} z_j
-            At[j, k] = 1.0 if j <= k else 0.0
         lba[k], uba[k] = (t_min - u_last) / tn, (t_max - u_last) / tn
     if has_voltage:
         for k in range(n):
             for j in range(n):
                 At[j, n + k] = G[2, k, j] / vmax
             lba[n + k], uba[n + k] = (-vmax - base[2, k]) / vmax, (vmax - base[2, k]) / vmax
-    return n_active
 
 
 class RealTimeIteration:
-    """One real-time iteration per sample for the NMPC's problem (its cost, limits and soft floor)."""
+    """Real-time iterations for the NMPC's problem (its cost, limits and soft floor): up to ``rti_iterations`` a
+    sample, each a condensed QP."""
 
     def __init__(self, model: PredictionModel, n: int, settings: dict, torque_scale: float):
         s = settings
@@ -274,6 +270,9 @@ class RealTimeIteration:
         self.lba, self.uba, self.lbx, self.ubx = np.zeros(rows), np.zeros(rows), np.zeros(n), np.zeros(n)
         self.z0, self.lam_x0, self.lam_a0 = np.zeros(n), np.zeros(n), np.zeros(rows)
         self.z, self.cost, self.lam_x, self.lam_a = np.zeros(n), np.zeros(1), np.zeros(n), np.zeros(rows)
+        # constant: the torque rows (T*_k = u_last + T_n·Σ_{j<=k} z_j) and the moves' bounds (the rate limit)
+        self.At[:, :n] = np.triu(np.ones((n, n)))
+        self.lbx[:], self.ubx[:] = -self.limits[2] / torque_scale, self.limits[2] / torque_scale
         args = {"h": self.H, "g": self.g, "a": self.At, "lba": self.lba, "uba": self.uba, "lbx": self.lbx,
                 "ubx": self.ubx, "x0": self.z0, "lam_x0": self.lam_x0, "lam_a0": self.lam_a0}
         for i, name in enumerate(self.qp.name_in()):
@@ -316,7 +315,7 @@ class RealTimeIteration:
         y0, Y = np.zeros((3, n)), np.zeros((3, n, n))
         _condense(q, y_free, self.c.u, self.c.f, phi, fr, slope, y0, Y)
         _qp_data(y0, Y, guess, r, u_last, self.tn, self.weights, self.limits, self.c.has_voltage,
-                 self.H, self.g, self.At, self.lba, self.uba, self.lbx, self.ubx)
+                 self.H, self.g, self.At, self.lba, self.uba)
         return unconverged
 
     def step(self, x_hat: np.ndarray, r: float, u_last: float, disturbance: float, info: dict) -> np.ndarray | None:
