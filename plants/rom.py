@@ -21,7 +21,7 @@ loop taken out again, exactly), so the ROM is a plant like any other.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import ClassVar
 
@@ -29,6 +29,8 @@ import control
 import numpy as np
 
 from plants.drive import DriveLimits, current_loop_outputs, drive_closed
+from plants.friction import FrictionLaw
+from plants.plant import LumpedPlant
 from plants.validation import ConfigError, require_positive
 
 __all__ = [
@@ -92,8 +94,22 @@ def _in_channels(plant, channels: str):
     return closed, (np.array([NOMINAL_TORQUE, NOMINAL_TORQUE]), scales[1]), current_loop_outputs(plant.top_drive, sys.output_labels)
 
 
-@lru_cache(maxsize=8)
+def _friction_free(plant):
+    """``plant`` with the default bit friction law: the reductions' cache key. The linear part takes the
+    friction torque as an input and does not depend on the law, so plants that differ only in their friction
+    (a study's uncertain friction coefficients) share one balancing."""
+    if not isinstance(plant, LumpedPlant):
+        return plant
+    return replace(plant, friction=FrictionLaw(),
+                   parameters=tuple((k, v) for k, v in plant.parameters if not k.startswith("friction.")))
+
+
 def _balanced(plant, channels: str = "command"):
+    return _balanced_linear(_friction_free(plant), channels)
+
+
+@lru_cache(maxsize=8)
+def _balanced_linear(plant, channels: str = "command"):
     import warnings
 
     sys, scales, loop = _in_channels(plant, channels)
@@ -135,8 +151,12 @@ def order_for_tolerance(hsv: np.ndarray, norm: float, tolerance: float) -> int:
     return int(np.flatnonzero(tails <= tolerance * norm)[0]) + 1
 
 
-@lru_cache(maxsize=16)
 def _reduced(plant, order: int, channels: str = "command") -> control.StateSpace:
+    return _reduced_linear(_friction_free(plant), order, channels)
+
+
+@lru_cache(maxsize=16)
+def _reduced_linear(plant, order: int, channels: str = "command") -> control.StateSpace:
     _, scales, unit, _, _, loop = _balanced(plant, channels)
     sys = plant.linear_part()
     rom = per_unit(control.balred(unit, order, method="truncate"), *scales, inverse=True)

@@ -43,6 +43,12 @@ other = [s for s in pickers["scenario"].options if s != LAST["scenario"]][0]
 pickers["scenario"].value = other
 assert LAST["scenario"] == other and len(LAST["rows"]) == 2
 """,
+    "robust_tuning.ipynb": """
+assert len(history) == 8 and (OUT / "tuned.toml").is_file() and (OUT / "pareto.png").is_file()
+pickers["scenario"].value = "phase2-stick-slip"
+assert LAST["plant"] == "multi-dof" and LAST["scenario"] == "phase2-stick-slip"
+assert set(LAST["maps"]) == {"soft-speed-default", "soft-speed-tuned"} and LAST["maps"]["soft-speed-tuned"].shape == (3, 3)
+""",
     "nmpc_tuning.ipynb": """
 knobs["weight_rate"].value = 0.5
 view.manual_button.click()

@@ -12,7 +12,7 @@ from controllers import CONTROLLERS
 from plants import PLANTS
 from plants.validation import ConfigError
 from workbench.errors import SimulationError
-from workbench.overrides import parse_assignments
+from workbench.overrides import parse_assignments, settings_file_overrides
 from workbench.sim.scenarios import SCENARIOS
 
 __all__ = ["main", "command_help", "HELP_WIDTH"]
@@ -60,12 +60,18 @@ def _times(text: str | None) -> tuple[float, ...]:
     return tuple(times)
 
 
+def _overrides(args) -> dict:
+    """The ``--set-file`` settings (if given), then the ``--set`` overrides on top."""
+    given = settings_file_overrides(args.set_file, args.controller) if args.set_file else {}
+    return {**given, **parse_assignments(args.set)}
+
+
 def _cmd_simulate(args) -> int:
     from workbench.analysis.verdict import verdict
     from workbench.runs import simulate_and_write
 
     runs = simulate_and_write(
-        _names(args.plant), args.scenario, parse_assignments(args.set), Path(args.out),
+        _names(args.plant), args.scenario, _overrides(args), Path(args.out),
         plant_files=args.plant_file or [], scenario_file=args.scenario_file, controller=args.controller,
         dt=args.dt, record_interval=args.record_interval, duration=args.duration, plots=not args.no_plots,
         profiles=_times(args.profiles),
@@ -167,7 +173,7 @@ def _cmd_stability(args) -> int:
         raise ConfigError("expected --scenario NAME or --scenario-file FILE (the operating point)")
     if args.controller == "open-loop":
         raise ConfigError("--controller open-loop: the open loop has no feedback; see `workbench linear` for its equilibria")
-    settings, overrides = split_controller_settings(parse_assignments(args.set))
+    settings, overrides = split_controller_settings(_overrides(args))
     limits, overrides = split_drive_limits(overrides)
     scenario, built = resolve(names, args.scenario, overrides, files, args.scenario_file)
     plant = next(iter(built.values()))
@@ -187,9 +193,10 @@ def _cmd_stability(args) -> int:
         print(f"  least damped mode: {report['least_damped_mode_hz']:.4g} Hz, damping ratio {report['least_damping_ratio']:.4g}")
     print("  torsional modes (Hz, damping ratio), least damped first: " + ", ".join(
         f"{m['frequency_hz']:.3g} ({m['damping_ratio']:.3g})" for m in report["torsional_modes"][:8]))
-    gm, pm = report["gain_margin"], report["phase_margin"]
+    gm, pm, down = report["gain_margin"], report["phase_margin"], report["gain_margin_down"]
     print(f"  speed loop (broken at the torque command): gain margin {'inf' if gm is None else f'{gm:.3g}'}, "
-          f"phase margin {'none (|L| < 1)' if pm is None else f'{pm:.3g} deg'}")
+          f"phase margin {'none (|L| < 1)' if pm is None else f'{pm:.3g} deg'}"
+          + ("" if down is None else f", gain reduction margin {down:.3g} (stable only above that gain)"))
     return 0
 
 
@@ -227,6 +234,26 @@ def _cmd_study_report(args) -> int:
     if not (Path(args.dir) / "run.json").is_file():
         raise ConfigError(f"{args.dir}: not a study output directory (no run.json)")
     print(f"report: {study.report(args.dir)}")
+    return 0
+
+
+def _cmd_tune(args) -> int:
+    from workbench import tune
+
+    if args.jobs is not None and args.jobs < 1:
+        raise ConfigError(f"--jobs {args.jobs}: expected a number of processes >= 1")
+    spec = tune.load(args.file)
+    if args.trials is not None:
+        if args.trials < 1:
+            raise ConfigError(f"--trials {args.trials}: expected a number of trials >= 1")
+        spec = tune.with_trials(spec, args.trials)
+    history = tune.run(spec, args.out, jobs=args.jobs, scheduler=args.scheduler, verify=not args.no_verify,
+                       command="workbench tune " + " ".join(args.raw[1:]))
+    feasible = int(history["feasible"].sum())
+    print(f"{len(history)} trials, {feasible} meeting every constraint")
+    tuned = Path(args.out) / "tuned.toml"
+    print(f"tuned settings: {tuned}" if tuned.is_file() else "no trial completed: no tuned settings")
+    print(f"report: {Path(args.out) / 'report.html'}")
     return 0
 
 
@@ -272,6 +299,10 @@ def _parser() -> argparse.ArgumentParser:
     stab.add_argument("--controller", required=True, choices=list(CONTROLLERS), metavar="NAME",
                       help="controller, one of: " + ", ".join(c for c in CONTROLLERS if c != "open-loop"))
     stab.add_argument("--json", action="store_true", help="one JSON object on standard output")
+    for p in (sim, stab):
+        p.add_argument("--set-file", metavar="FILE",
+                       help="controller settings from a [controller] table (the tuned.toml of `workbench tune`); "
+                            "--set overrides them")
     st = sub.add_parser("study", help="run a study file (cases in parallel) and write its report",
                         description="run a study file (cases in parallel) and write its report", parents=[common])
     st_sub = st.add_subparsers(dest="study_command", required=True, parser_class=_Parser, metavar="COMMAND")
@@ -286,6 +317,14 @@ def _parser() -> argparse.ArgumentParser:
     st_rep = command("report", "(re)write the report of a study directory from its results", _cmd_study_report,
                      st_sub)
     st_rep.add_argument("dir", help="the study's output directory (the --out of `study run`)")
+    tn = command("tune", "search a controller's settings on design plants over uncertain conditions, then verify "
+                         "them on plants the search never saw", _cmd_tune)
+    tn.add_argument("file", help="tuning file (TOML; format in docs/guide/tuning.md)")
+    tn.add_argument("--out", required=True, help="output directory (rerun with the same one to continue a killed run)")
+    tn.add_argument("--jobs", type=int, default=None, help="local processes (default: the number of cores)")
+    tn.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
+    tn.add_argument("--trials", type=int, default=None, help="trials in all (default: the file's optimiser.trials)")
+    tn.add_argument("--no-verify", action="store_true", help="skip the verification study")
     red = command("reduce", "balanced truncation of a plant's linear part", _cmd_reduce)
     _plant_arguments(red, many=False)
     red.add_argument("--order", type=int, help="states of the reduced model")

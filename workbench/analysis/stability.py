@@ -6,7 +6,8 @@ controller's period, and closed through the drive's linear gains and the
 controller's matrices. A measurement taken at a sample sees the command held
 since the previous one, so the loop carries that command as a state. Poles are
 reported in the z-plane and as continuous equivalents s = ln(z)/dt [1/s];
-margins are those of the loop broken at the torque command.
+margins are those of the loop broken at the torque command (the gain margin upward, and downward where
+a loop around an unstable linearisation is stable only above some gain).
 """
 
 from __future__ import annotations
@@ -84,10 +85,15 @@ def closed_loop(plant, scenario, controller, limits: DriveLimits = DriveLimits()
     return closed, opened
 
 
-def _margins(opened, dt) -> tuple[float | None, float | None]:
-    """Gain margin (factor) and phase margin [deg] of L = −opened (negative-feedback convention),
-    from its frequency response on a dense grid up to the Nyquist frequency; None where the
-    loop gain never crosses 1 (phase margin) or the phase never crosses −180° (gain margin)."""
+def _margins(opened, dt) -> tuple[float | None, float | None, float | None]:
+    """Gain margin (factor), phase margin [deg] and downward gain margin (factor) of L = −opened (negative-feedback
+    convention), from its frequency response on a dense grid up to the Nyquist frequency.
+
+    At each frequency where the phase crosses −180° the loop reaches instability when its gain is scaled by
+    1/|L| there: the gain margin is the least such factor above 1 (where |L| < 1), the downward gain margin the
+    largest below 1 (where |L| > 1: a loop around an unstable linearisation, a negative friction slope, is
+    stable only above some gain). None where there is no such crossing (an infinite margin), and the phase
+    margin None where the loop gain never crosses 1."""
     omega = np.geomspace(1e-4, math.pi / dt * 0.999, 6000)
     # Frequency response through the modal form: O(n) per frequency instead of a solve.
     lam, V = np.linalg.eig(opened.A)
@@ -96,7 +102,7 @@ def _margins(opened, dt) -> tuple[float | None, float | None]:
     zs = np.exp(1j * omega * dt)
     L = -((left[0] * right)[None, :] / (zs[:, None] - lam[None, :])).sum(axis=1) - opened.D[0, 0]
     mag, phase = np.abs(L), np.unwrap(np.angle(L))
-    gm = pm = None
+    pm = None
     cross = np.flatnonzero(np.diff(np.sign(mag - 1.0)) != 0)
     if cross.size:
         pm_all = [180.0 + math.degrees(phase[i]) % 360.0 - (360.0 if math.degrees(phase[i]) % 360.0 > 180 else 0.0)
@@ -104,9 +110,9 @@ def _margins(opened, dt) -> tuple[float | None, float | None]:
         pm = float(min(pm_all, key=abs))
     wrapped = (np.degrees(phase) + 180.0) % 360.0 - 180.0  # phase in (−180°, 180°]
     flips = np.flatnonzero((np.abs(np.diff(wrapped)) > 180.0) & (np.abs(wrapped[:-1]) > 90.0))
-    if flips.size:
-        gm = float(min(1.0 / mag[i] for i in flips))
-    return gm, pm
+    factors = 1.0 / mag[flips]
+    up, down = factors[factors > 1.0], factors[factors < 1.0]
+    return (float(up.min()) if up.size else None), pm, (float(down.max()) if down.size else None)
 
 
 def _steady_estimator(model, estimator, plant_outputs: dict, x_star, torque_star):
@@ -222,7 +228,7 @@ def stability_report(plant, scenario, controller, limits: DriveLimits = DriveLim
     upper = s.imag > 1e-9
     modes = sorted(({"frequency_hz": float(si.imag / (2 * math.pi)), "damping_ratio": float(zi)}
                     for si, zi in zip(s[upper], zeta[upper])), key=lambda m: m["damping_ratio"])
-    gm, pm = _margins(opened, dt)
+    gm, pm, gm_down = _margins(opened, dt)
     stable = bool(np.max(np.abs(z)) < 1.0)
     least = modes[0] if modes else None
     return {
@@ -239,5 +245,6 @@ def stability_report(plant, scenario, controller, limits: DriveLimits = DriveLim
         "least_damped_mode_hz": least["frequency_hz"] if least else None,
         "torsional_modes": modes,
         "gain_margin": gm,
+        "gain_margin_down": gm_down,
         "phase_margin": pm,
     }

@@ -24,7 +24,7 @@ import numpy as np
 from workbench.study.plan import Case, plan, plant_of, scenario_of
 from workbench.study.spec import StudySpec
 
-__all__ = ["run_case", "run_cases", "batches", "run", "case_path", "SERIES_INTERVAL", "MAX_BATCH"]
+__all__ = ["run_case", "run_cases", "batches", "run", "case_path", "Workers", "SERIES_INTERVAL", "MAX_BATCH"]
 
 #: Sampling of the time histories kept for the report's overlays [s].
 SERIES_INTERVAL = 0.1
@@ -129,22 +129,37 @@ def _jsonable(value):
     return str(value)
 
 
-def _executor(jobs: int, scheduler: str | None):
-    """(submit(fn, arg) -> future, as_completed(futures), close()) for the chosen back end."""
-    if scheduler:
-        from distributed import Client, as_completed
+class Workers:
+    """Where cases run: ``jobs`` local processes, or the Dask cluster at ``scheduler``; kept open for several
+    :func:`run` calls (a tuning run's batches) with ``with Workers(...) as workers``, so that the workers' plant
+    caches and compiled kernels serve every batch."""
 
-        client = Client(scheduler)
-        return (lambda fn, arg: client.submit(fn, arg, pure=False)), as_completed, client.close
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    def __init__(self, jobs: int, scheduler: str | None = None):
+        if scheduler:
+            from distributed import Client, as_completed
 
-    pool = ProcessPoolExecutor(jobs)
-    return pool.submit, as_completed, lambda: pool.shutdown(cancel_futures=True)
+            client = Client(scheduler)
+            self.submit = lambda fn, arg: client.submit(fn, arg, pure=False)
+            self.as_completed, self.close = as_completed, client.close
+        else:
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            pool = ProcessPoolExecutor(jobs)
+            self.submit, self.as_completed = pool.submit, as_completed
+            self.close = lambda: pool.shutdown(cancel_futures=True)
+        self.jobs = jobs
+
+    def __enter__(self) -> "Workers":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def run(spec: StudySpec, out, *, jobs: int | None = None, scheduler: str | None = None, force: bool = False,
-        progress: bool = True, cases: list[Case] | None = None) -> dict:
-    """Run the study's cases not yet done into ``out``; returns counts {planned, skipped, ok, failed}."""
+        progress: bool = True, cases: list[Case] | None = None, workers: Workers | None = None) -> dict:
+    """Run the study's cases not yet done into ``out``; returns counts {planned, skipped, ok, failed}.
+    ``workers``: open :class:`Workers` to run them on (default: opened for this run, unless ``jobs`` is 1)."""
     from tqdm import tqdm
 
     out = Path(out)
@@ -158,7 +173,7 @@ def run(spec: StudySpec, out, *, jobs: int | None = None, scheduler: str | None 
     stale = [c for c in cases if not force and by[c.id] not in (None, current)]
     todo = [c for c in cases if force or by[c.id] != current]
     counts = {"planned": len(cases), "skipped": len(cases) - len(todo), "stale": len(stale), "ok": 0, "failed": 0}
-    jobs = jobs or os.cpu_count() or 1
+    jobs = workers.jobs if workers is not None else jobs or os.cpu_count() or 1
     bar = tqdm(total=len(todo), desc=spec.name, unit="case", disable=not progress)
     bar.set_postfix(failed=0, skipped=counts["skipped"])
 
@@ -169,18 +184,20 @@ def run(spec: StudySpec, out, *, jobs: int | None = None, scheduler: str | None 
         bar.update()
 
     try:
-        if jobs == 1 and not scheduler:
+        if workers is None and jobs == 1 and not scheduler:
             for case in todo:
                 finished(case, run_case(case.recipe))
         elif todo:
-            submit, as_completed, close = _executor(jobs, scheduler)
+            own = workers is None
+            workers = Workers(jobs, scheduler) if own else workers
             try:
-                futures = {submit(run_cases, [c.recipe for c in batch]): batch for batch in batches(todo, jobs)}
-                for future in as_completed(list(futures)):
+                futures = {workers.submit(run_cases, [c.recipe for c in batch]): batch for batch in batches(todo, jobs)}
+                for future in workers.as_completed(list(futures)):
                     for case, record in zip(futures[future], future.result()):
                         finished(case, record)
             finally:
-                close()
+                if own:
+                    workers.close()
     finally:
         bar.close()
     return counts

@@ -19,6 +19,7 @@
     design = "two-dof"             # optional: tuned on (nmpc: predicting with) this plant label;
                                    # default the plant it runs on
     set = { k = 4.0 }              # optional controller settings
+    tuned = "reports/x/tuned.toml" # optional: the settings `workbench tune` wrote (set overrides them)
 
     [grid]                      # optional: every combination is a case
     wob_kN = [40, 60]
@@ -48,12 +49,13 @@ from workbench.analysis.metrics import DEFAULT_WINDOW
 from workbench.analysis.verdict import Thresholds
 from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
-__all__ = ["PlantEntry", "ControllerEntry", "StudySpec", "load_study"]
+__all__ = ["PlantEntry", "ControllerEntry", "StudySpec", "load_study", "parse_plant", "parse_scenario", "parse_grid",
+           "parse_thresholds"]
 
 _TOP = ("name", "description", "duration", "window", "reference", "scenarios", "plants", "controllers", "grid",
         "verdict", "uncertainty")
 _PLANT = ("name", "file", "label", "set", "dt")
-_CONTROLLER = ("name", "label", "design", "set")
+_CONTROLLER = ("name", "label", "design", "set", "tuned")
 
 
 @dataclass(frozen=True)
@@ -104,8 +106,9 @@ def _settings(where: str, value) -> tuple:
     return tuple(sorted(value.items()))
 
 
-def _plant(path: Path, i: int, table: dict) -> PlantEntry:
-    where = f"{path}: plants[{i}]"
+def parse_plant(path: Path, i: int, table: dict, section: str = "plants") -> PlantEntry:
+    """Entry ``i`` of the plant list ``section`` of file ``path`` (errors name the file, list and key)."""
+    where = f"{path}: {section}[{i}]"
     check_keys(where, table, (), _PLANT)
     if ("name" in table) == ("file" in table):
         raise ConfigError(f"{where}: give exactly one of 'name' (catalog or 'rom') or 'file'")
@@ -135,10 +138,19 @@ def _controller(path: Path, i: int, table: dict, labels: set) -> ControllerEntry
     if design is not None and design not in labels:
         raise ConfigError(f"{where}.design = {design!r}: not a plant label of the study; expected one of {', '.join(sorted(labels))}")
     label = str(table.get("label", name if design is None else f"{name}@{design}"))
-    return ControllerEntry(label, name, design, _settings(where, table.get("set", {})))
+    settings = dict(_settings(where, table.get("set", {})))
+    if "tuned" in table:  # the tuned.toml of `workbench tune`; set overrides it
+        from workbench.overrides import read_controller_file
+
+        tuned, given = read_controller_file(path.parent / str(table["tuned"]), f"{where}.tuned")
+        if tuned != name:
+            raise ConfigError(f"{where}.tuned = {table['tuned']!r}: holds settings of {tuned!r}; expected {name!r}")
+        settings = {**given, **settings}
+    return ControllerEntry(label, name, design, tuple(sorted(settings.items())))
 
 
-def _scenario(path: Path, i: int, value) -> str:
+def parse_scenario(path: Path, i: int, value) -> str:
+    """Entry ``i`` of the file's ``scenarios``: a catalog name, or a .toml file (made absolute)."""
     from workbench.sim.scenarios import SCENARIOS
 
     value = str(value)
@@ -152,18 +164,20 @@ def _scenario(path: Path, i: int, value) -> str:
     return value
 
 
-def _grid(path: Path, table) -> tuple:
+def parse_grid(path: Path, table, where: str = "grid") -> tuple:
+    """A ``[grid]`` table (KEY = [values]) as ((key, (values...)), ...)."""
     if not isinstance(table, dict):
-        raise ConfigError(f"{path}: grid: expected a table of KEY = [values]")
+        raise ConfigError(f"{path}: {where}: expected a table of KEY = [values]")
     out = []
     for key, values in table.items():
         if not isinstance(values, list) or not values:
-            raise ConfigError(f"{path}: grid.{key} = {values!r}: expected a non-empty list of values")
+            raise ConfigError(f"{path}: {where}.{key} = {values!r}: expected a non-empty list of values")
         out.append((key, tuple(values)))
     return tuple(out)
 
 
-def _thresholds(path: Path, table) -> Thresholds:
+def parse_thresholds(path: Path, table) -> Thresholds:
+    """A ``[verdict]`` table as :class:`~workbench.analysis.verdict.Thresholds`."""
     check_keys(f"{path}: verdict", table, (), tuple(f.name for f in fields(Thresholds)))
     try:
         return Thresholds(**table)
@@ -180,14 +194,14 @@ def load_study(path) -> StudySpec:
     for key in ("plants", "controllers", "scenarios"):
         if not isinstance(table[key], list) or not table[key]:
             raise ConfigError(f"{path}: {key}: expected a non-empty list")
-    plants = tuple(_plant(path, i, p) for i, p in enumerate(table["plants"]))
+    plants = tuple(parse_plant(path, i, p) for i, p in enumerate(table["plants"]))
     labels = [p.label for p in plants]
     if len(set(labels)) != len(labels):
         raise ConfigError(f"{path}: plants: labels must be unique, got {labels}")
     controllers = tuple(_controller(path, i, c, set(labels)) for i, c in enumerate(table["controllers"]))
     if len({c.label for c in controllers}) != len(controllers):
         raise ConfigError(f"{path}: controllers: labels must be unique, got {[c.label for c in controllers]}")
-    scenarios = tuple(_scenario(path, i, s) for i, s in enumerate(table["scenarios"]))
+    scenarios = tuple(parse_scenario(path, i, s) for i, s in enumerate(table["scenarios"]))
     try:
         duration = require_positive("duration", table.get("duration", 100.0))
         window = require_positive("window", table.get("window", DEFAULT_WINDOW))
@@ -198,11 +212,11 @@ def load_study(path) -> StudySpec:
     reference = table.get("reference")
     if reference is not None and reference not in labels:
         raise ConfigError(f"{path}: reference = {reference!r}: not a plant label; expected one of {', '.join(labels)}")
-    grid = _grid(path, table.get("grid", {}))
+    grid = parse_grid(path, table.get("grid", {}))
     uncertainty = parse_uncertainty(path, table["uncertainty"]) if "uncertainty" in table else None
     if uncertainty is not None and (both := sorted(set(uncertainty.keys) & {k for k, _ in grid})):
         raise ConfigError(f"{path}: uncertainty.parameters.{both[0]}: also a grid key; expected each key in one of "
                           "grid and uncertainty")
     return StudySpec(str(path), str(table["name"]), str(table.get("description", "")), plants, controllers,
                      scenarios, grid, duration, window, reference or "",
-                     _thresholds(path, table.get("verdict", {})), uncertainty)
+                     parse_thresholds(path, table.get("verdict", {})), uncertainty)
