@@ -158,6 +158,21 @@ def test_a_real_tuning_beats_the_rules_and_meets_every_constraint(tmp_path):
     assert dict(entry.settings) == pytest.approx(chosen["params"], rel=1e-15)
 
 
+@pytest.mark.timeout(300)
+def test_processes_and_dask_give_the_serial_history(tmp_path):
+    """The batches' cases on two processes and on a Dask cluster: the same trials, the same history."""
+    from distributed import LocalCluster
+
+    spec = tune.with_trials(tune.load(_write(tmp_path)), 6)
+    serial = tune.run(spec, tmp_path / "serial", jobs=1, progress=False, verify=False)
+    jobs = tune.run(spec, tmp_path / "jobs", jobs=2, progress=False, verify=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        dask = tune.run(spec, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False, verify=False)
+    pd.testing.assert_frame_equal(jobs, serial)
+    pd.testing.assert_frame_equal(dask, serial)
+    assert len(serial) == 6 and serial["error"].eq("").all()
+
+
 KILLED = TUNING.replace("trials = 12", "trials = 20").replace("samples = 4", "samples = 8").replace(
     "duration = 40.0", "duration = 60.0").replace("weigh = [\"tracking_rms_relative\"]", "")
 

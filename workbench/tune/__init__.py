@@ -22,8 +22,8 @@ import numpy as np
 
 from workbench.study.plan import plan
 from workbench.tune.evaluate import Evaluator, controller_entry, design_study
-from workbench.tune.outputs import (history_figure, history_frame, map_probabilities, pareto_figure, tuned_toml,
-                                    verification_toml, write_history)
+from workbench.tune.outputs import (history_figure, history_frame, map_figure, map_probabilities, pareto_figure,
+                                    tuned_toml, verification_toml, write_history)
 from workbench.tune.report import write_report
 from workbench.tune.search import best_trial, search
 from workbench.tune.spec import TuneSpec, load_tuning, with_trials
@@ -99,7 +99,11 @@ def run(spec: TuneSpec, out, *, jobs: int | None = None, scheduler: str | None =
             vspec = study.load(out / "verification.toml")
             study.run(vspec, out / "verification", jobs=jobs, scheduler=scheduler, progress=progress,
                       command=f"workbench study run {out / 'verification.toml'} --out {out / 'verification'}")
-            verification = map_probabilities(study.collect(out / "verification"), spec.verdict.ssi)
+            cases = study.collect(out / "verification")
+            verification = map_probabilities(cases, spec.verdict.ssi)
+            on = (spec.verify or spec.design)[0].label
+            if (drawn := map_figure(cases, spec, on, out / "map.png")) is not None:
+                figures["map"] = drawn
     summary = {"trials": len(history), "cases_run": evaluator.cases_run,
                "default": None if default.values is None else list(default.values), "default_error": default.error,
                "chosen": None if chosen is None else {"trial": chosen["trial"], "params": chosen["params"],

@@ -21,7 +21,7 @@ from workbench.tune.search import pareto
 from workbench.tune.spec import TuneSpec
 
 __all__ = ["history_frame", "write_history", "tuned_toml", "history_figure", "pareto_figure", "verification_toml",
-           "toml_value", "map_probabilities"]
+           "toml_value", "map_probabilities", "map_figure"]
 
 
 def toml_value(value) -> str:
@@ -180,6 +180,43 @@ def verification_toml(spec: TuneSpec, settings: dict) -> str:
         lines.append("")
     lines += ["[verdict]"] + [f"{k} = {toml_value(v)}" for k, v in vars(spec.verdict).items()]
     return "\n".join(lines) + "\n"
+
+
+def map_figure(frame, spec: TuneSpec, plant: str, path: Path) -> Path | None:
+    """P(stick–slip) at each point of a two-key verification map on ``plant``: a row per scenario, the default
+    and the tuned controller side by side, each point's fraction of its samples written in its cell. None (no
+    figure) unless the map has exactly two keys."""
+    from workbench.plotting import new_figure
+
+    grid = spec.map_grid or spec.grid
+    if len(grid) != 2:
+        return None
+    (ykey, yvalues), (xkey, xvalues) = grid
+    rows = frame[(frame["plant"] == plant) & (frame["status"] == "ok")]
+    scenarios = list(dict.fromkeys(rows["scenario"]))
+    controllers = [f"{spec.controller}-default", f"{spec.controller}-tuned"]
+    fig, axes = new_figure(len(scenarios), 2, figsize=(10.0, 4.0 * len(scenarios)), squeeze=False)
+    fig.set_layout_engine("constrained")
+    for i, scenario in enumerate(scenarios):
+        for j, controller in enumerate(controllers):
+            ax, cases = axes[i][j], rows[(rows["scenario"] == scenario) & (rows["controller"] == controller)]
+            p = np.full((len(yvalues), len(xvalues)), np.nan)
+            for a, y in enumerate(yvalues):
+                for b, x in enumerate(xvalues):
+                    at = cases[(cases[f"grid.{ykey}"] == y) & (cases[f"grid.{xkey}"] == x)]
+                    if len(at):
+                        p[a, b] = float(np.mean(at["ssi"] >= spec.verdict.ssi))
+                        ax.text(b, a, f"{p[a, b]:.2f}", ha="center", va="center", fontsize=8,
+                                color="white" if p[a, b] > 0.6 else "black")
+            image = ax.imshow(p, origin="lower", vmin=0.0, vmax=1.0, cmap="Reds", aspect="auto")
+            ax.title.set_fontsize(10)
+            ax.set(xticks=range(len(xvalues)), xticklabels=[f"{v:g}" for v in xvalues], yticks=range(len(yvalues)),
+                   yticklabels=[f"{v:g}" for v in yvalues], xlabel=xkey, ylabel=ykey,
+                   title=f"{controller}\n{scenario}: P = {np.nanmean(p):.2f} over the map")
+    fig.colorbar(image, ax=axes, label=f"P(stick–slip): ssi ≥ {spec.verdict.ssi:g} over the samples")
+    fig.suptitle(f"{spec.name} on {plant}")
+    fig.savefig(path, dpi=110)
+    return path
 
 
 def map_probabilities(frame, threshold: float) -> list[dict]:

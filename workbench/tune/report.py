@@ -13,6 +13,9 @@ from workbench.tune.spec import MARGINS, TuneSpec
 __all__ = ["write_report"]
 
 _TOP = 10
+#: The figures' titles, by their keys in ``figures``.
+_TITLES = {"history": "The search: the primary objective per trial", "pareto": "The trade-off on the design plants",
+           "map": "P(stick–slip) over the verification map, default against tuned"}
 
 
 def _n(value, digits: int = 4) -> str:
@@ -106,7 +109,7 @@ def write_report(out: Path, spec: TuneSpec, frame, default, chosen, figures: dic
                   "the verification map and uncertainty samples: `verification/report.html`.", ""]
         lines += _md_table(*_verification_rows(verification)) + [""]
     lines += ["## Best trials", ""] + _md_table(*_top(spec, frame)) + [""]
-    lines += [f"![{name}]({Path(path).name})" for name, path in figures.items()]
+    lines += [f"![{_TITLES[name]}]({Path(path).name})" for name, path in figures.items()]
     (out / "report.md").write_text("\n".join(lines) + "\n")
 
     body = [f"<h1>Tuning: {H.inline(spec.name)}</h1>", f"<p>{H.inline(spec.description)}</p>",
@@ -121,7 +124,7 @@ def write_report(out: Path, spec: TuneSpec, frame, default, chosen, figures: dic
                  "verification study's report</a> (its probability maps and cases).</p>",
                  H.table("verification", *_verification_rows(verification))]
     body += ["<h2>Best trials</h2>", H.table("best", *_top(spec, frame))]
-    body += [H.figure(name, f"fig-{name}", path) for name, path in figures.items()]
+    body += [H.figure(_TITLES[name], f"fig-{name}", path) for name, path in figures.items()]
     path = out / "report.html"
     path.write_text(H.page(f"Tuning: {spec.name}", body))
     return path
