@@ -50,7 +50,7 @@ from workbench.analysis.verdict import Thresholds
 from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
 __all__ = ["PlantEntry", "ControllerEntry", "StudySpec", "load_study", "parse_plant", "parse_scenario", "parse_grid",
-           "parse_thresholds"]
+           "parse_thresholds", "parse_durations"]
 
 _TOP = ("name", "description", "duration", "window", "reference", "scenarios", "plants", "controllers", "grid",
         "verdict", "uncertainty")
@@ -176,6 +176,18 @@ def parse_grid(path: Path, table, where: str = "grid") -> tuple:
     return tuple(out)
 
 
+def parse_durations(path: Path, table: dict, duration: float, window: float) -> tuple[float, float]:
+    """The file's ``duration`` and ``window`` [s] (defaults given), each > 0, the window no longer than a run."""
+    try:
+        duration = require_positive("duration", table.get("duration", duration))
+        window = require_positive("window", table.get("window", window))
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    if window > duration:
+        raise ConfigError(f"{path}: window = {window!r}: expected <= duration = {duration!r} s")
+    return duration, window
+
+
 def parse_thresholds(path: Path, table) -> Thresholds:
     """A ``[verdict]`` table as :class:`~workbench.analysis.verdict.Thresholds`."""
     check_keys(f"{path}: verdict", table, (), tuple(f.name for f in fields(Thresholds)))
@@ -202,13 +214,7 @@ def load_study(path) -> StudySpec:
     if len({c.label for c in controllers}) != len(controllers):
         raise ConfigError(f"{path}: controllers: labels must be unique, got {[c.label for c in controllers]}")
     scenarios = tuple(parse_scenario(path, i, s) for i, s in enumerate(table["scenarios"]))
-    try:
-        duration = require_positive("duration", table.get("duration", 100.0))
-        window = require_positive("window", table.get("window", DEFAULT_WINDOW))
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
-    if window > duration:
-        raise ConfigError(f"{path}: window = {window!r}: expected <= duration = {duration!r} s")
+    duration, window = parse_durations(path, table, 100.0, DEFAULT_WINDOW)
     reference = table.get("reference")
     if reference is not None and reference not in labels:
         raise ConfigError(f"{path}: reference = {reference!r}: not a plant label; expected one of {', '.join(labels)}")

@@ -58,7 +58,8 @@ from pathlib import Path
 from controllers import CONTROLLERS
 from plants.validation import ConfigError, check_keys, read_toml, require_positive
 from workbench.analysis.verdict import Thresholds
-from workbench.study.spec import PlantEntry, parse_grid, parse_plant, parse_scenario, parse_thresholds
+from workbench.study.spec import (PlantEntry, parse_durations, parse_grid, parse_plant, parse_scenario,
+                                  parse_thresholds)
 from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
 __all__ = ["Range", "Objective", "Optimiser", "TuneSpec", "load_tuning", "METHODS", "MEASURES", "PROBABILITY",
@@ -293,13 +294,7 @@ def load_tuning(path) -> TuneSpec:
     labels = [p.label for p in (*design, *verify)]
     if len(set(labels)) != len(labels):
         raise ConfigError(f"{path}: design and verify: plant labels must be unique, got {labels}")
-    try:
-        duration = require_positive("duration", table.get("duration", 60.0))
-        window = require_positive("window", table.get("window", 30.0))
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
-    if window > duration:
-        raise ConfigError(f"{path}: window = {window!r}: expected <= duration = {duration!r} s")
+    duration, window = parse_durations(path, table, 60.0, 30.0)
     grid = parse_grid(path, table.get("grid", {}))
     uncertainty = parse_uncertainty(path, table["uncertainty"]) if "uncertainty" in table else None
     if uncertainty is not None and (both := sorted(set(uncertainty.keys) & {k for k, _ in grid})):
