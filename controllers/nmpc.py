@@ -70,7 +70,7 @@ NMPC_DEFAULTS = {
     "friction_smoothing": 0.1, "torque_limit": DriveLimits.torque_limit,
     "torque_rate_limit": DriveLimits.torque_rate_limit, "voltage_limit": DriveLimits.voltage_limit,
     "current_time_constant": DriveLimits.current_time_constant, "scheme": "rti", "qp_solver": "daqp",
-    "rti_iterations": 4, "rti_tolerance": 1e-3,
+    "rti_iterations": 4, "rti_tolerance": 1e-3, "backend": "python",
     "solver": "ipopt", "max_iter": 25, "deadline": None,
     "estimator": "true", "fallback": "soft-speed",
     "ekf_sigma_speed": 0.1, "ekf_sigma_torque": 1000.0, "ekf_sigma_current": 50.0, "ekf_sigma_mwd": 0.2,
@@ -97,6 +97,15 @@ class Nmpc:
         self._nlp = None
         if self.rti is None:
             self._build_nlp()
+        self.compiled = None
+        if s["backend"] == "casadi":  # the exported iteration, evaluated by CasADi's virtual machine
+            from controllers.rti_codegen import iteration_function
+
+            self.rti.function = iteration_function(self.rti)
+        elif s["backend"] == "c":  # the exported C library runs the whole sample (controllers.nmpc_export)
+            from controllers.nmpc_export import compiled_nmpc
+
+            self.compiled = compiled_nmpc(self)
         if s["estimator"] == "true":
             self.estimator = TrueState(model)
         else:
@@ -189,6 +198,8 @@ class Nmpc:
     def reset(self) -> None:
         """Clear the plan, the warm start, the estimator and the fallback controller before a run."""
         self.estimator.reset()
+        if self.compiled is not None:
+            self.compiled.reset()
         if self.rti is not None:
             self.rti.reset()
         if self.fallback is not None:
@@ -208,9 +219,11 @@ class Nmpc:
         """One sample: estimate the state, solve the NLP warm-started from the shifted plan and return its first
         torque move [N·m] (or the next move of the last good plan, the fallback's, or the held command) with
         ``info`` (``success``, solve time [s], source of the command)."""
+        finite = all(math.isfinite(float(v)) for k, v in y.items() if k not in ("truth", "omega_bit_mwd_time"))
+        if self.compiled is not None:
+            return self._step_compiled(t, y, r, finite)
         x_hat, measured = self.estimator.update(y, self.applied)
         fallback_u = None
-        finite = all(math.isfinite(float(v)) for k, v in y.items() if k not in ("truth", "omega_bit_mwd_time"))
         if self.fallback is not None and finite:
             fallback_u, _ = self.fallback.step(t, y, r)
         info = {"success": False, "status": "", "iterations": 0, "solve_time": 0.0, "late": False,
@@ -227,6 +240,21 @@ class Nmpc:
         rate = self.settings["torque_rate_limit"] * self.dt
         command = min(max(command, self.applied - rate), self.applied + rate)
         command = min(max(command, self.settings["torque_min"]), self.settings["torque_max"])
+        self.applied = command
+        return command, info
+
+    def _step_compiled(self, t: float, y: dict, r: float, finite: bool) -> tuple[float, dict]:
+        """One sample by the exported C library (estimator, iterations, recovery and limits in ``nmpc_step``);
+        the fallback controller runs here, its command passed in."""
+        fallback_u = self.fallback.step(t, y, r)[0] if self.fallback is not None and finite else None
+        start = time.perf_counter()
+        command, ok, iterations, unconverged, source, bit = self.compiled.step(y["truth"], r, finite, fallback_u)
+        elapsed = time.perf_counter() - start
+        if source == "fallback":
+            source = f"fallback {self.fallback.name}"
+        info = {"success": ok, "status": "c: " + ("solved" if ok else "failed" if finite else "measurement not finite"),
+                "iterations": iterations, "solve_time": elapsed, "late": False, "friction_unconverged": unconverged,
+                "omega_bit_est": bit, "disturbance_est": 0.0, "source": source}
         self.applied = command
         return command, info
 

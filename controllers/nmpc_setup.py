@@ -36,6 +36,10 @@ Settings (``--set controller.KEY=VALUE``; SI units):
   torque [N·m], current [A], mwd [rad/s], bit and td process torques [N·m], disturbance
   drift [N·m/√s]).
 - ``fallback``: a controller name (default soft-speed, tuned on the model) or ``none``.
+- ``backend``: ``python`` (default: numba kernels, CasADi's QP interface), ``casadi`` (the iteration as the one
+  CasADi Function the C is generated from, evaluated by CasADi's virtual machine) or ``c`` — the sample
+  exported as C (:mod:`controllers.nmpc_export`: the RTI with daqp and the true-state estimator, no deadline),
+  compiled with the system C compiler into a cache and run through ctypes.
 """
 
 from __future__ import annotations
@@ -50,6 +54,7 @@ from controllers.estimators import ESTIMATORS
 from controllers.industrial import INDUSTRIAL, build_industrial
 from controllers.nmpc import NMPC_DEFAULTS, SCHEMES, SOLVERS, Nmpc
 from controllers.prediction import PredictionModel
+from controllers.nmpc_export import BACKENDS, exportable, require_tools
 from controllers.rti import QP_SOLVERS, missing_qp_plugin
 from plants.catalog import PLANTS
 from plants.friction import FrictionLaw
@@ -130,6 +135,12 @@ def _validated(settings: dict) -> dict:
         raise ConfigError(f"controller.scheme = {s['scheme']!r}: unknown; expected one of {', '.join(SCHEMES)}")
     _require_solver(s, "qp_solver", QP_SOLVERS, _missing_qp_plugins, s["scheme"] == "rti")
     _require_solver(s, "solver", SOLVERS, _missing_plugins, s["scheme"] == "converged")
+    if s["backend"] not in BACKENDS:
+        raise ConfigError(f"controller.backend = {s['backend']!r}: unknown; expected one of {', '.join(BACKENDS)}")
+    if s["backend"] != "python" and (why := exportable(s, s["backend"] == "c")) is not None:
+        raise ConfigError(f"controller.backend = {s['backend']}: {why}")
+    if s["backend"] == "c":
+        require_tools()
     if s["estimator"] not in ESTIMATORS:
         raise ConfigError(f"controller.estimator = {s['estimator']!r}: unknown; expected one of {', '.join(ESTIMATORS)}")
     if isinstance(s["rti_iterations"], bool) or not isinstance(s["rti_iterations"], int) or s["rti_iterations"] < 1:

@@ -261,6 +261,7 @@ class RealTimeIteration:
         self.limits = np.array([s["torque_min"], s["torque_max"], s["torque_rate_limit"] * s["dt"],
                                 s["voltage_limit"]])
         rows = 2 * n if self.c.has_voltage else n
+        self.qp_plugin = s["qp_solver"]
         plugin, options = QP_SOLVERS[s["qp_solver"]]
         self.qp = ca.conic("rti", plugin, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(rows, n)},
                            dict(options))
@@ -282,6 +283,8 @@ class RealTimeIteration:
         for i, name in enumerate(self.qp.name_out()):
             self.buffer.set_res(i, memoryview(results[name]))
         self._prepare_data(np.zeros(model.nx), 0.0, 0.0, 0.0, np.zeros(n))  # compiles the kernels, not in the loop
+        #: The iteration as a CasADi Function to evaluate instead of the kernels (controller.backend = casadi).
+        self.function: ca.Function | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -318,27 +321,39 @@ class RealTimeIteration:
                  self.H, self.g, self.At, self.lba, self.uba)
         return unconverged
 
+    def _iteration(self, x_hat, r, u_last, disturbance, guess) -> tuple:
+        """One iteration from the warm start in ``z0``/``lam_*0``, its solution in ``z``/``lam_*``: (plan [N·m],
+        its largest change from ``guess`` [N·m], ok, the QP's status, unconverged rollout nodes). By the numba
+        kernels and the QP's CasADi interface, or by :attr:`function` (the same iteration as one CasADi Function,
+        :func:`controllers.rti_codegen.iteration_function`, evaluated by CasADi's virtual machine) if it is set."""
+        if self.function is not None:
+            out = self.function(x_hat, r, u_last, disturbance, guess, self.z0, self.lam_x0, self.lam_a0)
+            self.z[:], self.lam_x[:], self.lam_a[:] = (np.asarray(v).ravel() for v in out[:3])
+            ok = bool(float(out[5]))
+            return np.asarray(out[3]).ravel(), float(out[4]), ok, "vm: " + ("solved" if ok else "failed"), int(float(out[6]))
+        bad = self._prepare_data(x_hat, r, u_last, disturbance, guess)
+        self.evaluate()
+        stats = self.buffer.stats()
+        ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(self.z)))
+        plan = u_last + self.tn * np.cumsum(self.z)
+        return plan, float(np.max(np.abs(plan - guess))), ok, str(stats.get("return_status", "")), bad
+
     def step(self, x_hat: np.ndarray, r: float, u_last: float, disturbance: float, info: dict) -> np.ndarray | None:
         """The plan U [N·m] of this sample, or None when a QP fails. The first iteration is linearised along the
         shifted previous plan; while an iteration moves the plan by more than ``rti_tolerance``·T_n, another
         follows, linearised along its plan, up to ``rti_iterations`` in all. ``info`` gets the QP's status,
         the iterations taken, the time [s] (rollouts, condensing and QPs) and ``friction_unconverged``, the
         rollout nodes whose friction solve hit its iteration limit (their last iterate is used)."""
-        n, tn = self.n, self.tn
+        n = self.n
         start = time.perf_counter()
         guess = self.plan if self.plan is not None else np.full(n, u_last)
         unconverged, taken, ok, status = 0, 0, False, ""
         while taken < self.iterations:
-            unconverged += self._prepare_data(x_hat, r, u_last, disturbance, guess)
-            self.evaluate()
+            plan, change, ok, status, bad = self._iteration(x_hat, r, u_last, disturbance, guess)
+            unconverged += bad
             taken += 1
-            stats = self.buffer.stats()
-            status = str(stats.get("return_status", ""))
-            ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(self.z)))
             if not ok:
                 break
-            plan = u_last + tn * np.cumsum(self.z)
-            change = float(np.max(np.abs(plan - guess)))
             guess = plan
             if change <= self.tolerance:
                 break

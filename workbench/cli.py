@@ -237,6 +237,32 @@ def _cmd_study_report(args) -> int:
     return 0
 
 
+def _cmd_export_nmpc(args) -> int:
+    from controllers.nmpc_export import export_nmpc
+    from controllers.nmpc_setup import build_nmpc
+    from workbench.runs import resolve, split_controller_settings, split_drive_limits
+    from workbench.sim.scenarios import with_reference_speed
+
+    names, files = _names(args.plant), args.plant_file or []
+    if len(names) + len(files) != 1:
+        raise ConfigError("expected exactly one plant: --plant NAME or --plant-file FILE")
+    if args.scenario is None and args.scenario_file is None:
+        raise ConfigError("expected --scenario NAME or --scenario-file FILE (the operating point the NMPC is built for)")
+    args.controller = "nmpc"
+    settings, overrides = split_controller_settings(_overrides(args))
+    _, overrides = split_drive_limits(overrides)
+    scenario, built = resolve(names, args.scenario, overrides, files, args.scenario_file)
+    plant = next(iter(built.values()))
+    scenario = with_reference_speed(plant, scenario)
+    nmpc = build_nmpc(plant, scenario, settings)
+    manifest = export_nmpc(nmpc, Path(args.out), scenario.omega_d)
+    print(f"nmpc for {plant.name} at {scenario.name}: {manifest['states']} states, {manifest['intervals']} intervals, "
+          f"{manifest['rows']} QP rows (prediction model {nmpc.description['model_used']})")
+    print(f"C sources in {args.out}/: " + ", ".join(sorted(manifest["sources"])) + ", Makefile, include/daqp, lib/")
+    print(f"build: make -C {args.out}   (libnmpc.so; API in {args.out}/nmpc.h; `make example`: a C program using it)")
+    return 0
+
+
 def _cmd_tune(args) -> int:
     from workbench import tune
 
@@ -317,6 +343,11 @@ def _parser() -> argparse.ArgumentParser:
     st_rep = command("report", "(re)write the report of a study directory from its results", _cmd_study_report,
                      st_sub)
     st_rep.add_argument("dir", help="the study's output directory (the --out of `study run`)")
+    ex = command("export-nmpc", "write the NMPC's per-sample computation (estimator and real-time iteration) as C "
+                                "sources with a Makefile", _cmd_export_nmpc)
+    _plant_arguments(ex, many=False)
+    ex.add_argument("--set-file", metavar="FILE", help="NMPC settings from a [controller] table; --set overrides them")
+    ex.add_argument("--out", required=True, help="output directory (C sources, Makefile, DAQP's headers and library)")
     tn = command("tune", "search a controller's settings on design plants over uncertain conditions, then verify "
                          "them on plants the search never saw", _cmd_tune)
     tn.add_argument("file", help="tuning file (TOML; format in docs/guide/tuning.md)")

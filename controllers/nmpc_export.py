@@ -1,0 +1,426 @@
+"""The NMPC's per-sample computation as C: exported sources, their compilation, and the compiled library in the
+loop (``controller.backend = c``).
+
+:func:`export_nmpc` writes, for one NMPC (its prediction model, horizon, weights and limits as constants):
+
+- ``nmpc_generated.c``/``.h``: the real-time iteration by CasADi's code generation
+  (:func:`controllers.rti_codegen.iteration_function`: the rollout, the condensing, the QP's data and the DAQP
+  solve);
+- ``nmpc.c``/``nmpc.h``: the sample around it, written out here — the true-state estimator (the model state
+  solved from the measured outputs, or the model driven by the measured bit friction), up to
+  ``rti_iterations`` iterations with the tolerance test, the shift and warm start of the plan, the recovery of
+  a failed sample (the next move of the last good plan, else the host's fallback command, else hold) and the
+  torque and rate limits — the logic of :class:`controllers.nmpc.Nmpc` with the RTI scheme;
+- ``include/daqp/`` and ``lib/libdaqpstat.a``: DAQP's headers and static library (MIT licence), copied from
+  the CasADi wheel, so that ``make`` needs nothing but a C compiler and builds ``libnmpc.so``, which depends
+  on libc and libm only;
+- ``Makefile`` and ``nmpc.json`` (the settings and sizes).
+
+The C API (``nmpc.h``)::
+
+    nmpc_t* nmpc_create(void);  void nmpc_reset(nmpc_t*);  void nmpc_free(nmpc_t*);
+    int nmpc_step(nmpc_t*, const double truth[5], double r, int finite, double fallback, double out[6]);
+
+``truth``: ω_td [rad/s], ω_bit [rad/s], twist [rad], current [A], T_f [N·m] (NaN where the model has no such
+output); ``r`` the reference [rad/s]; ``finite`` whether this sample's measurements are usable; ``fallback`` the
+fallback controller's command [N·m] (NaN: none). ``out``: the command [N·m], 1 if the iteration succeeded,
+the iterations taken, the rollout nodes whose friction solve did not converge, the command's source (0 the
+NMPC, 1 the shifted plan, 2 the fallback, 3 hold) and the estimated bit speed [rad/s]. Returns 0.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import math
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from controllers.rti_codegen import CODEGEN_QP_SOLVERS, NEWTON_STEPS, iteration_function
+from plants.validation import ConfigError
+
+__all__ = ["export_nmpc", "compile_export", "CompiledNmpc", "compiled_nmpc", "TRUTH", "SOURCES", "BACKENDS",
+           "exportable", "compiler", "require_tools"]
+
+#: The NMPC's backends (``controller.backend``): python (numba kernels and CasADi's QP interface), casadi (the
+#: exported iteration as one CasADi Function, evaluated by CasADi's virtual machine: what the C is generated
+#: from) or c (this module's compiled library).
+BACKENDS = ("python", "casadi", "c")
+#: The measured signals ``nmpc_step`` takes, in order.
+TRUTH = ("omega_td", "omega_bit", "twist", "current", "torque_friction")
+#: ``out[4]`` of ``nmpc_step``: where the command came from.
+SOURCES = ("nmpc", "shifted plan", "fallback", "hold")
+_MATCH = ("omega_td", "omega_bit", "twist", "current")
+
+
+def exportable(settings: dict, whole_sample: bool = True) -> str | None:
+    """Why an NMPC with ``settings`` cannot be exported to C (None if it can); ``whole_sample`` False: only its
+    iteration (backend casadi), which leaves the estimator and the deadline to Python."""
+    if settings["scheme"] != "rti":
+        return f"controller.scheme = {settings['scheme']!r}: only the real-time iteration (rti) is exported"
+    if settings["qp_solver"] not in CODEGEN_QP_SOLVERS:
+        return (f"controller.qp_solver = {settings['qp_solver']!r}: the export builds on "
+                f"{', '.join(CODEGEN_QP_SOLVERS)} (its C interface and static library come with CasADi); expected "
+                f"controller.qp_solver = {CODEGEN_QP_SOLVERS[0]}")
+    if not whole_sample:
+        return None
+    if settings["estimator"] != "true":
+        return f"controller.estimator = {settings['estimator']!r}: only the true-state estimator is exported"
+    if settings["deadline"] not in (None, "none"):
+        return "controller.deadline: the deadline is the workbench's emulation; the exported code has none"
+    return None
+
+
+def compiler() -> str | None:
+    """The C compiler ``make`` would use (``$CC``, else ``cc``) if it is on PATH, else None."""
+    return shutil.which(os.environ.get("CC", "cc"))
+
+
+def _array(name: str, values, fmt: str = "%.17g") -> str:
+    flat = np.asarray(values, dtype=float).ravel()
+    return f"static const double {name}[{max(1, flat.size)}] = {{" + ", ".join(fmt % v for v in flat) + ("" if flat.size else "0") + "};"
+
+
+def _driver(nmpc) -> tuple[str, str]:
+    """(nmpc.h, nmpc.c) for ``nmpc``."""
+    m, s, rti = nmpc.model, nmpc.settings, nmpc.rti
+    n, rows = rti.n, len(rti.lam_a)
+    names = [x for x in _MATCH if x in m.outputs]
+    rows_matrix = np.array([m.outputs[x][0] for x in names])
+    exact = bool(np.linalg.matrix_rank(rows_matrix) == m.nx)
+    header = f"""/* The NMPC's per-sample computation, exported by `workbench export-nmpc` (controllers/nmpc_export.py). */
+#ifndef NMPC_H
+#define NMPC_H
+#ifdef __cplusplus
+extern "C" {{
+#endif
+#define NMPC_NX {m.nx}
+#define NMPC_N {n}
+#define NMPC_ROWS {rows}
+#define NMPC_TRUTH 5 /* omega_td [rad/s], omega_bit [rad/s], twist [rad], current [A], torque_friction [N m] */
+#define NMPC_OUT 6   /* command [N m], ok, iterations, unconverged nodes, source (0 nmpc, 1 plan, 2 fallback, 3 hold),
+                        the estimated bit speed [rad/s] */
+#define NMPC_DT {s['dt']!r}  /* sample period [s] */
+typedef struct nmpc nmpc_t;
+nmpc_t* nmpc_create(void);
+void nmpc_reset(nmpc_t* s);
+void nmpc_free(nmpc_t* s);
+int nmpc_step(nmpc_t* s, const double* truth, double r, int finite, double fallback, double* out);
+#ifdef __cplusplus
+}}
+#endif
+#endif
+"""
+    channels = [TRUTH.index(x) for x in names]
+    pinv = np.linalg.pinv(rows_matrix) if exact else np.zeros((m.nx, max(1, len(names))))
+    body = f"""/* The NMPC's sample around the generated real-time iteration (nmpc_generated.c); see nmpc.h. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include "nmpc.h"
+#include "nmpc_generated.h"
+
+#define NX NMPC_NX
+#define N NMPC_N
+#define ROWS NMPC_ROWS
+static const int ITERATIONS = {int(s['rti_iterations'])};
+static const double TOLERANCE = {rti.tolerance!r};   /* rti_tolerance * T_n [N m] */
+static const double RATE = {float(s['torque_rate_limit'] * s['dt'])!r};  /* torque change per sample [N m] */
+static const double TORQUE_MIN = {float(s['torque_min'])!r}, TORQUE_MAX = {float(s['torque_max'])!r};
+static const int EXACT = {int(exact)};   /* the state solved from the outputs, else the model driven by T_f */
+static const int NCHANNELS = {len(names)};
+static const int CHANNEL[{max(1, len(names))}] = {{{", ".join(map(str, channels)) or "0"}}};
+{_array("PINV", pinv)}
+{_array("PHI", m.phi)}
+{_array("GAMMA_TORQUE", m.gamma_torque)}
+{_array("GAMMA_START", m.gamma_start)}
+{_array("GAMMA_END", m.gamma_end)}
+{_array("BIT_ROW", m.outputs["omega_bit"][0])}
+static const double BIT_FEED = {float(m.outputs["omega_bit"][1])!r};
+
+struct nmpc {{
+  double x[NX], last_friction, applied;
+  int has_last;
+  double rti_plan[N], z0[N], lam_x0[N], lam_a0[ROWS];
+  int has_rti_plan;
+  double plan[N];
+  int has_plan, plan_index;
+  double z[N], lam_x[N], lam_a[ROWS], iterate[N], change, ok, unconverged;
+  const casadi_real** arg;
+  casadi_real** res;
+  casadi_int* iw;
+  casadi_real* w;
+}};
+
+nmpc_t* nmpc_create(void) {{
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  nmpc_t* s = (nmpc_t*)calloc(1, sizeof(nmpc_t));
+  if (!s) return 0;
+  nmpc_rti_iteration_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  s->arg = (const casadi_real**)calloc(sz_arg > 8 ? sz_arg : 8, sizeof(casadi_real*));
+  s->res = (casadi_real**)calloc(sz_res > 7 ? sz_res : 7, sizeof(casadi_real*));
+  s->iw = (casadi_int*)calloc(sz_iw > 1 ? sz_iw : 1, sizeof(casadi_int));
+  s->w = (casadi_real*)calloc(sz_w > 1 ? sz_w : 1, sizeof(casadi_real));
+  if (!s->arg || !s->res || !s->iw || !s->w) {{ nmpc_free(s); return 0; }}
+  nmpc_rti_iteration_incref();
+  nmpc_reset(s);
+  return s;
+}}
+
+void nmpc_free(nmpc_t* s) {{
+  if (!s) return;
+  free(s->arg); free(s->res); free(s->iw); free(s->w); free(s);
+}}
+
+void nmpc_reset(nmpc_t* s) {{
+  memset(s->x, 0, sizeof(s->x));
+  s->has_last = 0; s->last_friction = 0.0; s->applied = 0.0;
+  s->has_rti_plan = 0; s->has_plan = 0; s->plan_index = 0;
+  memset(s->z0, 0, sizeof(s->z0)); memset(s->lam_x0, 0, sizeof(s->lam_x0)); memset(s->lam_a0, 0, sizeof(s->lam_a0));
+}}
+
+static void estimate(nmpc_t* s, const double* truth, double torque) {{
+  int i, j;
+  if (EXACT) {{  /* x = pinv(C)·y of the outputs that fix the state */
+    for (i = 0; i < NX; ++i) {{
+      double acc = 0.0;
+      for (j = 0; j < NCHANNELS; ++j) acc += PINV[i * NCHANNELS + j] * truth[CHANNEL[j]];
+      s->x[i] = acc;
+    }}
+    return;
+  }}
+  if (s->has_last) {{  /* the interval just ended: T* held, the measured friction at its ends */
+    double next[NX];
+    for (i = 0; i < NX; ++i) {{
+      double acc = 0.0;
+      for (j = 0; j < NX; ++j) acc += PHI[i * NX + j] * s->x[j];
+      next[i] = acc + GAMMA_TORQUE[i] * torque + GAMMA_START[i] * s->last_friction + GAMMA_END[i] * truth[4];
+    }}
+    memcpy(s->x, next, sizeof(next));
+  }}
+  s->last_friction = truth[4];
+  s->has_last = 1;
+}}
+
+static int iterate(nmpc_t* s, double r, const double* guess) {{
+  double d = 0.0, u = s->applied;
+  s->arg[0] = s->x; s->arg[1] = &r; s->arg[2] = &u; s->arg[3] = &d; s->arg[4] = guess;
+  s->arg[5] = s->z0; s->arg[6] = s->lam_x0; s->arg[7] = s->lam_a0;
+  s->res[0] = s->z; s->res[1] = s->lam_x; s->res[2] = s->lam_a; s->res[3] = s->iterate;
+  s->res[4] = &s->change; s->res[5] = &s->ok; s->res[6] = &s->unconverged;
+  int mem = nmpc_rti_iteration_checkout();
+  int flag = nmpc_rti_iteration(s->arg, s->res, s->iw, s->w, mem);
+  nmpc_rti_iteration_release(mem);
+  return flag == 0 && s->ok > 0.5;
+}}
+
+int nmpc_step(nmpc_t* s, const double* truth, double r, int finite, double fallback, double* out) {{
+  int i, ok = 0, taken = 0, source = 0;
+  double command = 0.0, unconverged = 0.0, guess[N], bit = 0.0;
+  estimate(s, truth, s->applied);
+  for (i = 0; i < NX; ++i) bit += BIT_ROW[i] * s->x[i];
+  out[5] = bit + BIT_FEED * s->applied;
+  for (i = 0; i < NX; ++i) if (!isfinite(s->x[i])) finite = 0;
+  if (finite) {{
+    for (i = 0; i < N; ++i) guess[i] = s->has_rti_plan ? s->rti_plan[i] : s->applied;
+    while (taken < ITERATIONS) {{
+      ok = iterate(s, r, guess);
+      taken += 1;
+      unconverged += s->unconverged;
+      if (!ok) break;
+      memcpy(guess, s->iterate, sizeof(guess));
+      if (s->change <= TOLERANCE) break;
+      memcpy(s->z0, s->z, sizeof(s->z0)); memcpy(s->lam_x0, s->lam_x, sizeof(s->lam_x0));
+      memcpy(s->lam_a0, s->lam_a, sizeof(s->lam_a0));
+    }}
+    if (!ok) {{
+      s->has_rti_plan = 0;
+      memset(s->z0, 0, sizeof(s->z0)); memset(s->lam_x0, 0, sizeof(s->lam_x0)); memset(s->lam_a0, 0, sizeof(s->lam_a0));
+    }} else {{  /* shift the plan and the warm start one interval */
+      int b;
+      for (i = 0; i < N - 1; ++i) {{ s->rti_plan[i] = guess[i + 1]; s->z0[i] = s->z[i + 1]; s->lam_x0[i] = s->lam_x[i + 1]; }}
+      s->rti_plan[N - 1] = guess[N - 1]; s->z0[N - 1] = 0.0; s->lam_x0[N - 1] = 0.0;
+      for (b = 0; b < ROWS; b += N) {{
+        for (i = 0; i < N - 1; ++i) s->lam_a0[b + i] = s->lam_a[b + i + 1];
+        s->lam_a0[b + N - 1] = s->lam_a[b + N - 1];
+      }}
+      s->has_rti_plan = 1;
+      memcpy(s->plan, guess, sizeof(guess));
+      s->has_plan = 1; s->plan_index = 1;
+      command = guess[0];
+    }}
+  }}
+  if (!ok) {{
+    if (s->has_plan && s->plan_index < N) {{ source = 1; command = s->plan[s->plan_index++]; }}
+    else if (!isnan(fallback)) {{ source = 2; command = fallback; }}
+    else {{ source = 3; command = s->applied; }}
+  }}
+  command = fmin(fmax(command, s->applied - RATE), s->applied + RATE);
+  command = fmin(fmax(command, TORQUE_MIN), TORQUE_MAX);
+  s->applied = command;
+  out[0] = command; out[1] = ok; out[2] = taken; out[3] = unconverged; out[4] = source;
+  return 0;
+}}
+"""
+    return header, body
+
+
+_MAKEFILE = """# Builds libnmpc.so (the NMPC's sample: nmpc.h) with the system C compiler; nothing else is needed.
+# `make example` also builds ./example, a C program that runs the controller for a few samples.
+CC ?= cc
+CFLAGS ?= -O2
+LIBRARY = libnmpc.so
+
+$(LIBRARY): nmpc.c nmpc.h nmpc_generated.c nmpc_generated.h lib/libdaqpstat.a
+\t$(CC) $(CFLAGS) -fPIC -shared -Iinclude nmpc.c nmpc_generated.c lib/libdaqpstat.a -lm -o $(LIBRARY)
+
+example: example.c $(LIBRARY)
+\t$(CC) $(CFLAGS) example.c -L. -lnmpc -Wl,-rpath,'$$ORIGIN' -lm -o example
+
+clean:
+\trm -f $(LIBRARY) example
+
+.PHONY: clean
+"""
+
+_EXAMPLE = """/* Runs the exported NMPC for 20 samples with the bit held still and the top drive at rest, and prints each
+   sample's command [N m], success, iterations and source: a start-up from a stuck bit. */
+#include <math.h>
+#include <stdio.h>
+#include "nmpc.h"
+
+int main(void) {
+  double truth[NMPC_TRUTH] = {0.0, 0.0, 0.0, 0.0, 0.0}, out[NMPC_OUT];
+  int k;
+  nmpc_t* controller = nmpc_create();
+  if (!controller) return 1;
+  for (k = 0; k < 20; ++k) {
+    nmpc_step(controller, truth, %(reference)r, 1, NAN, out);
+    printf("%%d %%.17g %%g %%g %%g\\n", k, out[0], out[1], out[2], out[4]);
+  }
+  nmpc_free(controller);
+  return 0;
+}
+"""
+
+
+def export_nmpc(nmpc, out, reference: float = 1.0) -> dict:
+    """Write the C sources of ``nmpc``'s per-sample computation, DAQP's headers and library, a Makefile and an
+    example program (run at the ``reference`` speed [rad/s]) into ``out`` (module docstring); returns the
+    manifest written as ``nmpc.json``. Raises ConfigError for an NMPC that cannot be exported."""
+    why = exportable(nmpc.settings)
+    if why is not None:
+        raise ConfigError(f"export: {why}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    function = iteration_function(nmpc.rti, "nmpc_rti_iteration")
+    generator = ca.CodeGenerator("nmpc_generated.c", {"with_header": True})
+    generator.add(function)
+    generator.generate(f"{out}{os.sep}")
+    header, body = _driver(nmpc)
+    (out / "nmpc.h").write_text(header)
+    (out / "nmpc.c").write_text(body)
+    (out / "Makefile").write_text(_MAKEFILE)
+    (out / "example.c").write_text(_EXAMPLE % {"reference": float(reference)})
+    wheel = Path(ca.__file__).parent
+    shutil.copytree(wheel / "include" / "daqp", out / "include" / "daqp", dirs_exist_ok=True)
+    (out / "lib").mkdir(exist_ok=True)
+    shutil.copyfile(wheel / "libdaqpstat.a", out / "lib" / "libdaqpstat.a")
+    settings = {k: v for k, v in nmpc.config().items() if isinstance(v, (int, float, str, bool)) or v is None}
+    manifest = {"settings": settings, "states": nmpc.model.nx, "intervals": nmpc.rti.n,
+                "rows": len(nmpc.rti.lam_a), "newton_steps": NEWTON_STEPS, "truth": list(TRUTH),
+                "casadi": ca.__version__,
+                "sources": {p.name: hashlib.sha256(p.read_bytes()).hexdigest()[:16]
+                            for p in sorted(out.glob("*.[ch]"))}}
+    (out / "nmpc.json").write_text(json.dumps(manifest, indent=1, sort_keys=True))
+    return manifest
+
+
+def require_tools() -> str:
+    """The C compiler's path; ConfigError if there is no compiler or no ``make`` on PATH."""
+    cc = compiler()
+    if cc is None:
+        raise ConfigError(f"controller.backend = c: no C compiler {os.environ.get('CC', 'cc')!r} on PATH; expected "
+                          "gcc or clang (CC=...), or controller.backend = python")
+    if shutil.which("make") is None:
+        raise ConfigError("controller.backend = c: no 'make' on PATH; expected GNU make, or controller.backend = python")
+    return cc
+
+
+def compile_export(out) -> Path:
+    """``make`` in the export folder ``out``; returns the library's path (ConfigError without a compiler, a
+    failed build with the compiler's first error line)."""
+    out = Path(out)
+    done = subprocess.run(["make", "-s", f"CC={require_tools()}"], cwd=out, capture_output=True, text=True)
+    if done.returncode != 0:
+        lines = [line for line in (done.stderr + done.stdout).splitlines() if "error" in line] or [done.stderr.strip()]
+        raise ConfigError(f"controller.backend = c: the exported NMPC in {out} did not compile: {lines[0][:200]}")
+    return out / "libnmpc.so"
+
+
+class CompiledNmpc:
+    """The compiled library of an export in the loop, through ctypes: :meth:`step` is ``nmpc_step``."""
+
+    def __init__(self, library: Path):
+        self.lib = ctypes.CDLL(str(library))
+        self.lib.nmpc_create.restype = ctypes.c_void_p
+        self.lib.nmpc_reset.argtypes = [ctypes.c_void_p]
+        self.lib.nmpc_free.argtypes = [ctypes.c_void_p]
+        double_p = ctypes.POINTER(ctypes.c_double)
+        self.lib.nmpc_step.argtypes = [ctypes.c_void_p, double_p, ctypes.c_double, ctypes.c_int, ctypes.c_double,
+                                       double_p]
+        self.handle = self.lib.nmpc_create()
+        if not self.handle:
+            raise MemoryError("nmpc_create: out of memory")
+        self.truth, self.out = (ctypes.c_double * len(TRUTH))(), (ctypes.c_double * 6)()
+
+    def reset(self) -> None:
+        """Back to rest (``nmpc_reset``)."""
+        self.lib.nmpc_reset(self.handle)
+
+    def step(self, truth: dict, r: float, finite: bool, fallback: float | None) -> tuple:
+        """``nmpc_step`` with the simulator's noise-free outputs ``truth``: (command [N·m], ok, iterations,
+        unconverged nodes, source, estimated bit speed [rad/s])."""
+        for i, name in enumerate(TRUTH):
+            self.truth[i] = float(truth.get(name, math.nan))
+        self.lib.nmpc_step(self.handle, self.truth, float(r), int(finite),
+                           math.nan if fallback is None else float(fallback), self.out)
+        out = self.out
+        return out[0], bool(out[1]), int(out[2]), int(out[3]), SOURCES[int(out[4])], out[5]
+
+    def __del__(self):
+        if getattr(self, "handle", None):
+            self.lib.nmpc_free(self.handle)
+            self.handle = None
+
+
+def _cache_root() -> Path:
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "stickslip-workbench" / "nmpc"
+
+
+def compiled_nmpc(nmpc) -> CompiledNmpc:
+    """``nmpc`` exported and compiled into the cache (``$XDG_CACHE_HOME/stickslip-workbench/nmpc/<digest>``, reused
+    while the generated sources are the same), loaded."""
+    require_tools()
+    staging = _cache_root() / f"staging-{os.getpid()}"
+    if staging.exists():
+        shutil.rmtree(staging)
+    manifest = export_nmpc(nmpc, staging)
+    digest = hashlib.sha256(json.dumps(manifest["sources"], sort_keys=True).encode()).hexdigest()[:20]
+    target = _cache_root() / digest
+    if not (target / "libnmpc.so").is_file():
+        compile_export(staging)
+        if target.exists():  # a folder left by a build that did not finish
+            shutil.rmtree(target, ignore_errors=True)
+        try:
+            os.replace(staging, target)  # atomic: another process sees the whole folder or none
+        except OSError:  # another process got there first with the same sources
+            pass
+    shutil.rmtree(staging, ignore_errors=True)
+    return CompiledNmpc(target / "libnmpc.so")

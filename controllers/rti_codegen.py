@@ -1,0 +1,173 @@
+"""The real-time iteration as one CasADi Function, for C code generation (``workbench export-nmpc``).
+
+:func:`iteration_function` builds, for a :class:`~controllers.rti.RealTimeIteration` (its prediction model,
+horizon, weights and limits fixed as constants), the computation of one iteration of
+:meth:`~controllers.rti.RealTimeIteration.step` — the free response at x̂, the nonlinear rollout along the
+guess, the condensing, the QP's data and the QP itself (the ``daqp`` conic plug-in, which CasADi generates
+as C that calls DAQP's library) — with the same formulas in the same order as the numba kernels of
+:mod:`controllers.rti`:
+
+    rti_iteration(x_hat[nx], r, u_last, d, guess[N], z0[N], lam_x0[N], lam_a0[rows])
+        -> (z[N], lam_x[N], lam_a[rows], plan[N], change, ok, unconverged)
+
+The rollout's safeguarded Newton runs a fixed :data:`NEWTON_STEPS` steps per node, each one a no-op once the
+node has converged (by the numba kernel's own tests), so it stops where the kernel stops; ``unconverged``
+counts the nodes that had not converged by then (the kernel allows 60 steps: a node that needs more than
+:data:`NEWTON_STEPS` is counted, not silently accepted). ``ok`` is 1 when the QP's solution is finite and
+meets its bounds and rows within 1e-6 of their scale (the generated code returns no solver status).
+
+The graph is MX: one node's Newton solve is a small SX Function called once per node, the recursions and
+the dense products of the condensing and the QP's data are products with constant matrices, so the
+generated C stays small and compiles in seconds.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from controllers.rti import QP_SOLVERS, RealTimeIteration
+
+__all__ = ["iteration_function", "NEWTON_STEPS", "CODEGEN_QP_SOLVERS"]
+
+#: Newton steps per node of the generated rollout.
+NEWTON_STEPS = 24
+#: QP solvers whose CasADi interface generates C code (daqp: C calling DAQP's static library).
+CODEGEN_QP_SOLVERS = ("daqp",)
+
+
+def _friction(w, ts, tc, gamma, eps):
+    root = ca.sqrt(w * w + eps * eps)
+    decay = ca.exp(-gamma * (root - eps))
+    level = tc + (ts - tc) * decay
+    th = ca.tanh(w / eps)
+    return th * level, (1.0 - th * th) / eps * level - th * (ts - tc) * decay * gamma * w / root
+
+
+def _newton_function(rti: RealTimeIteration) -> ca.Function:
+    """(c, w_start) -> (w, T̃_f(w), slope, converged): one node's implicit friction solve w = c + β·T̃_f(w) of
+    :func:`controllers.rti._rollout`, :data:`NEWTON_STEPS` safeguarded Newton steps (SX; called once per node)."""
+    m, beta = rti.model, rti.c.beta
+    ts, tc, gamma, eps = m.t_static, m.t_coulomb, m.gamma, m.eps
+    acc, start = ca.SX.sym("c"), ca.SX.sym("w_start")
+    lo, hi = acc - abs(beta) * ts, acc + abs(beta) * ts
+    w = ca.fmin(ca.fmax(start, lo), hi)
+    done = 0
+    for _ in range(NEWTON_STEPS):
+        f, s = _friction(w, ts, tc, gamma, eps)
+        g = w - acc - beta * f
+        stop = ca.logic_or(done, ca.fabs(g) <= 1e-13 * ca.fmax(1.0, ca.fabs(w)))
+        hi_new = ca.if_else(g > 0.0, w, hi)
+        lo_new = ca.if_else(g > 0.0, lo, w)
+        trial = w - g / (1.0 - beta * s)
+        w_new = ca.if_else(ca.logic_and(lo_new <= trial, trial <= hi_new), trial, 0.5 * (lo_new + hi_new))
+        narrow = hi_new - lo_new <= 1e-15 * ca.fmax(1.0, ca.fabs(w_new))
+        w, lo, hi = ca.if_else(stop, w, w_new), ca.if_else(stop, lo, lo_new), ca.if_else(stop, hi, hi_new)
+        done = ca.logic_or(stop, narrow)
+    f, s = _friction(w, ts, tc, gamma, eps)
+    return ca.Function("rti_newton", [acc, start], [w, f, s, done], ["c", "w_start"], ["w", "fr", "slope", "done"])
+
+
+def _rollout(rti: RealTimeIteration, q, U):
+    """φ, T̃_f(φ), slopes (MX columns) and the count of unconverged nodes along commands U from the free part q."""
+    c, n = rti.c, rti.n
+    newton = _newton_function(rti)
+    u_map, f_map = c.u[0], c.f[0]
+    phi, fr, slope, bad = [], [], [], 0
+    for k in range(n):
+        acc = q[k] + ca.mtimes(ca.DM(u_map[k, :k + 1]).T, U[:k + 1])
+        if k:
+            acc = acc + ca.mtimes(ca.DM(f_map[k, :k]).T, ca.vertcat(*fr))
+        w, f, s, done = newton(acc, acc + c.beta * (fr[k - 1] if k else 0.0))
+        phi.append(w)
+        fr.append(f)
+        slope.append(s)
+        bad = bad + (1 - done)
+    return ca.vertcat(*phi), ca.vertcat(*fr), ca.vertcat(*slope), bad
+
+
+def _triangular(rti: RealTimeIteration, q, a, s):
+    """(w0, W) with φ = w0 + W·U: (I − L·diag(s))·[w0 W] = [q + L·a, Pu] by forward substitution, a row at a
+    time (MX), as :func:`controllers.rti._condense` solves it. W is lower triangular in its structure too (φ_k
+    depends on T*_0..T*_k), so the products that use it skip its upper part."""
+    c, n = rti.c, rti.n
+    L, Pu = c.f[0], c.u[0]
+    rhs = q + ca.mtimes(_sparse(L), a)
+    w0, rows = [], []
+    for k in range(n):
+        diag = 1.0 - L[k, k] * s[k]
+        head, row = rhs[k], ca.DM(Pu[k, :k + 1]).T
+        if k:
+            coupling = (ca.DM(L[k, :k]) * s[:k]).T
+            head = head + ca.mtimes(coupling, ca.vertcat(*w0))
+            row = row + ca.mtimes(coupling, ca.vertcat(*rows)[:, :k + 1])
+        w0.append(head / diag)
+        rows.append(ca.horzcat(row / diag, ca.MX(1, n - k - 1)))
+    return ca.vertcat(*w0), ca.vertcat(*rows)
+
+
+def _sparse(matrix: np.ndarray) -> ca.DM:
+    """A constant matrix without its zeros (the condensed maps are lower triangular: products skip them)."""
+    return ca.sparsify(ca.DM(matrix))
+
+
+def iteration_function(rti: RealTimeIteration, name: str = "rti_iteration") -> ca.Function:
+    """One real-time iteration of ``rti`` as a CasADi Function (module docstring), with its QP solver."""
+    if rti.qp_plugin not in CODEGEN_QP_SOLVERS:
+        raise ValueError(f"qp_solver {rti.qp_plugin!r} has no C code generation; expected one of "
+                         f"{', '.join(CODEGEN_QP_SOLVERS)}")
+    m, c, n, tn = rti.model, rti.c, rti.n, rti.tn
+    rows = 2 * n if c.has_voltage else n
+    x_hat, r, u_last, d = ca.MX.sym("x_hat", m.nx), ca.MX.sym("r"), ca.MX.sym("u_last"), ca.MX.sym("d")
+    guess, z0 = ca.MX.sym("guess", n), ca.MX.sym("z0", n)
+    lam_x0, lam_a0 = ca.MX.sym("lam_x0", n), ca.MX.sym("lam_a0", rows)
+    # free parts (RealTimeIteration.free_parts)
+    f_start = _friction(ca.mtimes(ca.DM(c.bit_row).T, x_hat), m.t_static, m.t_coulomb, m.gamma, m.eps)[0]
+    free = [ca.mtimes(ca.DM(c.free[i]), x_hat) + ca.DM(c.f0[i]) * f_start + ca.DM(c.d[i]) * d for i in range(4)]
+    q = free[0]
+    phi, fr, slope, unconverged = _rollout(rti, q, guess)
+    # condensing (controllers.rti._condense)
+    a = fr - slope * phi
+    w0, W = _triangular(rti, q, a, slope)
+    fw0 = a + slope * w0
+    sW = W * ca.repmat(slope, 1, n)
+    y0 = [free[i + 1] + ca.mtimes(_sparse(c.f[i + 1]), fw0) for i in range(3)]
+    Y = [_sparse(c.u[i + 1]) + ca.mtimes(_sparse(c.f[i + 1]), sW) for i in range(3)]
+    # the QP's data (controllers.rti._qp_data)
+    wb, wt, wr, wf, floor = (float(v) for v in rti.weights)
+    t_min, t_max, _, vmax = (float(v) for v in rti.limits)
+    scale = ca.fmax(ca.fabs(r), 1.0)
+    ones = _sparse(np.tril(np.ones((n, n))))  # G[k, j] = T_n·Σ_{l >= j} Y[k, l] (lower triangular, as Y)
+    G = [tn * ca.mtimes(Y[i], ones) for i in range(3)]
+    base = [y0[i] + u_last * ca.sum2(Y[i]) for i in range(3)]
+    bit_guess = y0[0] + ca.mtimes(Y[0], guess)
+    active = ca.if_else(bit_guess < floor * r, 1.0, 0.0)
+    gb, gt = G[0] / scale, G[1] / scale
+    eb, et, ef = (base[0] - r) / scale, (base[1] - r) / scale, (base[0] - floor * r) / scale
+    gba = gb * ca.repmat(active, 1, n)
+    H = 2.0 * (wb * ca.mtimes(gb.T, gb) + wt * ca.mtimes(gt.T, gt) + wf * ca.mtimes(gba.T, gba)) + 2.0 * wr * ca.DM.eye(n)
+    H = ca.densify(H)
+    g = 2.0 * (wb * ca.mtimes(gb.T, eb) + wt * ca.mtimes(gt.T, et) + wf * ca.mtimes(gba.T, ef))
+    A = ca.DM(np.tril(np.ones((n, n))))
+    lba, uba = ca.repmat((t_min - u_last) / tn, n, 1), ca.repmat((t_max - u_last) / tn, n, 1)
+    if c.has_voltage:
+        A = ca.vertcat(A, G[2] / vmax)
+        lba = ca.vertcat(lba, (-vmax - base[2]) / vmax)
+        uba = ca.vertcat(uba, (vmax - base[2]) / vmax)
+    A = ca.densify(ca.MX(A))
+    rate = float(rti.limits[2]) / tn
+    lbx, ubx = ca.DM.ones(n) * -rate, ca.DM.ones(n) * rate
+    plugin, options = QP_SOLVERS[rti.qp_plugin]
+    qp = ca.conic("rti_qp", plugin, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(rows, n)}, dict(options))
+    sol = qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx, x0=z0, lam_x0=lam_x0, lam_a0=lam_a0)
+    z = sol["x"]
+    plan = u_last + tn * ca.cumsum(z)
+    change = ca.mmax(ca.fabs(plan - guess))
+    Az = ca.mtimes(A, z)
+    violation = ca.fmax(ca.mmax(ca.vertcat(lba - Az, Az - uba)), ca.mmax(ca.vertcat(lbx - z, z - ubx)))
+    finite = ca.fabs(ca.sum1(z)) < ca.inf  # false for NaN and ±inf
+    ok = ca.logic_and(violation <= 1e-6, finite)
+    return ca.Function(name, [x_hat, r, u_last, d, guess, z0, lam_x0, lam_a0],
+                       [z, sol["lam_x"], sol["lam_a"], plan, change, ok, unconverged],
+                       ["x_hat", "r", "u_last", "d", "guess", "z0", "lam_x0", "lam_a0"],
+                       ["z", "lam_x", "lam_a", "plan", "change", "ok", "unconverged"])

@@ -1,0 +1,120 @@
+"""The NMPC exported as C (controllers/rti_codegen.py, controllers/nmpc_export.py): the generated iteration
+against the numba kernels, the compiled controller against the Python one in closed loop, the export compiled
+by `make` alone into a library that needs only libc and libm, and bad input in one line."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import plants
+from controllers.nmpc_setup import build_nmpc
+from controllers.rti_codegen import iteration_function
+from plants.rom import reduce_plant
+from plants.validation import ConfigError
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario, with_reference_speed
+
+
+def _setup(name="two-dof", scenario="phase2-stick-slip"):
+    scenario = get_scenario(scenario)
+    plant = plants.build_plant(name, scenario.phase)
+    return plant, with_reference_speed(plant, scenario)
+
+
+@pytest.mark.timeout(120)
+def test_the_generated_iteration_is_the_kernels_iteration():
+    """One iteration from assorted states and guesses: the CasADi Function the C is generated from gives the
+    numba kernels' QP solution within 1e-13 of its scale (measured: 4e-15–8e-15)."""
+    plant, scenario = _setup()
+    rti = build_nmpc(plant, scenario, {}).rti
+    function = iteration_function(rti)
+    rng = np.random.default_rng(3)
+    rows = len(rti.lam_a)
+    for torque in (0.0, 8000.0, 20000.0):
+        x = rng.normal(size=rti.model.nx)
+        guess = torque + 2000.0 * rng.normal(size=rti.n)
+        rti.z0[:], rti.lam_x0[:], rti.lam_a0[:] = 0.0, 0.0, 0.0
+        plan, change, ok, _, bad = rti._iteration(x, scenario.omega_d, torque, 0.0, guess)
+        out = function(x, scenario.omega_d, torque, 0.0, guess, np.zeros(rti.n), np.zeros(rti.n), np.zeros(rows))
+        z = np.asarray(out[0]).ravel()
+        assert ok and bool(float(out[5])) and bad == int(float(out[6])) == 0
+        assert np.max(np.abs(z - rti.z)) <= 1e-13 * max(1.0, np.max(np.abs(rti.z)))
+        assert float(out[4]) == pytest.approx(change, rel=1e-12, abs=1e-9)
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("name", ["two-dof", "rom"])
+def test_the_compiled_controller_gives_the_python_torque_sequence(name, tmp_path, monkeypatch):
+    """20 s of phase-2 stick–slip from the stuck bit, the NMPC on its own model (the 2-DOF: the state solved
+    from the outputs; the ROM 16: the model driven by the measured friction), every sample through the
+    compiled library: the drive torque equals the Python backend's within 1e-12 relative (measured 8e-15 and
+    4e-14: the same iterations, summed in another order) and no sample fails."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))  # compiled here, not in the user's cache
+    if name == "rom":
+        plant = reduce_plant(plants.build_plant("multi-dof", 2), order=16, channels="torque")
+        scenario = with_reference_speed(plant, get_scenario("phase2-stick-slip"))
+    else:
+        plant, scenario = _setup()
+    runs = {b: simulate(plant, scenario, build_nmpc(plant, scenario, {"backend": b}), duration=20.0)
+            for b in ("python", "c")}
+    python, c = runs["python"], runs["c"]
+    scale = np.max(np.abs(python["torque_td"]))
+    assert np.max(np.abs(c["torque_td"] - python["torque_td"])) <= 1e-12 * scale
+    assert np.all(np.asarray(c.log["success"], dtype=bool)) and set(c.log["source"]) == {"nmpc"}
+    assert np.array_equal(c.log["iterations"], python.log["iterations"])
+    assert np.max(np.abs(np.asarray(c.log["omega_bit_est"]) - python.log["omega_bit_est"])) <= 1e-9
+
+
+@pytest.mark.timeout(300)
+def test_the_export_builds_with_make_into_a_library_of_libc_and_libm(tmp_path):
+    """`workbench export-nmpc`, then `make` and `make example` in the folder, nothing else: the library links
+    only libc and libm, and the example program starts the NMPC from a stuck bit at the torque-rate limit."""
+    out = tmp_path / "export"
+    proc = subprocess.run([sys.executable, "-m", "workbench", "export-nmpc", "--plant", "two-dof", "--scenario",
+                           "phase2-stick-slip", "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    for target in ([], ["example"]):
+        built = subprocess.run(["make", "-s", *target], cwd=out, capture_output=True, text=True, timeout=240)
+        assert built.returncode == 0, built.stderr
+    libraries = subprocess.run(["ldd", str(out / "libnmpc.so")], capture_output=True, text=True).stdout
+    linked = {line.split()[0] for line in libraries.splitlines() if "=>" in line}
+    assert linked <= {"libc.so.6", "libm.so.6"}, linked
+    lines = subprocess.run([str(out / "example")], capture_output=True, text=True, timeout=60).stdout.splitlines()
+    commands = [float(line.split()[1]) for line in lines]
+    rate = 2e5 * 0.05  # the drive's torque-rate limit [N·m/s] times the sample period [s]
+    assert len(commands) == 20 and commands[0] == pytest.approx(rate, rel=1e-12)
+    assert np.all(np.diff(commands[:4]) == pytest.approx(rate, rel=1e-9))
+
+
+BAD = [
+    ({"backend": "fpga"}, "controller.backend = 'fpga': unknown; expected one of python, casadi, c"),
+    ({"backend": "c", "qp_solver": "osqp"}, "controller.backend = c: controller.qp_solver = 'osqp': the export builds on daqp"),
+    ({"backend": "c", "scheme": "converged"}, "controller.backend = c: controller.scheme = 'converged'"),
+    ({"backend": "c", "estimator": "ekf"}, "controller.backend = c: controller.estimator = 'ekf'"),
+]
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("settings, message", BAD)
+def test_a_backend_that_cannot_run_is_refused(settings, message):
+    plant, scenario = _setup()
+    with pytest.raises(ConfigError) as error:
+        build_nmpc(plant, scenario, settings)
+    assert message in str(error.value)
+
+
+@pytest.mark.timeout(120)
+def test_the_c_backend_without_a_compiler_is_one_line(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "workbench", "simulate", "--plant", "two-dof", "--scenario",
+                           "phase2-stick-slip", "--controller", "nmpc", "--set", "controller.backend=c",
+                           "--duration", "1", "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "CC": "no-such-compiler"})
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert "controller.backend = c: no C compiler 'no-such-compiler' on PATH" in lines[0]
