@@ -2,7 +2,9 @@
 
 Prints a Markdown table: for each prediction model (``two-dof``; ``rom`` of
 order 16, balanced with the drive closed) and scheme (the converged NLP with each
-NLP solver, the real-time iteration with each QP solver this CasADi has), a closed loop of
+NLP solver, the real-time iteration with each QP solver this CasADi has, and the exported iteration — the
+CasADi Function the C is generated from — in CasADi's virtual machine and as the compiled C library,
+``controller.backend`` casadi and c), a closed loop of
 phase2-stick-slip at the default horizon (2 s, 40 intervals of 50 ms) with the
 true state, on the design model itself and (the ROM) on the 200-DOF, all on one BLAS thread. The time
 per sample is the wall time of one NLP solve (converged) or of one iteration's rollout, condensing and QP
@@ -88,7 +90,10 @@ def against_model_size(scenario, duration: float = 3.0) -> None:
 def _schemes():
     """(label, settings) of every scheme this CasADi offers: the converged NLP per solver, the RTI per QP solver."""
     rows = [(f"converged {solver}", {"scheme": "converged", "solver": solver}) for solver in SOLVERS]
-    return rows + [(f"rti {qp}", {"scheme": "rti", "qp_solver": qp}) for qp in QP_SOLVERS if not missing_qp_plugin(qp)]
+    rows += [(f"rti {qp}", {"scheme": "rti", "qp_solver": qp}) for qp in QP_SOLVERS if not missing_qp_plugin(qp)]
+    exported = {"scheme": "rti", "qp_solver": "daqp"}
+    return rows + [("rti daqp, exported iteration in CasADi's VM", {**exported, "backend": "casadi"}),
+                   ("rti daqp, exported C library", {**exported, "backend": "c"})]
 
 
 def main() -> None:
@@ -97,6 +102,7 @@ def main() -> None:
         print("| prediction model | scheme | plant | simulated [s] | median [ms] | p95 [ms] | p99 [ms] | max [ms] "
               f"| failures: start-up / steady | over {1e3 * SAMPLE_PERIOD:g} ms | real-time factor |")
         print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+        medians = {}
         for label, settings, (kind, name, overrides) in CASES:
             for scheme, extra in _schemes():
                 s = {**settings, **extra}
@@ -108,14 +114,22 @@ def main() -> None:
                 else:
                     result, wall = _closed_loop(s, source, scenario, DURATION)
                 m = solver_metrics(result)
+                medians[(label, name, scheme)] = m["solve_time_median"]
                 over = int(np.sum(np.asarray(result.log["solve_time"]) > SAMPLE_PERIOD))
                 plant_label = "its own model" if name != "multi-dof" else "multi-dof (200)"
                 cut = "" if duration == DURATION else f" (cut: {DURATION:g} s would take ~{wall * DURATION / PROBE / 60:.0f} min)"
                 print(f"| {label} | {scheme} | {plant_label} | {duration:g}{cut} | {1e3 * m['solve_time_median']:.3f} | "
                       f"{1e3 * m['solve_time_p95']:.3f} | {1e3 * m['solve_time_p99']:.3f} | {1e3 * m['solve_time_max']:.2f} | "
                       f"{m['nmpc_failures_startup']} / {m['nmpc_failures']} | {over} | {wall / duration:.3f} |", flush=True)
-        print("\nTargets: RTI on ROM 16 median <= 1 ms and p99 <= 5 ms, on the 2-DOF median <= 0.3 ms; steady failures 0.")
-        print("Times are per sample: the converged scheme's NLP solve; the RTI's rollout, condensing and QP.")
+        print()
+        for label, _, (_, name, _) in CASES:
+            vm, c = (medians[(label, name, f"rti daqp, exported {k}")] for k in ("iteration in CasADi's VM", "C library"))
+            print(f"{label} on {name}: the exported C library {vm / c:.2f}x faster than the same iteration in CasADi's "
+                  f"VM (median per sample)")
+        print("\nTargets: RTI on ROM 16 median <= 1 ms and p99 <= 5 ms, on the 2-DOF median <= 0.3 ms; steady failures 0;"
+              " the C library at least 2x faster than the VM.")
+        print("Times are per sample: the converged scheme's NLP solve; the RTI's rollout, condensing and QP; "
+              "the C library's whole sample (estimator included) through ctypes.")
         print("Real-time factor < 1: the closed loop runs faster than real time.")
         against_model_size(scenario)
 
