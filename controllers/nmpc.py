@@ -97,6 +97,14 @@ class Nmpc:
         self._nlp = None
         if self.rti is None:
             self._build_nlp()
+        if s["estimator"] == "true":
+            self.estimator = TrueState(model)
+        else:
+            self.estimator = ExtendedKalman(
+                model, sigma_speed=s["ekf_sigma_speed"], sigma_torque=s["ekf_sigma_torque"],
+                sigma_current=s["ekf_sigma_current"], sigma_mwd=s["ekf_sigma_mwd"],
+                sigma_bit=s["ekf_sigma_bit"], sigma_td=s["ekf_sigma_td"],
+                sigma_disturbance=s["ekf_sigma_disturbance"])
         self.compiled = None
         if s["backend"] == "casadi":  # the exported iteration, evaluated by CasADi's virtual machine
             from controllers.rti_codegen import iteration_function
@@ -106,14 +114,6 @@ class Nmpc:
             from controllers.nmpc_export import compiled_nmpc
 
             self.compiled = compiled_nmpc(self)
-        if s["estimator"] == "true":
-            self.estimator = TrueState(model)
-        else:
-            self.estimator = ExtendedKalman(
-                model, sigma_speed=s["ekf_sigma_speed"], sigma_torque=s["ekf_sigma_torque"],
-                sigma_current=s["ekf_sigma_current"], sigma_mwd=s["ekf_sigma_mwd"],
-                sigma_bit=s["ekf_sigma_bit"], sigma_td=s["ekf_sigma_td"],
-                sigma_disturbance=s["ekf_sigma_disturbance"])
         self.reset()
 
     # -- the NLP ------------------------------------------------------------------------------
@@ -248,13 +248,13 @@ class Nmpc:
         the fallback controller runs here, its command passed in."""
         fallback_u = self.fallback.step(t, y, r)[0] if self.fallback is not None and finite else None
         start = time.perf_counter()
-        command, ok, iterations, unconverged, source, bit = self.compiled.step(y["truth"], r, finite, fallback_u)
+        command, ok, iterations, unconverged, source, bit, d = self.compiled.step(y, r, finite, fallback_u)
         elapsed = time.perf_counter() - start
         if source == "fallback":
             source = f"fallback {self.fallback.name}"
         info = {"success": ok, "status": "c: " + ("solved" if ok else "failed" if finite else "measurement not finite"),
                 "iterations": iterations, "solve_time": elapsed, "late": False, "friction_unconverged": unconverged,
-                "omega_bit_est": bit, "disturbance_est": 0.0, "source": source}
+                "omega_bit_est": bit, "disturbance_est": d, "source": source}
         self.applied = command
         return command, info
 

@@ -5,9 +5,10 @@ loop (``controller.backend = c``).
 
 - ``nmpc_generated.c``/``.h``: the real-time iteration by CasADi's code generation
   (:func:`controllers.rti_codegen.iteration_function`: the rollout, the condensing, the QP's data and the DAQP
-  solve);
-- ``nmpc.c``/``nmpc.h``: the sample around it, written out here — the true-state estimator (the model state
-  solved from the measured outputs, or the model driven by the measured bit friction), up to
+  solve) and the EKF's predict–correct step, without and with an MWD sample
+  (:func:`controllers.rti_codegen.ekf_function`);
+- ``nmpc.c``/``nmpc.h``: the sample around them, written out here — the estimator (the EKF; or the true
+  state: the model state solved from the outputs, or the model driven by the measured bit friction), up to
   ``rti_iterations`` iterations with the tolerance test, the shift and warm start of the plan, the recovery of
   a failed sample (the next move of the last good plan, else the host's fallback command, else hold) and the
   torque and rate limits — the logic of :class:`controllers.nmpc.Nmpc` with the RTI scheme;
@@ -19,13 +20,15 @@ loop (``controller.backend = c``).
 The C API (``nmpc.h``)::
 
     nmpc_t* nmpc_create(void);  void nmpc_reset(nmpc_t*);  void nmpc_free(nmpc_t*);
-    int nmpc_step(nmpc_t*, const double truth[5], double r, int finite, double fallback, double out[6]);
+    int nmpc_step(nmpc_t*, const double y[5], double r, int finite, double fallback, double out[7]);
 
-``truth``: ω_td [rad/s], ω_bit [rad/s], twist [rad], current [A], T_f [N·m] (NaN where the model has no such
-output); ``r`` the reference [rad/s]; ``finite`` whether this sample's measurements are usable; ``fallback`` the
+``y``: with the true-state estimator ω_td [rad/s], ω_bit [rad/s], twist [rad], current [A], T_f [N·m] (NaN
+where the model has no such output); with the EKF ω_td [rad/s], surface torque [N·m], current [A], the MWD
+bit speed [rad/s] and 1 if it is a new sample (else 0); ``r`` the reference [rad/s]; ``finite`` whether this sample's measurements are usable; ``fallback`` the
 fallback controller's command [N·m] (NaN: none). ``out``: the command [N·m], 1 if the iteration succeeded,
 the iterations taken, the rollout nodes whose friction solve did not converge, the command's source (0 the
-NMPC, 1 the shifted plan, 2 the fallback, 3 hold) and the estimated bit speed [rad/s]. Returns 0.
+NMPC, 1 the shifted plan, 2 the fallback, 3 hold), the estimated bit speed [rad/s] and bit-torque disturbance
+[N·m] (EKF; else 0). Returns 0.
 """
 
 from __future__ import annotations
@@ -42,18 +45,22 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from controllers.rti_codegen import CODEGEN_QP_SOLVERS, NEWTON_STEPS, iteration_function
+from controllers.estimators import ExtendedKalman
+from controllers.nmpc import NMPC_DEFAULTS
+from controllers.rti_codegen import CODEGEN_QP_SOLVERS, NEWTON_STEPS, ekf_function, iteration_function
 from plants.validation import ConfigError
 
 __all__ = ["export_nmpc", "compile_export", "CompiledNmpc", "compiled_nmpc", "TRUTH", "SOURCES", "BACKENDS",
-           "exportable", "compiler", "require_tools"]
+           "exportable", "compiler", "require_tools", "MEASURED"]
 
 #: The NMPC's backends (``controller.backend``): python (numba kernels and CasADi's QP interface), casadi (the
 #: exported iteration as one CasADi Function, evaluated by CasADi's virtual machine: what the C is generated
 #: from) or c (this module's compiled library).
 BACKENDS = ("python", "casadi", "c")
-#: The measured signals ``nmpc_step`` takes, in order.
+#: The signals ``nmpc_step`` takes, in order: with the true-state estimator the simulator's noise-free outputs,
+#: with the EKF what a rig measures (``mwd_new``: 1 when the MWD bit speed is a sample not fused before).
 TRUTH = ("omega_td", "omega_bit", "twist", "current", "torque_friction")
+MEASURED = ("omega_td", "torque_surface", "current", "omega_bit_mwd", "mwd_new")
 #: ``out[4]`` of ``nmpc_step``: where the command came from.
 SOURCES = ("nmpc", "shifted plan", "fallback", "hold")
 _MATCH = ("omega_td", "omega_bit", "twist", "current")
@@ -70,8 +77,6 @@ def exportable(settings: dict, whole_sample: bool = True) -> str | None:
                 f"controller.qp_solver = {CODEGEN_QP_SOLVERS[0]}")
     if not whole_sample:
         return None
-    if settings["estimator"] != "true":
-        return f"controller.estimator = {settings['estimator']!r}: only the true-state estimator is exported"
     if settings["deadline"] not in (None, "none"):
         return "controller.deadline: the deadline is the workbench's emulation; the exported code has none"
     return None
@@ -103,15 +108,15 @@ extern "C" {{
 #define NMPC_NX {m.nx}
 #define NMPC_N {n}
 #define NMPC_ROWS {rows}
-#define NMPC_TRUTH 5 /* omega_td [rad/s], omega_bit [rad/s], twist [rad], current [A], torque_friction [N m] */
-#define NMPC_OUT 6   /* command [N m], ok, iterations, unconverged nodes, source (0 nmpc, 1 plan, 2 fallback, 3 hold),
-                        the estimated bit speed [rad/s] */
+#define NMPC_Y 5     /* {"omega_td [rad/s], omega_bit [rad/s], twist [rad], current [A], torque_friction [N m]" if nmpc.settings["estimator"] == "true" else "omega_td [rad/s], torque_surface [N m], current [A], omega_bit_mwd [rad/s], mwd_new (0/1)"} */
+#define NMPC_OUT 7   /* command [N m], ok, iterations, unconverged nodes, source (0 nmpc, 1 plan, 2 fallback, 3 hold),
+                        the estimated bit speed [rad/s], the estimated bit-torque disturbance [N m] (EKF) */
 #define NMPC_DT {s['dt']!r}  /* sample period [s] */
 typedef struct nmpc nmpc_t;
 nmpc_t* nmpc_create(void);
 void nmpc_reset(nmpc_t* s);
 void nmpc_free(nmpc_t* s);
-int nmpc_step(nmpc_t* s, const double* truth, double r, int finite, double fallback, double* out);
+int nmpc_step(nmpc_t* s, const double* y, double r, int finite, double fallback, double* out);
 #ifdef __cplusplus
 }}
 #endif
@@ -119,6 +124,8 @@ int nmpc_step(nmpc_t* s, const double* truth, double r, int finite, double fallb
 """
     channels = [TRUTH.index(x) for x in names]
     pinv = np.linalg.pinv(rows_matrix) if exact else np.zeros((m.nx, max(1, len(names))))
+    ekf = s["estimator"] == "ekf"
+    ekf_channels = len(nmpc.estimator.channels) if ekf else 2
     body = f"""/* The NMPC's sample around the generated real-time iteration (nmpc_generated.c); see nmpc.h. */
 #include <math.h>
 #include <stdlib.h>
@@ -133,6 +140,8 @@ static const int ITERATIONS = {int(s['rti_iterations'])};
 static const double TOLERANCE = {rti.tolerance!r};   /* rti_tolerance * T_n [N m] */
 static const double RATE = {float(s['torque_rate_limit'] * s['dt'])!r};  /* torque change per sample [N m] */
 static const double TORQUE_MIN = {float(s['torque_min'])!r}, TORQUE_MAX = {float(s['torque_max'])!r};
+static const int EKF = {int(ekf)};   /* the extended Kalman filter (nmpc_ekf*), else the true state: */
+static const int EKF_CHANNELS = {ekf_channels};  /* omega_td, torque_surface[, current] */
 static const int EXACT = {int(exact)};   /* the state solved from the outputs, else the model driven by T_f */
 static const int NCHANNELS = {len(names)};
 static const int CHANNEL[{max(1, len(names))}] = {{{", ".join(map(str, channels)) or "0"}}};
@@ -142,11 +151,15 @@ static const int CHANNEL[{max(1, len(names))}] = {{{", ".join(map(str, channels)
 {_array("GAMMA_START", m.gamma_start)}
 {_array("GAMMA_END", m.gamma_end)}
 {_array("BIT_ROW", m.outputs["omega_bit"][0])}
+{_array("Q", nmpc.estimator.Q if ekf else np.zeros((m.nx + 1, m.nx + 1)))}
 static const double BIT_FEED = {float(m.outputs["omega_bit"][1])!r};
 
+#define NE (NX + 1)
 struct nmpc {{
   double x[NX], last_friction, applied;
   int has_last;
+  double ez[NE], eP[NE * NE], ez_next[NE], eP_next[NE * NE], ez_pred[NE], eP_pred[NE * NE], edone;
+  int started;
   double rti_plan[N], z0[N], lam_x0[N], lam_a0[ROWS];
   int has_rti_plan;
   double plan[N];
@@ -159,16 +172,20 @@ struct nmpc {{
 }};
 
 nmpc_t* nmpc_create(void) {{
-  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, a, b, c, d;
   nmpc_t* s = (nmpc_t*)calloc(1, sizeof(nmpc_t));
   if (!s) return 0;
   nmpc_rti_iteration_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  nmpc_ekf_work(&a, &b, &c, &d);  /* the work of the largest function serves all three */
+  if (a > sz_arg) sz_arg = a; if (b > sz_res) sz_res = b; if (c > sz_iw) sz_iw = c; if (d > sz_w) sz_w = d;
+  nmpc_ekf_mwd_work(&a, &b, &c, &d);
+  if (a > sz_arg) sz_arg = a; if (b > sz_res) sz_res = b; if (c > sz_iw) sz_iw = c; if (d > sz_w) sz_w = d;
   s->arg = (const casadi_real**)calloc(sz_arg > 8 ? sz_arg : 8, sizeof(casadi_real*));
   s->res = (casadi_real**)calloc(sz_res > 7 ? sz_res : 7, sizeof(casadi_real*));
   s->iw = (casadi_int*)calloc(sz_iw > 1 ? sz_iw : 1, sizeof(casadi_int));
   s->w = (casadi_real*)calloc(sz_w > 1 ? sz_w : 1, sizeof(casadi_real));
   if (!s->arg || !s->res || !s->iw || !s->w) {{ nmpc_free(s); return 0; }}
-  nmpc_rti_iteration_incref();
+  nmpc_rti_iteration_incref(); nmpc_ekf_incref(); nmpc_ekf_mwd_incref();
   nmpc_reset(s);
   return s;
 }}
@@ -181,19 +198,46 @@ void nmpc_free(nmpc_t* s) {{
 void nmpc_reset(nmpc_t* s) {{
   memset(s->x, 0, sizeof(s->x));
   s->has_last = 0; s->last_friction = 0.0; s->applied = 0.0;
+  memset(s->ez, 0, sizeof(s->ez)); memcpy(s->eP, Q, sizeof(s->eP)); s->started = 0;
   s->has_rti_plan = 0; s->has_plan = 0; s->plan_index = 0;
   memset(s->z0, 0, sizeof(s->z0)); memset(s->lam_x0, 0, sizeof(s->lam_x0)); memset(s->lam_a0, 0, sizeof(s->lam_a0));
 }}
 
-static void estimate(nmpc_t* s, const double* truth, double torque) {{
+static int estimate_ekf(nmpc_t* s, const double* y, double torque) {{
+  /* predict with the torque applied over the last interval, then correct with the measurements */
+  double vec[4], started = s->started, trace = 0.0;
+  int i, k = 0, measured = 1, use_mwd = y[4] > 0.5, mem, flag;
+  vec[k++] = y[0]; vec[k++] = y[1];
+  if (EKF_CHANNELS == 3) vec[k++] = y[2];
+  if (use_mwd) vec[k++] = y[3];
+  s->arg[0] = s->ez; s->arg[1] = s->eP; s->arg[2] = vec; s->arg[3] = &torque; s->arg[4] = &started;
+  s->res[0] = s->ez_next; s->res[1] = s->eP_next; s->res[2] = s->ez_pred; s->res[3] = s->eP_pred; s->res[4] = &s->edone;
+  if (use_mwd) {{
+    mem = nmpc_ekf_mwd_checkout(); flag = nmpc_ekf_mwd(s->arg, s->res, s->iw, s->w, mem); nmpc_ekf_mwd_release(mem);
+  }} else {{
+    mem = nmpc_ekf_checkout(); flag = nmpc_ekf(s->arg, s->res, s->iw, s->w, mem); nmpc_ekf_release(mem);
+  }}
+  s->started = 1;
+  for (i = 0; i < k; ++i) if (!isfinite(vec[i])) measured = 0;
+  if (flag != 0) measured = 0;
+  memcpy(s->ez, measured ? s->ez_next : s->ez_pred, sizeof(s->ez));
+  memcpy(s->eP, measured ? s->eP_next : s->eP_pred, sizeof(s->eP));
+  for (i = 0; i < NE; ++i) {{ trace += s->eP[i * NE + i]; if (!isfinite(s->ez[i])) measured = 0; }}
+  if (!isfinite(trace)) measured = 0;
+  memcpy(s->x, s->ez, sizeof(s->x));
+  return measured;
+}}
+
+static int estimate(nmpc_t* s, const double* truth, double torque) {{
   int i, j;
+  if (EKF) return estimate_ekf(s, truth, torque);
   if (EXACT) {{  /* x = pinv(C)·y of the outputs that fix the state */
     for (i = 0; i < NX; ++i) {{
       double acc = 0.0;
       for (j = 0; j < NCHANNELS; ++j) acc += PINV[i * NCHANNELS + j] * truth[CHANNEL[j]];
       s->x[i] = acc;
     }}
-    return;
+    return 1;
   }}
   if (s->has_last) {{  /* the interval just ended: T* held, the measured friction at its ends */
     double next[NX];
@@ -206,10 +250,11 @@ static void estimate(nmpc_t* s, const double* truth, double torque) {{
   }}
   s->last_friction = truth[4];
   s->has_last = 1;
+  return 1;
 }}
 
 static int iterate(nmpc_t* s, double r, const double* guess) {{
-  double d = 0.0, u = s->applied;
+  double d = EKF ? s->ez[NX] : 0.0, u = s->applied;  /* the estimated bit-torque disturbance [N m] */
   s->arg[0] = s->x; s->arg[1] = &r; s->arg[2] = &u; s->arg[3] = &d; s->arg[4] = guess;
   s->arg[5] = s->z0; s->arg[6] = s->lam_x0; s->arg[7] = s->lam_a0;
   s->res[0] = s->z; s->res[1] = s->lam_x; s->res[2] = s->lam_a; s->res[3] = s->iterate;
@@ -220,12 +265,13 @@ static int iterate(nmpc_t* s, double r, const double* guess) {{
   return flag == 0 && s->ok > 0.5;
 }}
 
-int nmpc_step(nmpc_t* s, const double* truth, double r, int finite, double fallback, double* out) {{
+int nmpc_step(nmpc_t* s, const double* y, double r, int finite, double fallback, double* out) {{
   int i, ok = 0, taken = 0, source = 0;
   double command = 0.0, unconverged = 0.0, guess[N], bit = 0.0;
-  estimate(s, truth, s->applied);
+  if (!estimate(s, y, s->applied)) finite = 0;
   for (i = 0; i < NX; ++i) bit += BIT_ROW[i] * s->x[i];
   out[5] = bit + BIT_FEED * s->applied;
+  out[6] = EKF ? s->ez[NX] : 0.0;
   for (i = 0; i < NX; ++i) if (!isfinite(s->x[i])) finite = 0;
   if (finite) {{
     for (i = 0; i < N; ++i) guess[i] = s->has_rti_plan ? s->rti_plan[i] : s->applied;
@@ -289,25 +335,35 @@ clean:
 .PHONY: clean
 """
 
-_EXAMPLE = """/* Runs the exported NMPC for 20 samples with the bit held still and the top drive at rest, and prints each
-   sample's command [N m], success, iterations and source: a start-up from a stuck bit. */
+_EXAMPLE = """/* Runs the exported NMPC for 20 samples with the string at rest (every input zero: at rest, stuck, nothing
+   measured), and prints each sample's command [N m], success, iterations and source: a start-up. */
 #include <math.h>
 #include <stdio.h>
 #include "nmpc.h"
 
 int main(void) {
-  double truth[NMPC_TRUTH] = {0.0, 0.0, 0.0, 0.0, 0.0}, out[NMPC_OUT];
+  double y[NMPC_Y] = {0.0, 0.0, 0.0, 0.0, 0.0}, out[NMPC_OUT];
   int k;
   nmpc_t* controller = nmpc_create();
   if (!controller) return 1;
   for (k = 0; k < 20; ++k) {
-    nmpc_step(controller, truth, %(reference)r, 1, NAN, out);
+    nmpc_step(controller, y, %(reference)r, 1, NAN, out);
     printf("%%d %%.17g %%g %%g %%g\\n", k, out[0], out[1], out[2], out[4]);
   }
   nmpc_free(controller);
   return 0;
 }
 """
+
+
+def _ekf_of(nmpc):
+    """The NMPC's EKF, or (true-state estimator) one with the default noise levels: the driver calls it only
+    with estimator = ekf, but links both."""
+    if isinstance(nmpc.estimator, ExtendedKalman):
+        return nmpc.estimator
+    s = NMPC_DEFAULTS
+    return ExtendedKalman(nmpc.model, **{k: s[f"ekf_{k}"] for k in ("sigma_speed", "sigma_torque", "sigma_current",
+                                                                 "sigma_mwd", "sigma_bit", "sigma_td", "sigma_disturbance")})
 
 
 def export_nmpc(nmpc, out, reference: float = 1.0) -> dict:
@@ -319,9 +375,10 @@ def export_nmpc(nmpc, out, reference: float = 1.0) -> dict:
         raise ConfigError(f"export: {why}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    function = iteration_function(nmpc.rti, "nmpc_rti_iteration")
     generator = ca.CodeGenerator("nmpc_generated.c", {"with_header": True})
-    generator.add(function)
+    generator.add(iteration_function(nmpc.rti, "nmpc_rti_iteration"))
+    for mwd, name in ((False, "nmpc_ekf"), (True, "nmpc_ekf_mwd")):
+        generator.add(ekf_function(nmpc.rti, _ekf_of(nmpc), mwd, name))
     generator.generate(f"{out}{os.sep}")
     header, body = _driver(nmpc)
     (out / "nmpc.h").write_text(header)
@@ -365,9 +422,10 @@ def compile_export(out) -> Path:
 
 
 class CompiledNmpc:
-    """The compiled library of an export in the loop, through ctypes: :meth:`step` is ``nmpc_step``."""
+    """The compiled library of an export in the loop, through ctypes: :meth:`step` is ``nmpc_step``; ``estimator``
+    (true | ekf) says which signals it takes (:data:`TRUTH` or :data:`MEASURED`)."""
 
-    def __init__(self, library: Path):
+    def __init__(self, library: Path, estimator: str):
         self.lib = ctypes.CDLL(str(library))
         self.lib.nmpc_create.restype = ctypes.c_void_p
         self.lib.nmpc_reset.argtypes = [ctypes.c_void_p]
@@ -378,21 +436,35 @@ class CompiledNmpc:
         self.handle = self.lib.nmpc_create()
         if not self.handle:
             raise MemoryError("nmpc_create: out of memory")
-        self.truth, self.out = (ctypes.c_double * len(TRUTH))(), (ctypes.c_double * 6)()
+        self.ekf = estimator == "ekf"
+        self.y, self.out = (ctypes.c_double * 5)(), (ctypes.c_double * 7)()
+        self.last_mwd = None
 
     def reset(self) -> None:
         """Back to rest (``nmpc_reset``)."""
         self.lib.nmpc_reset(self.handle)
+        self.last_mwd = None
 
-    def step(self, truth: dict, r: float, finite: bool, fallback: float | None) -> tuple:
-        """``nmpc_step`` with the simulator's noise-free outputs ``truth``: (command [N·m], ok, iterations,
-        unconverged nodes, source, estimated bit speed [rad/s])."""
-        for i, name in enumerate(TRUTH):
-            self.truth[i] = float(truth.get(name, math.nan))
-        self.lib.nmpc_step(self.handle, self.truth, float(r), int(finite),
+    def _inputs(self, y: dict) -> list[float]:
+        if not self.ekf:
+            truth = y["truth"]
+            return [float(truth.get(name, math.nan)) for name in TRUTH]
+        mwd, taken = y.get("omega_bit_mwd"), y.get("omega_bit_mwd_time", math.nan)
+        new = mwd is not None and math.isfinite(taken) and taken != self.last_mwd  # each sample once, by its time
+        if new:
+            self.last_mwd = taken
+        return [float(y["omega_td"]), float(y["torque_surface"]), float(y.get("current", math.nan)),
+                float(mwd) if new else math.nan, 1.0 if new else 0.0]
+
+    def step(self, y: dict, r: float, finite: bool, fallback: float | None) -> tuple:
+        """``nmpc_step`` on this sample's measurements ``y`` (the loop's dict): (command [N·m], ok, iterations,
+        unconverged nodes, source, estimated bit speed [rad/s], estimated disturbance [N·m])."""
+        for i, value in enumerate(self._inputs(y)):
+            self.y[i] = value
+        self.lib.nmpc_step(self.handle, self.y, float(r), int(finite),
                            math.nan if fallback is None else float(fallback), self.out)
         out = self.out
-        return out[0], bool(out[1]), int(out[2]), int(out[3]), SOURCES[int(out[4])], out[5]
+        return out[0], bool(out[1]), int(out[2]), int(out[3]), SOURCES[int(out[4])], out[5], out[6]
 
     def __del__(self):
         if getattr(self, "handle", None):
@@ -423,4 +495,4 @@ def compiled_nmpc(nmpc) -> CompiledNmpc:
         except OSError:  # another process got there first with the same sources
             pass
     shutil.rmtree(staging, ignore_errors=True)
-    return CompiledNmpc(target / "libnmpc.so")
+    return CompiledNmpc(target / "libnmpc.so", nmpc.settings["estimator"])

@@ -38,7 +38,7 @@ Settings (``--set controller.KEY=VALUE``; SI units):
 - ``fallback``: a controller name (default soft-speed, tuned on the model) or ``none``.
 - ``backend``: ``python`` (default: numba kernels, CasADi's QP interface), ``casadi`` (the iteration as the one
   CasADi Function the C is generated from, evaluated by CasADi's virtual machine) or ``c`` — the sample
-  exported as C (:mod:`controllers.nmpc_export`: the RTI with daqp and the true-state estimator, no deadline),
+  exported as C (:mod:`controllers.nmpc_export`: the RTI with daqp, either estimator, no deadline),
   compiled with the system C compiler into a cache and run through ctypes.
 """
 

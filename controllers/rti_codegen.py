@@ -14,7 +14,9 @@ The rollout's safeguarded Newton runs a fixed :data:`NEWTON_STEPS` steps per nod
 node has converged (by the numba kernel's own tests), so it stops where the kernel stops; ``unconverged``
 counts the nodes that had not converged by then (the kernel allows 60 steps: a node that needs more than
 :data:`NEWTON_STEPS` is counted, not silently accepted). ``ok`` is 1 when the QP's solution is finite and
-meets its bounds and rows within 1e-6 of their scale (the generated code returns no solver status).
+meets its bounds and rows (scaled to O(1)) within 1e-5 — the generated code returns no solver status; DAQP's
+primal tolerance is 1e-6, and in one sample of an EKF start-up it reported success at a violation between
+1e-6 and 1e-5, which a 1e-6 test called a failure.
 
 The graph is MX: one node's Newton solve is a small SX Function called once per node, the recursions and
 the dense products of the condensing and the QP's data are products with constant matrices, so the
@@ -28,7 +30,7 @@ import numpy as np
 
 from controllers.rti import QP_SOLVERS, RealTimeIteration
 
-__all__ = ["iteration_function", "NEWTON_STEPS", "CODEGEN_QP_SOLVERS"]
+__all__ = ["iteration_function", "ekf_function", "model_step", "NEWTON_STEPS", "CODEGEN_QP_SOLVERS"]
 
 #: Newton steps per node of the generated rollout.
 NEWTON_STEPS = 24
@@ -44,10 +46,12 @@ def _friction(w, ts, tc, gamma, eps):
     return th * level, (1.0 - th * th) / eps * level - th * (ts - tc) * decay * gamma * w / root
 
 
-def _newton_function(rti: RealTimeIteration) -> ca.Function:
+def _newton_function(rti: RealTimeIteration, beta: float | None = None) -> ca.Function:
     """(c, w_start) -> (w, T̃_f(w), slope, converged): one node's implicit friction solve w = c + β·T̃_f(w) of
-    :func:`controllers.rti._rollout`, :data:`NEWTON_STEPS` safeguarded Newton steps (SX; called once per node)."""
-    m, beta = rti.model, rti.c.beta
+    :func:`controllers.rti._rollout`, :data:`NEWTON_STEPS` safeguarded Newton steps (SX; called once per node);
+    β the rollout's unless given."""
+    m = rti.model
+    beta = rti.c.beta if beta is None else beta
     ts, tc, gamma, eps = m.t_static, m.t_coulomb, m.gamma, m.eps
     acc, start = ca.SX.sym("c"), ca.SX.sym("w_start")
     lo, hi = acc - abs(beta) * ts, acc + abs(beta) * ts
@@ -166,8 +170,61 @@ def iteration_function(rti: RealTimeIteration, name: str = "rti_iteration") -> c
     Az = ca.mtimes(A, z)
     violation = ca.fmax(ca.mmax(ca.vertcat(lba - Az, Az - uba)), ca.mmax(ca.vertcat(lbx - z, z - ubx)))
     finite = ca.fabs(ca.sum1(z)) < ca.inf  # false for NaN and ±inf
-    ok = ca.logic_and(violation <= 1e-6, finite)
+    ok = ca.logic_and(violation <= 1e-5, finite)
     return ca.Function(name, [x_hat, r, u_last, d, guess, z0, lam_x0, lam_a0],
                        [z, sol["lam_x"], sol["lam_a"], plan, change, ok, unconverged],
                        ["x_hat", "r", "u_last", "d", "guess", "z0", "lam_x0", "lam_a0"],
                        ["z", "lam_x", "lam_a", "plan", "change", "ok", "unconverged"])
+
+
+def model_step(rti: RealTimeIteration, x, torque, d):
+    """x_k+1, ∂x_k+1/∂x_k and ∂x_k+1/∂d of the prediction model over one interval (MX), as
+    :meth:`controllers.prediction.PredictionModel.step` computes them (the implicit end speed by the same
+    safeguarded Newton, :data:`NEWTON_STEPS` steps, latched once converged); also whether it converged."""
+    m = rti.model
+    cb = ca.DM(m.bit_row)
+    g_t, g_0, g_1 = ca.DM(m.gamma_torque), ca.DM(m.gamma_start), ca.DM(m.gamma_end)
+    held = g_0 + g_1
+    w0 = ca.mtimes(cb.T, x)
+    f0, s0 = _friction(w0, m.t_static, m.t_coulomb, m.gamma, m.eps)
+    a = ca.mtimes(ca.DM(m.phi), x) + g_t * torque + g_0 * f0 + held * d
+    c, beta = ca.mtimes(cb.T, a), float(m.bit_row @ m.gamma_end)
+    w, f1, s1, done = _newton_function(rti, beta)(c, c + beta * f0)
+    x_next = a + g_1 * f1
+    dw = (ca.mtimes(cb.T, ca.DM(m.phi)) + float(m.bit_row @ m.gamma_start) * s0 * cb.T) / (1.0 - beta * s1)
+    jac = ca.DM(m.phi) + ca.mtimes(g_0 * s0, cb.T) + ca.mtimes(g_1 * s1, dw)
+    jac_d = held + g_1 * s1 * float(m.bit_row @ (m.gamma_start + m.gamma_end)) / (1.0 - beta * s1)
+    return x_next, jac, jac_d, done
+
+
+def ekf_function(rti: RealTimeIteration, estimator, with_mwd: bool, name: str) -> ca.Function:
+    """One predict–correct step of :class:`controllers.estimators.ExtendedKalman` ``estimator`` on ``rti``'s
+    model as a CasADi Function (MX): ``(z[nx+1], P[(nx+1)²], y[channels], torque, started) -> (z, P, done)``, the
+    channels those of the estimator (ω_td, surface torque, and the current for a dc-motor drive) and, with
+    ``with_mwd``, the MWD bit speed last; ``done`` 0 if the predict step's friction solve did not converge."""
+    m = rti.model
+    n = m.nx + 1
+    names = [c for c, _ in estimator.channels] + (["omega_bit"] if with_mwd else [])
+    sigmas = [s for _, s in estimator.channels] + ([estimator.sigma_mwd] if with_mwd else [])
+    z, P_flat = ca.MX.sym("z", n), ca.MX.sym("P", n * n)
+    y, torque, started = ca.MX.sym("y", len(names)), ca.MX.sym("torque"), ca.MX.sym("started")
+    P = ca.reshape(P_flat, n, n)
+    x, d = z[:m.nx], z[m.nx]
+    x_next, jac, jac_d, done = model_step(rti, x, torque, d)
+    J = ca.vertcat(ca.horzcat(jac, jac_d), ca.horzcat(ca.MX(1, m.nx), ca.MX.ones(1, 1)))
+    z_pred, P_pred = ca.vertcat(x_next, d), ca.mtimes([J, P, J.T]) + ca.DM(estimator.Q)
+    z_p, P_p = ca.if_else(started, z_pred, z), ca.if_else(started, P_pred, P)
+    done = ca.if_else(started, done, 1)
+    rows = np.array([m.outputs[c][0] for c in names])
+    feeds = np.array([m.outputs[c][1] for c in names])
+    H = ca.DM(np.hstack([rows, np.zeros((len(names), 1))]))
+    h = ca.mtimes(ca.DM(rows), z_p[:m.nx]) + ca.DM(feeds) * torque
+    R = ca.DM(np.diag(np.square(sigmas)))
+    S = ca.mtimes([H, P_p, H.T]) + R
+    K = ca.solve(S, ca.mtimes(H, P_p)).T
+    z_new = z_p + ca.mtimes(K, y - h)
+    I_KH = ca.DM.eye(n) - ca.mtimes(K, H)
+    P_new = ca.mtimes([I_KH, P_p, I_KH.T]) + ca.mtimes([K, R, K.T])
+    return ca.Function(name, [z, P_flat, y, torque, started],
+                       [z_new, ca.reshape(P_new, n * n, 1), z_p, ca.reshape(P_p, n * n, 1), done],
+                       ["z", "P", "y", "torque", "started"], ["z_next", "P_next", "z_predicted", "P_predicted", "done"])

@@ -48,19 +48,22 @@ def test_the_generated_iteration_is_the_kernels_iteration():
 
 
 @pytest.mark.timeout(300)
+@pytest.mark.parametrize("estimator", ["true", "ekf"])
 @pytest.mark.parametrize("name", ["two-dof", "rom"])
-def test_the_compiled_controller_gives_the_python_torque_sequence(name, tmp_path, monkeypatch):
-    """20 s of phase-2 stick–slip from the stuck bit, the NMPC on its own model (the 2-DOF: the state solved
-    from the outputs; the ROM 16: the model driven by the measured friction), every sample through the
-    compiled library: the drive torque equals the Python backend's within 1e-12 relative (measured 8e-15 and
-    4e-14: the same iterations, summed in another order) and no sample fails."""
+def test_the_compiled_controller_gives_the_python_torque_sequence(name, estimator, tmp_path, monkeypatch):
+    """20 s of phase-2 stick–slip from the stuck bit, the NMPC on its own model (the true state: for the 2-DOF
+    solved from the outputs, for the ROM 16 the model driven by the measured friction; or the EKF on the
+    measured speed, torque and current), every sample through the compiled library: the drive torque equals
+    the Python backend's within 1e-12 relative (measured 8e-15 and 4e-14 with the true state, 2.1e-13 and
+    1.4e-13 with the EKF, whose gain solves a 3 × 3 system by QR where numpy uses LU) and no sample fails."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))  # compiled here, not in the user's cache
     if name == "rom":
         plant = reduce_plant(plants.build_plant("multi-dof", 2), order=16, channels="torque")
         scenario = with_reference_speed(plant, get_scenario("phase2-stick-slip"))
     else:
         plant, scenario = _setup()
-    runs = {b: simulate(plant, scenario, build_nmpc(plant, scenario, {"backend": b}), duration=20.0)
+    runs = {b: simulate(plant, scenario, build_nmpc(plant, scenario, {"backend": b, "estimator": estimator}),
+                        duration=20.0)
             for b in ("python", "c")}
     python, c = runs["python"], runs["c"]
     scale = np.max(np.abs(python["torque_td"]))
@@ -95,7 +98,7 @@ BAD = [
     ({"backend": "fpga"}, "controller.backend = 'fpga': unknown; expected one of python, casadi, c"),
     ({"backend": "c", "qp_solver": "osqp"}, "controller.backend = c: controller.qp_solver = 'osqp': the export builds on daqp"),
     ({"backend": "c", "scheme": "converged"}, "controller.backend = c: controller.scheme = 'converged'"),
-    ({"backend": "c", "estimator": "ekf"}, "controller.backend = c: controller.estimator = 'ekf'"),
+    ({"backend": "c", "deadline": 0.01}, "controller.backend = c: controller.deadline"),
 ]
 
 
@@ -109,12 +112,16 @@ def test_a_backend_that_cannot_run_is_refused(settings, message):
 
 
 @pytest.mark.timeout(120)
-def test_the_c_backend_without_a_compiler_is_one_line(tmp_path):
+@pytest.mark.parametrize("backend, message", [
+    ("c", "controller.backend = c: no C compiler 'no-such-compiler' on PATH"),
+    ("fpga", "controller.backend = 'fpga': unknown; expected one of python, casadi, c"),
+])
+def test_a_bad_backend_on_the_command_line_is_one_line(tmp_path, backend, message):
     proc = subprocess.run([sys.executable, "-m", "workbench", "simulate", "--plant", "two-dof", "--scenario",
-                           "phase2-stick-slip", "--controller", "nmpc", "--set", "controller.backend=c",
+                           "phase2-stick-slip", "--controller", "nmpc", "--set", f"controller.backend={backend}",
                            "--duration", "1", "--out", str(tmp_path / "out")],
                           capture_output=True, text=True, timeout=120,
                           env={**os.environ, "CC": "no-such-compiler"})
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    assert "controller.backend = c: no C compiler 'no-such-compiler' on PATH" in lines[0]
+    assert message in lines[0]
