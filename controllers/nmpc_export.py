@@ -57,9 +57,10 @@ __all__ = ["export_nmpc", "compile_export", "CompiledNmpc", "compiled_nmpc", "TR
 #: exported iteration as one CasADi Function, evaluated by CasADi's virtual machine: what the C is generated
 #: from) or c (this module's compiled library).
 BACKENDS = ("python", "casadi", "c")
-#: The signals ``nmpc_step`` takes, in order: with the true-state estimator the simulator's noise-free outputs,
-#: with the EKF what a rig measures (``mwd_new``: 1 when the MWD bit speed is a sample not fused before).
+#: The signals ``nmpc_step`` takes with the true-state estimator, in order: the simulator's noise-free outputs.
 TRUTH = ("omega_td", "omega_bit", "twist", "current", "torque_friction")
+#: The signals ``nmpc_step`` takes with the EKF, in order: what a rig measures (``mwd_new``: 1 when the MWD bit
+#: speed is a sample not fused before, else 0).
 MEASURED = ("omega_td", "torque_surface", "current", "omega_bit_mwd", "mwd_new")
 #: ``out[4]`` of ``nmpc_step``: where the command came from.
 SOURCES = ("nmpc", "shifted plan", "fallback", "hold")

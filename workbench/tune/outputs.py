@@ -220,7 +220,7 @@ def map_figure(frame, spec: TuneSpec, plant: str, path: Path) -> Path | None:
 
 
 def map_probabilities(frame, threshold: float) -> list[dict]:
-    """Per plant and controller of a verification study's cases (``frame``, :func:`workbench.study.collect`):
+    """Per plant and controller of a verification study's cases (``frame``, :func:`workbench.study.reporting.collect`):
     the cases, how many stick–slip (ssi >= ``threshold``), that probability over the whole map with its 95 %
     Wilson interval, and how many failed."""
     from workbench.study.uncertainty import wilson_interval
