@@ -158,11 +158,9 @@ def _cmd_reduce(args) -> int:
     return 0
 
 
-def _cmd_stability(args) -> int:
-    import json
-
-    from controllers import build_controller
-    from workbench.analysis.stability import stability_report
+def _operating_point(args, what: str):
+    """(plant, scenario at its reference speed, controller settings, drive limits) of a command on exactly one
+    plant at one scenario (``stability``, ``export-nmpc``); ``what`` says what the scenario is for."""
     from workbench.runs import resolve, split_controller_settings, split_drive_limits
     from workbench.sim.scenarios import with_reference_speed
 
@@ -170,14 +168,23 @@ def _cmd_stability(args) -> int:
     if len(names) + len(files) != 1:
         raise ConfigError("expected exactly one plant: --plant NAME or --plant-file FILE")
     if args.scenario is None and args.scenario_file is None:
-        raise ConfigError("expected --scenario NAME or --scenario-file FILE (the operating point)")
-    if args.controller == "open-loop":
-        raise ConfigError("--controller open-loop: the open loop has no feedback; see `workbench linear` for its equilibria")
+        raise ConfigError(f"expected --scenario NAME or --scenario-file FILE ({what})")
     settings, overrides = split_controller_settings(_overrides(args))
     limits, overrides = split_drive_limits(overrides)
     scenario, built = resolve(names, args.scenario, overrides, files, args.scenario_file)
     plant = next(iter(built.values()))
-    scenario = with_reference_speed(plant, scenario)
+    return plant, with_reference_speed(plant, scenario), settings, limits
+
+
+def _cmd_stability(args) -> int:
+    import json
+
+    from controllers import build_controller
+    from workbench.analysis.stability import stability_report
+
+    if args.controller == "open-loop":
+        raise ConfigError("--controller open-loop: the open loop has no feedback; see `workbench linear` for its equilibria")
+    plant, scenario, settings, limits = _operating_point(args, "the operating point")
     report = stability_report(plant, scenario, build_controller(args.controller, plant, scenario, settings), limits)
     if args.json:
         print(json.dumps(report))
@@ -240,20 +247,9 @@ def _cmd_study_report(args) -> int:
 def _cmd_export_nmpc(args) -> int:
     from controllers.nmpc_export import export_nmpc
     from controllers.nmpc_setup import build_nmpc
-    from workbench.runs import resolve, split_controller_settings, split_drive_limits
-    from workbench.sim.scenarios import with_reference_speed
 
-    names, files = _names(args.plant), args.plant_file or []
-    if len(names) + len(files) != 1:
-        raise ConfigError("expected exactly one plant: --plant NAME or --plant-file FILE")
-    if args.scenario is None and args.scenario_file is None:
-        raise ConfigError("expected --scenario NAME or --scenario-file FILE (the operating point the NMPC is built for)")
-    args.controller = "nmpc"
-    settings, overrides = split_controller_settings(_overrides(args))
-    _, overrides = split_drive_limits(overrides)
-    scenario, built = resolve(names, args.scenario, overrides, files, args.scenario_file)
-    plant = next(iter(built.values()))
-    scenario = with_reference_speed(plant, scenario)
+    args.controller = "nmpc"  # (what --set-file must hold)
+    plant, scenario, settings, _ = _operating_point(args, "the operating point the NMPC is built for")
     nmpc = build_nmpc(plant, scenario, settings)
     manifest = export_nmpc(nmpc, Path(args.out), scenario.omega_d)
     print(f"nmpc for {plant.name} at {scenario.name}: {manifest['states']} states, {manifest['intervals']} intervals, "
