@@ -78,7 +78,7 @@ def main() -> None:
         path = Path(tmp) / "bench.toml"
         path.write_text(REAL)
         spec = tune.load(path)
-        default = Evaluator(spec, Path(tmp) / "cases")([{}])[0].values[0]
+        default = Evaluator(spec, Path(tmp) / "cases")([{}])[0]
         for method in METHODS:
             start = time.perf_counter()
             gaps = [_best(search(SPACE, analytic, Optimiser(method, ANALYTIC_TRIALS, 2, seed), 1,
@@ -91,7 +91,9 @@ def main() -> None:
                                          progress=False)))
             print(f"| {method} | {np.median(gaps):.3g} / {max(gaps):.3g} | {np.median(real):.3g} / {max(real):.3g} "
                   f"| {time.perf_counter() - start:.1f} |", flush=True)
-    print(f"\nThe default tuning's CVaR(0.5) of ssi on the real problem: {default:.3g} (it violates the phase margin).")
+    held = "meets" if default.feasible else "violates"
+    print(f"\nThe default tuning on the real problem: CVaR(0.5) of ssi {default.values[0]:.3g}; it {held} the constraints "
+          f"(least margins: {', '.join(f'{k} {v:.3g}' for k, v in default.details.items() if k.endswith('(least)'))}).")
 
 
 if __name__ == "__main__":
