@@ -56,8 +56,8 @@ def cost_table() -> None:
     print("| N | states | Hankel singular values [s] | truncation [s] |")
     print("|---|---|---|---|")
     for n_dof in (50, 100, 200, 400):
-        rom_module._balanced.cache_clear()
-        rom_module._reduced.cache_clear()
+        rom_module._balanced_linear.cache_clear()
+        rom_module._reduced_linear.cache_clear()
         full = plants.build_plant("multi-dof", 2, {"n_dof": n_dof})
         start = time.perf_counter()
         rom_module.hankel_singular_values(full)
