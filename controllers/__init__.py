@@ -19,9 +19,12 @@ CONTROLLERS = {
     "nmpc": "nonlinear MPC on CasADi (multiple shooting, smooth friction), true state or EKF, fallback soft-speed",
 }
 
-def build_controller(name: str, plant, scenario, settings: dict | None = None):
-    """The controller ``name`` tuned for ``plant`` (its tuning rules), with ``settings`` overriding."""
+def build_controller(name: str, plant, scenario, settings: dict | None = None, design=None):
+    """The controller ``name`` tuned for ``plant`` (its tuning rules), with ``settings`` overriding; with a
+    ``design`` plant, tuned on that one (the NMPC: predicting with it) to run on ``plant``."""
     settings = dict(settings or {})
+    if design is not None and name != "nmpc":
+        plant = design
     if name == "open-loop":
         if settings:
             raise ConfigError(f"controller.{next(iter(settings))}: unknown; the open-loop drive has no settings")
@@ -29,7 +32,7 @@ def build_controller(name: str, plant, scenario, settings: dict | None = None):
     if name == "nmpc":
         from controllers.nmpc_setup import build_nmpc  # CasADi is loaded only when asked for
 
-        return build_nmpc(plant, scenario, settings)
+        return build_nmpc(plant, scenario, settings, model_plant=design)
     if name not in INDUSTRIAL:
         raise ConfigError(f"controller = {name!r}: unknown; expected one of {', '.join(CONTROLLERS)}")
     return build_industrial(name, plant, settings)

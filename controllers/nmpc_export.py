@@ -427,6 +427,7 @@ class CompiledNmpc:
     (true | ekf) says which signals it takes (:data:`TRUTH` or :data:`MEASURED`)."""
 
     def __init__(self, library: Path, estimator: str):
+        self.handle = None
         self.lib = ctypes.CDLL(str(library))
         self.lib.nmpc_create.restype = ctypes.c_void_p
         self.lib.nmpc_reset.argtypes = [ctypes.c_void_p]
@@ -468,7 +469,7 @@ class CompiledNmpc:
         return out[0], bool(out[1]), int(out[2]), int(out[3]), SOURCES[int(out[4])], out[5], out[6]
 
     def __del__(self):
-        if getattr(self, "handle", None):
+        if self.handle:
             self.lib.nmpc_free(self.handle)
             self.handle = None
 

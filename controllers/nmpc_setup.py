@@ -60,7 +60,7 @@ from plants.catalog import PLANTS
 from plants.friction import FrictionLaw
 from plants.rom import RomPlant, reduce_plant
 from plants.sources import PlantSource
-from plants.validation import ConfigError, require_nonnegative, require_positive
+from plants.validation import ConfigError, require_integer, require_nonnegative, require_positive
 
 __all__ = ["build_nmpc", "NMPC_KEYS", "MAX_DEFAULT_MODEL_STATES", "MEASURED_SOLVE_TIME", "expected_solve_time",
            "SlowModelWarning"]
@@ -143,10 +143,8 @@ def _validated(settings: dict) -> dict:
         require_tools()
     if s["estimator"] not in ESTIMATORS:
         raise ConfigError(f"controller.estimator = {s['estimator']!r}: unknown; expected one of {', '.join(ESTIMATORS)}")
-    if isinstance(s["rti_iterations"], bool) or not isinstance(s["rti_iterations"], int) or s["rti_iterations"] < 1:
-        raise ConfigError(f"controller.rti_iterations = {s['rti_iterations']!r}: expected an integer >= 1")
-    if isinstance(s["max_iter"], bool) or not isinstance(s["max_iter"], int) or s["max_iter"] < 0:
-        raise ConfigError(f"controller.max_iter = {s['max_iter']!r}: expected an integer >= 0")
+    require_integer("controller.rti_iterations", s["rti_iterations"], 1)
+    require_integer("controller.max_iter", s["max_iter"], 0)
     if s["deadline"] is not None and s["deadline"] != "none":
         s["deadline"] = require_positive("controller.deadline", s["deadline"])
     else:

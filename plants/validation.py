@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["ConfigError", "require_positive", "require_nonnegative", "require_finite", "check_keys", "read_toml",
+__all__ = ["ConfigError", "require_positive", "require_nonnegative", "require_finite", "require_integer", "check_keys", "read_toml",
            "require_memory", "require_dense_states", "memory_budget"]
 
 
@@ -47,6 +47,13 @@ def require_positive(field: str, value: float) -> float:
     if number <= 0.0:
         raise ConfigError(f"{field} = {value!r}: expected a finite number > 0")
     return number
+
+
+def require_integer(field: str, value, least: int) -> int:
+    """Return ``value`` if it is an integer (not a bool) >= ``least``, else raise naming ``field``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < least:
+        raise ConfigError(f"{field} = {value!r}: expected an integer >= {least}")
+    return value
 
 
 def require_nonnegative(field: str, value: float) -> float:

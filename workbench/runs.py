@@ -10,7 +10,7 @@ from controllers import build_controller
 from plants.distributed import DistributedPlant
 from plants.drive import DRIVE_KEYS, DriveLimits
 from plants.sources import PlantSource, plant_sources
-from plants.validation import ConfigError
+from plants.validation import ConfigError, require_integer
 from workbench.analysis.fatigue import damage_rates
 from workbench.analysis.metrics import DEFAULT_WINDOW, SSI_DEFINITION, all_metrics
 from workbench.plotting import fatigue_figure, paper_figures, profile_figure
@@ -56,9 +56,7 @@ def split_measurement(overrides: dict) -> tuple[MeasurementSpec | None, dict]:
         if key.startswith("noise."):
             noise[key.split(".", 1)[1]] = value
         elif key == "seed":
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ConfigError(f"measurement.seed = {value!r}: expected an integer >= 0")
-            fields["seed"] = value
+            fields["seed"] = require_integer("measurement.seed", value, 0)
         else:
             fields[key] = value
     return MeasurementSpec(noise=noise, **fields), rest

@@ -24,7 +24,8 @@ import numpy as np
 from workbench.study.plan import Case, plan, plant_of, scenario_of
 from workbench.study.spec import StudySpec
 
-__all__ = ["run_case", "run_cases", "batches", "run", "case_path", "Workers", "SERIES_INTERVAL", "MAX_BATCH"]
+__all__ = ["run_case", "run_cases", "batches", "run", "case_path", "Workers", "jsonable", "SERIES_INTERVAL",
+           "MAX_BATCH"]
 
 #: Sampling of the time histories kept for the report's overlays [s].
 SERIES_INTERVAL = 0.1
@@ -69,7 +70,6 @@ def batches(cases: list[Case], jobs: int) -> list[list[Case]]:
 
 def _run_case(recipe: dict) -> dict:
     from controllers import build_controller
-    from controllers.nmpc_setup import build_nmpc
     from workbench.analysis.fatigue import damage_rates
     from workbench.analysis.metrics import all_metrics
     from workbench.sim.loop import simulate
@@ -81,10 +81,7 @@ def _run_case(recipe: dict) -> dict:
         plant = plant_of(recipe["plant"], scenario.phase, recipe["plant_overrides"])
         design = plant_of(recipe["design"], scenario.phase, recipe["plant_overrides"]) if recipe["design"] else None
         scenario = with_reference_speed(plant, scenario)
-        if recipe["controller"] == "nmpc":
-            controller = build_nmpc(plant, scenario, recipe["settings"], model_plant=design)
-        else:
-            controller = build_controller(recipe["controller"], design or plant, scenario, recipe["settings"])
+        controller = build_controller(recipe["controller"], plant, scenario, recipe["settings"], design)
         step = {} if recipe.get("dt") is None else {"dt": recipe["dt"]}
         result = simulate(plant, scenario, controller, duration=recipe["duration"], **step)
         every = max(1, round(SERIES_INTERVAL / (result.t[1] - result.t[0])))
@@ -108,7 +105,7 @@ def _write(out: Path, case: Case, record: dict) -> None:
     body = {"id": case.id, "plant": case.plant, "controller": case.controller, "design": case.design,
             "scenario": case.scenario, "grid": dict(case.grid), "config": case.config, **record}
     tmp = path.with_name(f"{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(body, default=_jsonable))
+    tmp.write_text(json.dumps(body, default=jsonable))
     os.replace(tmp, path)  # atomic: a reader sees the old state or the whole file
 
 
@@ -123,7 +120,8 @@ def _computed_by(out: Path, case_id: str) -> str | None:
         return ""
 
 
-def _jsonable(value):
+def jsonable(value):
+    """``json.dumps``'s ``default``: numpy numbers as Python numbers, anything else as its text."""
     if isinstance(value, (np.floating, np.integer)):
         return value.item()
     return str(value)

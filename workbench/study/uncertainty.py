@@ -32,7 +32,7 @@ import numpy as np
 from scipy import stats
 from scipy.stats import qmc
 
-from plants.validation import ConfigError, check_keys, require_finite, require_positive
+from plants.validation import ConfigError, check_keys, require_finite, require_integer, require_positive
 
 __all__ = ["Parameter", "Uncertainty", "parse_uncertainty", "draw", "wilson_interval", "stick_slip_probability",
            "percentiles", "rank_correlations", "DISTRIBUTIONS", "DESIGNS", "SAMPLE_KEY", "BANDS"]
@@ -111,12 +111,8 @@ def parse_uncertainty(path, table) -> Uncertainty:
     """The validated ``[uncertainty]`` table of the study file ``path`` (errors name the file and key)."""
     where = f"{path}: uncertainty"
     check_keys(where, table, ("samples", "parameters"), ("seed", "design"))
-    samples = table["samples"]
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 2:
-        raise ConfigError(f"{where}.samples = {samples!r}: expected an integer >= 2")
-    seed = table.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"{where}.seed = {seed!r}: expected an integer >= 0")
+    samples = require_integer(f"{where}.samples", table["samples"], 2)
+    seed = require_integer(f"{where}.seed", table.get("seed", 0), 0)
     design = table.get("design", "sobol")
     if design not in DESIGNS:
         raise ConfigError(f"{where}.design = {design!r}: unknown; expected one of {', '.join(DESIGNS)}")

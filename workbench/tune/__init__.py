@@ -18,9 +18,8 @@ import json
 import os
 from pathlib import Path
 
-import numpy as np
-
 from workbench.study.plan import plan
+from workbench.study.runner import jsonable
 from workbench.tune.evaluate import Evaluator, controller_entry, design_study
 from workbench.tune.outputs import (history_figure, history_frame, map_figure, map_probabilities, pareto_figure,
                                     tuned_toml, verification_toml, write_history)
@@ -37,7 +36,6 @@ def default_start(spec: TuneSpec) -> dict | None:
     """The default tuning's value of every searched setting (the controller built by its rules on the first
     design plant), if each lies in its range; None otherwise (the search then starts from its sampler's)."""
     from controllers import build_controller
-    from controllers.nmpc_setup import build_nmpc
     from workbench.sim.scenarios import with_reference_speed
     from workbench.study.plan import plant_of, scenario_of
     from workbench.threads import one_blas_thread
@@ -47,8 +45,7 @@ def default_start(spec: TuneSpec) -> dict | None:
         scenario = scenario_of(spec.scenarios[0], {})
         plant = plant_of({"kind": p.kind, "name": p.name, "overrides": list(p.overrides)}, scenario.phase, {})
         scenario = with_reference_speed(plant, scenario)
-        build = build_nmpc if spec.controller == "nmpc" else (lambda *a: build_controller(spec.controller, *a))
-        config = build(plant, scenario, dict(spec.fixed)).config()
+        config = build_controller(spec.controller, plant, scenario, dict(spec.fixed)).config()
     start = {}
     for r in spec.search:
         value = config.get(r.key)
@@ -110,12 +107,7 @@ def run(spec: TuneSpec, out, *, jobs: int | None = None, scheduler: str | None =
                                                       "values": list(chosen["evaluation"].values),
                                                       "feasible": chosen["evaluation"].feasible},
                "verification": verification}
-    (out / "tune.json").write_text(json.dumps(summary, indent=1, default=_plain))
+    (out / "tune.json").write_text(json.dumps(summary, indent=1, default=jsonable))
     write_report(out, spec, frame, default, chosen, figures, verification,
                  command or f"workbench tune {spec.path} --out {out}")
     return frame
-
-
-def _plain(value):
-    """JSON for what json cannot write itself: numpy scalars as numbers, anything else as text."""
-    return value.item() if isinstance(value, np.generic) else str(value)

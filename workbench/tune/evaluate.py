@@ -73,7 +73,7 @@ class Evaluator:
     def _score(self, cases) -> Evaluation:
         records = [_record(self.out, c) for c in cases]
         failed = [r for r in records if r["status"] != "ok"]
-        details = {"cases": len(records), "case_ids": [c.id for c in cases]}
+        details = {"cases": len(records)}
         if failed:
             return Evaluation(None, details=details, error=f"{len(failed)} of {len(records)} design cases failed; "
                                                            f"first: {failed[0]['plant']}, {failed[0]['error']}")
@@ -92,7 +92,6 @@ class Evaluator:
         """The stability reports of a trial's controller on every design plant at the conditions of each of its
         design ``cases`` (scenario, grid point and uncertainty sample), linearised at the steady sliding state."""
         from controllers import build_controller
-        from controllers.nmpc_setup import build_nmpc
         from workbench.analysis.stability import stability_report
         from workbench.sim.scenarios import with_reference_speed
 
@@ -104,11 +103,7 @@ class Evaluator:
                 plant = plant_of(r["plant"], scenario.phase, r["plant_overrides"])
                 base = plant_of(r["design"], scenario.phase, r["plant_overrides"])
                 at = with_reference_speed(plant, scenario)
-                if r["controller"] == "nmpc":
-                    controller = build_nmpc(plant, at, r["settings"], model_plant=base)
-                else:
-                    controller = build_controller(r["controller"], base, at, r["settings"])
-                reports.append(stability_report(plant, at, controller))
+                reports.append(stability_report(plant, at, build_controller(r["controller"], plant, at, r["settings"], base)))
         return reports
 
 

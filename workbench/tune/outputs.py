@@ -58,8 +58,7 @@ def history_frame(history: list[dict], spec: TuneSpec):
     rows = []
     for h in history:
         e = h["evaluation"]
-        details = {k: v for k, v in e.details.items() if k != "case_ids"}
-        rows.append({"trial": h["trial"], **h["params"], **details, "feasible": e.feasible, "error": e.error})
+        rows.append({"trial": h["trial"], **h["params"], **e.details, "feasible": e.feasible, "error": e.error})
     return pd.DataFrame(rows)
 
 
@@ -73,10 +72,6 @@ def tuned_toml(spec: TuneSpec, settings: dict, comment: list[str]) -> str:
     lines = [f"# {c}" for c in comment] + ["[controller]", f"name = {toml_value(spec.controller)}"]
     lines += [f"{k} = {toml_value(v)}" for k, v in sorted({**dict(spec.fixed), **settings}.items())]
     return "\n".join(lines) + "\n"
-
-
-def _plain(value):
-    return value.item() if isinstance(value, np.generic) else value
 
 
 def history_figure(history: list[dict], spec: TuneSpec, default, path: Path) -> Path:
@@ -168,7 +163,7 @@ def verification_toml(spec: TuneSpec, settings: dict) -> str:
     for label, chosen in ((f"{name}-default", dict(spec.fixed)), (f"{name}-tuned", {**dict(spec.fixed), **settings})):
         lines += ["[[controllers]]", f"name = {toml_value(name)}", f"label = {toml_value(label)}",
                   f"design = {toml_value(spec.design[0].label)}"]
-        lines += [f"set = {toml_value({k: _plain(v) for k, v in sorted(chosen.items())})}", ""] if chosen else [""]
+        lines += [f"set = {toml_value(dict(sorted(chosen.items())))}", ""] if chosen else [""]
     if grid:
         lines += ["[grid]"] + [f"{toml_value(k)} = {toml_value(list(v))}" for k, v in grid] + [""]
     u = spec.uncertainty
@@ -223,15 +218,14 @@ def map_probabilities(frame, threshold: float) -> list[dict]:
     """Per plant and controller of a verification study's cases (``frame``, :func:`workbench.study.reporting.collect`):
     the cases, how many stick–slip (ssi >= ``threshold``), that probability over the whole map with its 95 %
     Wilson interval, and how many failed."""
-    from workbench.study.uncertainty import wilson_interval
+    from workbench.study.uncertainty import stick_slip_probability
 
     rows = []
     for (plant, controller), group in frame.groupby(["plant", "controller"], sort=False):
-        ok = group[group["status"] == "ok"]
-        hits = int((ok["ssi"] >= threshold).sum())
-        low, high = wilson_interval(hits, len(ok)) if len(ok) else (math.nan, math.nan)
-        rows.append({"plant": plant, "controller": controller, "cases": len(group), "failed": len(group) - len(ok),
-                     "stick_slip": hits, "probability": hits / len(ok) if len(ok) else math.nan,
-                     "low": low, "high": high, "ssi_mean": float(ok["ssi"].mean()) if len(ok) else math.nan})
+        ssi = group["ssi"].where(group["status"] == "ok")  # a failed case: NaN, counted as missing
+        p = stick_slip_probability(ssi, threshold)
+        rows.append({"plant": plant, "controller": controller, "cases": p["samples"], "failed": p["missing"],
+                     "stick_slip": p["stick_slip"], "probability": p["probability"], "low": p["low"],
+                     "high": p["high"], "ssi_mean": float(ssi.mean()) if p["missing"] < p["samples"] else math.nan})
     return rows
 

@@ -56,7 +56,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from controllers import CONTROLLERS
-from plants.validation import ConfigError, check_keys, read_toml, require_positive
+from plants.validation import ConfigError, check_keys, read_toml, require_finite, require_integer, require_positive
 from workbench.analysis.verdict import Thresholds
 from workbench.study.spec import (PlantEntry, parse_durations, parse_grid, parse_plant, parse_scenario,
                                   parse_thresholds)
@@ -167,16 +167,10 @@ def controller_keys(name: str) -> tuple[str, ...]:
     return CONTROLLER_KEYS.get(name, ())
 
 
-def _integer(where: str, value, least: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < least:
-        raise ConfigError(f"{where} = {value!r}: expected an integer >= {least}")
-    return value
-
-
 def _range(where: str, key: str, table) -> Range:
     where = f"{where}.{key}"
     check_keys(where, table, ("low", "high"), ("log", "integer", "step"))
-    low, high = (require_positive(f"{where}.{n}", table[n]) if table.get("log") else _finite(f"{where}.{n}", table[n])
+    low, high = (require_positive(f"{where}.{n}", table[n]) if table.get("log") else require_finite(f"{where}.{n}", table[n])
                  for n in ("low", "high"))
     if not low < high:
         raise ConfigError(f"{where}: low = {table['low']!r} is not below high = {table['high']!r}")
@@ -190,12 +184,6 @@ def _range(where: str, key: str, table) -> Range:
     if step is not None and table.get("log"):
         raise ConfigError(f"{where}: step and log = true together; expected one of them")
     return Range(key, low, high, bool(table.get("log", False)), integer, step)
-
-
-def _finite(where: str, value) -> float:
-    from plants.validation import require_finite
-
-    return require_finite(where, value)
 
 
 def _search(path: Path, controller: str, table) -> tuple[Range, ...]:
@@ -215,8 +203,9 @@ def _optimiser(path: Path, table) -> Optimiser:
     method = table.get("method", "tpe")
     if method not in METHODS:
         raise ConfigError(f"{where}.method = {method!r}: unknown; expected one of {', '.join(METHODS)}")
-    return Optimiser(method, _integer(f"{where}.trials", table.get("trials", 40), 1),
-                     _integer(f"{where}.batch", table.get("batch", 2), 1), _integer(f"{where}.seed", table.get("seed", 0), 0))
+    return Optimiser(method, require_integer(f"{where}.trials", table.get("trials", 40), 1),
+                     require_integer(f"{where}.batch", table.get("batch", 2), 1),
+                     require_integer(f"{where}.seed", table.get("seed", 0), 0))
 
 
 def _metric(where: str, name) -> str:
@@ -234,7 +223,7 @@ def _objective(path: Path, table, uncertainty) -> Objective:
     measure = table.get("measure", "worst")
     if measure not in MEASURES:
         raise ConfigError(f"{where}.measure = {measure!r}: unknown; expected one of {', '.join(MEASURES)}")
-    alpha = _finite(f"{where}.alpha", table.get("alpha", 0.25))
+    alpha = require_finite(f"{where}.alpha", table.get("alpha", 0.25))
     if not 0.0 < alpha <= 1.0:
         raise ConfigError(f"{where}.alpha = {alpha!r}: expected a tail fraction in (0, 1]")
     weigh = table.get("weigh", [])
@@ -256,14 +245,14 @@ def _constraints(path: Path, table) -> tuple:
     for name, bound in table.items():
         if name not in MARGINS:
             _metric(f"{where}.{name} (a metric's upper bound or one of {', '.join(MARGINS)})", name)
-        out.append((name, _finite(f"{where}.{name}", bound)))
+        out.append((name, require_finite(f"{where}.{name}", bound)))
     return tuple(out)
 
 
 def _verification(path: Path, table) -> tuple[tuple, int | None]:
     where = f"{path}: verification"
     check_keys(where, table, (), ("grid", "samples"))
-    samples = _integer(f"{where}.samples", table["samples"], 2) if "samples" in table else None
+    samples = require_integer(f"{where}.samples", table["samples"], 2) if "samples" in table else None
     return parse_grid(path, table.get("grid", {}), "verification.grid"), samples
 
 
