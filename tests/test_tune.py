@@ -123,6 +123,9 @@ def test_the_search_finds_the_known_optimum_of_a_constrained_analytic_objective(
     assert best["evaluation"].feasible and p["x"] + p["z"] <= 4.0
     assert best["evaluation"].values[0] - 0.5 < 0.2
     assert abs(p["x"] - 1.5) < 0.3 and abs(p["z"] - 2.5) < 0.3 and abs(math.log(p["y"] / 0.5)) < 0.45
+    # the constraint steers the search: of trials 100-199, 36-40 violate it (seeds 0-4); with the violations not
+    # told to the sampler, 90-96 did
+    assert sum(not h["evaluation"].feasible for h in history[100:]) <= 55
 
 
 @pytest.mark.timeout(300)
