@@ -6,14 +6,17 @@ N = horizon/dt intervals (:mod:`controllers.prediction`: exact linear part, impl
 
     min  Σ_{k=1..N} w_bit·((ω_b,k − r)/s)² + w_td·((ω_td,k − r)/s)²
               + w_rate·((T*_k−1 − T*_k−2)/T_n)² + w_floor·(σ_k/s)²
+              + ρ·σ_V + ρ₂·σ_V²  (dc-motor)
     s.t. x_0 = x̂, x_k+1 = F(x_k, T*_k) (implicit), T_min <= T*_k <= T_max, |ΔT*_k| <= Ṫ_max·dt,
-         |V_k| <= V_max (dc-motor), ω_b,k >= floor·r − σ_k, σ_k >= 0,
+         |V_k| <= V_max·(1 + σ_V), σ_V >= 0 (dc-motor), ω_b,k >= floor·r − σ_k, σ_k >= 0,
 
 with F the prediction model carrying the estimated bit-torque disturbance d
 (offset-free: :class:`~controllers.estimators.ExtendedKalman`),
 s = max(|r|, 1 rad/s), T_n = T_s (the model's static friction torque), T*_−1 the
 torque applied last. The soft floor (``speed_floor``, a fraction of r)
-discourages the bit from stalling. ``scheme = rti`` (default) takes real-time iterations on the condensed
+discourages the bit from stalling. The voltage limit is softened by one slack σ_V with an exact penalty
+(:data:`controllers.rti.VOLTAGE_SLACK_COST`): the plan is the hard limit's wherever that can be met, and the
+problem stays feasible where it cannot (a top drive already faster than the voltage allows). ``scheme = rti`` (default) takes real-time iterations on the condensed
 problem (:mod:`controllers.rti`); ``scheme = converged`` builds the NLP once (SX, expanded) and
 solves it warm-started from the shifted previous solution. A converged solve that stops at its iteration limit
 still leaves its last iterate as the next sample's warm start (not as a plan): from a stuck bit the
@@ -39,7 +42,7 @@ import numpy as np
 
 from controllers.estimators import ExtendedKalman, TrueState
 from controllers.prediction import PredictionModel
-from controllers.rti import RealTimeIteration
+from controllers.rti import VOLTAGE_SLACK_COST, RealTimeIteration
 from plants.drive import DRIVE_KEYS, DriveLimits
 
 __all__ = ["Nmpc", "NMPC_DEFAULTS", "SCHEMES", "SOLVERS"]
@@ -129,6 +132,7 @@ class Nmpc:
         w, g, lbg, ubg, cost = [], [], [], [], 0
         rate = s["torque_rate_limit"] * s["dt"]
         lbw, ubw = [], []
+        slack = ca.SX.sym("voltage_slack")  # σ, the last variable (dc-motor drive)
         for k in range(n + 1):
             w.append(X[k])
             lbw += [-np.inf] * m.nx
@@ -146,11 +150,12 @@ class Nmpc:
             g.append(U[k] - previous)
             lbg.append(-rate)
             ubg.append(rate)
-            if m.voltage is not None:
+            if m.voltage is not None:  # V_k/V_max − σ <= 1 and V_k/V_max + σ >= −1
                 row, d = m.voltage
-                g.append(ca.dot(ca.DM(row), X[k]) + d * U[k])
-                lbg.append(-s["voltage_limit"])
-                ubg.append(s["voltage_limit"])
+                v = (ca.dot(ca.DM(row), X[k]) + d * U[k]) / s["voltage_limit"]
+                g += [v - slack, v + slack]
+                lbg += [-np.inf, -1.0]
+                ubg += [1.0, np.inf]
             g.append(m.output("omega_bit", X[k + 1], U[k]) - s["speed_floor"] * r + S[k])
             lbg.append(0.0)
             ubg.append(np.inf)
@@ -162,7 +167,14 @@ class Nmpc:
             du = (U[k] - previous) / self.torque_scale
             cost += s["weight_bit"] * e_bit**2 + s["weight_td"] * e_td**2 + s["weight_rate"] * du**2 \
                 + s["weight_floor"] * (S[k] / scale) ** 2
+        if m.voltage is not None:
+            w.append(slack)
+            lbw.append(0.0)
+            ubw.append(np.inf)
+            linear, quadratic = VOLTAGE_SLACK_COST
+            cost += linear * slack + quadratic * slack**2
         self.layout = (m.nx, n)
+        self.slack_start = np.zeros(1 if m.voltage is not None else 0)  # σ_V's start, after x_N
         self.lbw, self.ubw = np.array(lbw), np.array(ubw)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         nlp = {"x": ca.vertcat(*w), "f": cost, "g": ca.vertcat(*g), "p": ca.vertcat(x0, r, u_last, dist)}
@@ -184,15 +196,16 @@ class Nmpc:
         for _ in range(self.n):
             parts += [x, [self.applied, 0.0]]
             x = self.model.step(x, self.applied, self.estimator.disturbance)[0]
-        parts.append(x)
+        parts += [x, self.slack_start]
         return np.concatenate(parts)
 
     def _shifted(self, wv: np.ndarray) -> np.ndarray:
         """The solution moved one interval forward, its last interval repeated from x_N."""
         nx, n = self.layout
         stride = nx + 2
-        last_x, last_us = wv[n * stride:], wv[(n - 1) * stride + nx: n * stride]
-        return np.concatenate([wv[stride: n * stride], last_x, last_us, last_x])
+        end = n * stride + nx
+        last_x, last_us = wv[n * stride:end], wv[(n - 1) * stride + nx: n * stride]
+        return np.concatenate([wv[stride: n * stride], last_x, last_us, last_x, wv[end:]])
 
     # -- the controller interface ------------------------------------------------------------
     def reset(self) -> None:
@@ -341,7 +354,8 @@ class Nmpc:
             "ipopt.max_iter": 500, "ipopt.mu_init": 1e-8})
         nx, n = self.layout
         base = np.concatenate([np.asarray(x, float), [r, u_last, disturbance]])
-        guess = np.concatenate([np.concatenate([base[:nx], [u_last, 0.0]]) for _ in range(n)] + [base[:nx]])
+        guess = np.concatenate([np.concatenate([base[:nx], [u_last, 0.0]]) for _ in range(n)]
+                               + [base[:nx], self.slack_start])
 
         def solve(p, start, lam_x, lam_g):
             sol = precise(x0=start, p=p, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg,

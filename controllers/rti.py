@@ -20,7 +20,10 @@ friction back. Each sample:
    torque limits and (dc-motor) the voltage limit as rows; the soft speed floor's penalty acts at the nodes
    where the linearisation trajectory is below the floor. Solved by a CasADi ``conic`` plug-in
    (:data:`QP_SOLVERS`), its arrays shared with CasADi without copies, warm-started from the shifted
-   previous solution.
+   previous solution. Where it fails (the voltage limit cannot be met: a top drive already faster than the
+   voltage allows), the same QP with the voltage limit softened by one slack σ >= 0 and an exact penalty
+   (:data:`VOLTAGE_SLACK_COST`) is solved instead, which is always feasible and, wherever the hard limit can
+   be met, has the hard QP's solution — so solving it only when the hard one fails changes no plan.
 
 While an iteration moves the plan by more than ``rti_tolerance``·T_n, another follows, linearised along the
 new plan, up to ``rti_iterations``.
@@ -44,7 +47,14 @@ from numba import njit
 from controllers.prediction import PredictionModel
 from plants.validation import ConfigError
 
-__all__ = ["QP_SOLVERS", "Condensed", "RealTimeIteration", "missing_qp_plugin"]
+__all__ = ["QP_SOLVERS", "VOLTAGE_SLACK_COST", "Condensed", "RealTimeIteration", "missing_qp_plugin"]
+
+#: The voltage limit's slack σ >= 0 (dc-motor drive; |V_k| <= V_max·(1 + σ) at every node): its cost
+#: (linear, quadratic) = ρ·σ + ρ₂·σ², in the objective's units. An exact penalty: where the hard limit can be met,
+#: σ = 0 and the plan is the hard problem's, as long as ρ exceeds the sum of the voltage rows' multipliers — at
+#: most 106 over the NMPC cases of ``studies/fidelity.toml`` (measured 2026-12-17), against ρ = 10⁴. Where it
+#: cannot be met, the plan minimises the overshoot instead of the solve failing.
+VOLTAGE_SLACK_COST = (1.0e4, 1.0)
 
 #: QP solvers offered for the real-time iteration: name → (CasADi conic plug-in, its options). The QP is
 #: condensed (dense, N variables), so HPIPM — whose CasADi interface takes only the uncondensed optimal-control
@@ -247,6 +257,65 @@ def _qp_data(y0, Y, guess, r, u_last, tn, weights, limits, has_voltage, H, g, At
             lba[n + k], uba[n + k] = (-vmax - base[2, k]) / vmax, (vmax - base[2, k]) / vmax
 
 
+def _bound(qp: ca.Function, arguments: dict, results: dict) -> tuple:
+    """``qp``'s evaluation buffer with its arguments and results bound to numpy arrays (shared with CasADi
+    without copies): (buffer, evaluate)."""
+    buffer, evaluate = qp.buffer()
+    for i, name in enumerate(qp.name_in()):
+        if name in arguments:
+            buffer.set_arg(i, memoryview(arguments[name].reshape(-1)))
+    for i, name in enumerate(qp.name_out()):
+        buffer.set_res(i, memoryview(results[name]))
+    return buffer, evaluate
+
+
+class SoftVoltageQp:
+    """The real-time iteration's QP with the voltage limit softened (dc-motor drive): N + 1 variables (the moves,
+    then the slack σ >= 0, cost :data:`VOLTAGE_SLACK_COST`) and 3N rows (the torque limits, V_k/V_max − σ <= 1,
+    V_k/V_max + σ >= −1), assembled from the hard QP's arrays when that one fails. Its solution goes back
+    into the hard QP's arrays: the moves, their bounds' multipliers, and each voltage row's multiplier as the
+    sum of its two one-sided rows' (one of them is zero)."""
+
+    def __init__(self, rti: "RealTimeIteration", plugin: str, options: dict):
+        n = rti.n
+        nz, rows = n + 1, 3 * n
+        self.qp = ca.conic("rti_soft", plugin, {"h": ca.Sparsity.dense(nz, nz), "a": ca.Sparsity.dense(rows, nz)},
+                           dict(options))
+        self.H, self.g, self.At = np.zeros((nz, nz)), np.zeros(nz), np.zeros((nz, rows))
+        self.lba, self.uba, self.lbx, self.ubx = np.zeros(rows), np.zeros(rows), np.zeros(nz), np.zeros(nz)
+        self.x0, self.lam_x0, self.lam_a0 = np.zeros(nz), np.zeros(nz), np.zeros(rows)
+        self.z, self.cost, self.lam_x, self.lam_a = np.zeros(nz), np.zeros(1), np.zeros(nz), np.zeros(rows)
+        linear, quadratic = VOLTAGE_SLACK_COST
+        self.g[n], self.H[n, n] = linear, 2.0 * quadratic
+        self.lbx[:n], self.ubx[:n] = rti.lbx, rti.ubx
+        self.lbx[n], self.ubx[n] = 0.0, np.inf
+        self.At[:n, :n] = rti.At[:, :n]  # the torque rows (constant)
+        self.At[n, n:2 * n], self.At[n, 2 * n:] = -1.0, 1.0
+        self.lba[n:2 * n], self.uba[2 * n:] = -np.inf, np.inf
+        self.buffer, self.evaluate = _bound(self.qp, {
+            "h": self.H, "g": self.g, "a": self.At, "lba": self.lba, "uba": self.uba, "lbx": self.lbx,
+            "ubx": self.ubx, "x0": self.x0, "lam_x0": self.lam_x0, "lam_a0": self.lam_a0},
+            {"x": self.z, "cost": self.cost, "lam_x": self.lam_x, "lam_a": self.lam_a})
+
+    def solve(self, rti: "RealTimeIteration") -> tuple[bool, str]:
+        """Solve the softened QP of ``rti``'s current data and warm start; its solution into ``rti``'s arrays.
+        Returns (ok, status)."""
+        n = rti.n
+        self.H[:n, :n], self.g[:n] = rti.H, rti.g
+        self.At[:n, n:2 * n] = self.At[:n, 2 * n:] = rti.At[:, n:]
+        self.lba[:n], self.uba[:n] = rti.lba[:n], rti.uba[:n]
+        self.uba[n:2 * n], self.lba[2 * n:] = rti.uba[n:], rti.lba[n:]
+        self.x0[:n], self.lam_x0[:n], self.lam_a0[:n] = rti.z0, rti.lam_x0, rti.lam_a0[:n]
+        self.x0[n] = self.lam_x0[n] = 0.0
+        self.lam_a0[n:2 * n], self.lam_a0[2 * n:] = np.maximum(rti.lam_a0[n:], 0.0), np.minimum(rti.lam_a0[n:], 0.0)
+        self.evaluate()
+        stats = self.buffer.stats()
+        ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(self.z)))
+        rti.z[:], rti.lam_x[:] = self.z[:n], self.lam_x[:n]
+        rti.lam_a[:n], rti.lam_a[n:] = self.lam_a[:n], self.lam_a[n:2 * n] + self.lam_a[2 * n:]
+        return ok, str(stats.get("return_status", ""))
+
+
 class RealTimeIteration:
     """Real-time iterations for the NMPC's problem (its cost, limits and soft floor): up to ``rti_iterations`` a
     sample, each a condensed QP."""
@@ -265,7 +334,6 @@ class RealTimeIteration:
         plugin, options = QP_SOLVERS[s["qp_solver"]]
         self.qp = ca.conic("rti", plugin, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(rows, n)},
                            dict(options))
-        self.buffer, self.evaluate = self.qp.buffer()
         # the QP's arguments and results, shared with CasADi without copies
         self.H, self.g, self.At = np.zeros((n, n)), np.zeros(n), np.zeros((n, rows))
         self.lba, self.uba, self.lbx, self.ubx = np.zeros(rows), np.zeros(rows), np.zeros(n), np.zeros(n)
@@ -274,14 +342,12 @@ class RealTimeIteration:
         # constant: the torque rows (T*_k = u_last + T_n·Σ_{j<=k} z_j) and the moves' bounds (the rate limit)
         self.At[:, :n] = np.triu(np.ones((n, n)))
         self.lbx[:], self.ubx[:] = -self.limits[2] / torque_scale, self.limits[2] / torque_scale
-        args = {"h": self.H, "g": self.g, "a": self.At, "lba": self.lba, "uba": self.uba, "lbx": self.lbx,
-                "ubx": self.ubx, "x0": self.z0, "lam_x0": self.lam_x0, "lam_a0": self.lam_a0}
-        for i, name in enumerate(self.qp.name_in()):
-            if name in args:
-                self.buffer.set_arg(i, memoryview(args[name].reshape(-1)))
-        results = {"x": self.z, "cost": self.cost, "lam_x": self.lam_x, "lam_a": self.lam_a}
-        for i, name in enumerate(self.qp.name_out()):
-            self.buffer.set_res(i, memoryview(results[name]))
+        self.buffer, self.evaluate = _bound(self.qp, {
+            "h": self.H, "g": self.g, "a": self.At, "lba": self.lba, "uba": self.uba, "lbx": self.lbx,
+            "ubx": self.ubx, "x0": self.z0, "lam_x0": self.lam_x0, "lam_a0": self.lam_a0},
+            {"x": self.z, "cost": self.cost, "lam_x": self.lam_x, "lam_a": self.lam_a})
+        #: The QP with the voltage limit softened, solved where the hard one fails (dc-motor drive).
+        self.soft = SoftVoltageQp(self, plugin, options) if self.c.has_voltage else None
         self._prepare_data(np.zeros(model.nx), 0.0, 0.0, 0.0, np.zeros(n))  # compiles the kernels, not in the loop
         #: The iteration as a CasADi Function to evaluate instead of the kernels (controller.backend = casadi).
         self.function: ca.Function | None = None
@@ -335,8 +401,12 @@ class RealTimeIteration:
         self.evaluate()
         stats = self.buffer.stats()
         ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(self.z)))
+        status = str(stats.get("return_status", ""))
+        if not ok and self.soft is not None:
+            ok, status = self.soft.solve(self)
+            status = "voltage limit softened: " + status
         plan = u_last + self.tn * np.cumsum(self.z)
-        return plan, float(np.max(np.abs(plan - guess))), ok, str(stats.get("return_status", "")), bad
+        return plan, float(np.max(np.abs(plan - guess))), ok, status, bad
 
     def step(self, x_hat: np.ndarray, r: float, u_last: float, disturbance: float, info: dict) -> np.ndarray | None:
         """The plan U [N·m] of this sample, or None when a QP fails. The first iteration is linearised along the

@@ -16,7 +16,9 @@ counts the nodes that had not converged by then (the kernel allows 60 steps: a n
 :data:`NEWTON_STEPS` is counted, not silently accepted). ``ok`` is 1 when the QP's solution is finite and
 meets its bounds and rows (scaled to O(1)) within 1e-5 — the generated code returns no solver status; DAQP's
 primal tolerance is 1e-6, and in one sample of an EKF start-up it reported success at a violation between
-1e-6 and 1e-5, which a 1e-6 test called a failure.
+1e-6 and 1e-5, which a 1e-6 test called a failure. For a dc-motor drive, where that test fails the QP with the
+voltage limit softened (:class:`controllers.rti.SoftVoltageQp`) is solved instead, in a branch
+(``Function.if_else``) that runs only then, as the kernels do.
 
 The graph is MX: one node's Newton solve is a small SX Function called once per node, the recursions and
 the dense products of the condensing and the QP's data are products with constant matrices, so the
@@ -28,7 +30,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from controllers.rti import QP_SOLVERS, RealTimeIteration
+from controllers.rti import QP_SOLVERS, VOLTAGE_SLACK_COST, RealTimeIteration
 
 __all__ = ["iteration_function", "ekf_function", "model_step", "NEWTON_STEPS", "CODEGEN_QP_SOLVERS"]
 
@@ -164,17 +166,50 @@ def iteration_function(rti: RealTimeIteration, name: str = "rti_iteration") -> c
     plugin, options = QP_SOLVERS[rti.qp_plugin]
     qp = ca.conic("rti_qp", plugin, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(rows, n)}, dict(options))
     sol = qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx, x0=z0, lam_x0=lam_x0, lam_a0=lam_a0)
-    z = sol["x"]
+    z, lam_x, lam_a = sol["x"], sol["lam_x"], sol["lam_a"]
+    ok = _solved(A, z, lba, uba, lbx, ubx)
+    if c.has_voltage:  # the softened QP where the hard one failed (controllers.rti.SoftVoltageQp)
+        data = [H, g, A, lba, uba, z0, lam_x0, lam_a0]
+        symbols = [ca.MX.sym(f"a{i}", v.sparsity()) for i, v in enumerate(data + [z, lam_x, lam_a])]
+        keep = ca.Function("rti_hard", symbols, symbols[-3:] + [ca.MX(1.0)])
+        soft = ca.Function("rti_soft", symbols, _soft_qp(rti, *symbols[:8], lbx, ubx))
+        z, lam_x, lam_a, ok = ca.Function.if_else("rti_voltage", keep, soft)(ok, *data, z, lam_x, lam_a)
     plan = u_last + tn * ca.cumsum(z)
     change = ca.mmax(ca.fabs(plan - guess))
+    return ca.Function(name, [x_hat, r, u_last, d, guess, z0, lam_x0, lam_a0],
+                       [z, lam_x, lam_a, plan, change, ok, unconverged],
+                       ["x_hat", "r", "u_last", "d", "guess", "z0", "lam_x0", "lam_a0"],
+                       ["z", "lam_x", "lam_a", "plan", "change", "ok", "unconverged"])
+
+
+def _solved(A, z, lba, uba, lbx, ubx):
+    """1 where the QP's solution z is finite and meets its bounds and rows within 1e-5 (module docstring)."""
     Az = ca.mtimes(A, z)
     violation = ca.fmax(ca.mmax(ca.vertcat(lba - Az, Az - uba)), ca.mmax(ca.vertcat(lbx - z, z - ubx)))
     finite = ca.fabs(ca.sum1(z)) < ca.inf  # false for NaN and ±inf
-    ok = ca.logic_and(violation <= 1e-5, finite)
-    return ca.Function(name, [x_hat, r, u_last, d, guess, z0, lam_x0, lam_a0],
-                       [z, sol["lam_x"], sol["lam_a"], plan, change, ok, unconverged],
-                       ["x_hat", "r", "u_last", "d", "guess", "z0", "lam_x0", "lam_a0"],
-                       ["z", "lam_x", "lam_a", "plan", "change", "ok", "unconverged"])
+    return ca.logic_and(violation <= 1e-5, finite)
+
+
+def _soft_qp(rti: RealTimeIteration, H, g, A, lba, uba, z0, lam_x0, lam_a0, lbx, ubx) -> list:
+    """The QP with the voltage limit softened, built from the hard QP's data as
+    :meth:`controllers.rti.SoftVoltageQp.solve` builds it: (moves, their multipliers, the hard rows'
+    multipliers, ok)."""
+    n = rti.n
+    linear, quadratic = VOLTAGE_SLACK_COST
+    ones, inf = ca.DM.ones(n), ca.inf * ca.DM.ones(n)
+    volts = A[n:, :]
+    A_s = ca.vertcat(ca.horzcat(A[:n, :], ca.DM(n, 1)), ca.horzcat(volts, -ones), ca.horzcat(volts, ones))
+    lba_s, uba_s = ca.vertcat(lba[:n], -inf, lba[n:]), ca.vertcat(uba[:n], uba[n:], inf)
+    lbx_s, ubx_s = ca.vertcat(lbx, 0.0), ca.vertcat(ubx, ca.inf)
+    plugin, options = QP_SOLVERS[rti.qp_plugin]
+    qp = ca.conic("rti_soft_qp", plugin, {"h": ca.Sparsity.dense(n + 1, n + 1), "a": ca.Sparsity.dense(3 * n, n + 1)},
+                  dict(options))
+    sol = qp(h=ca.densify(ca.diagcat(H, ca.DM(2.0 * quadratic))), g=ca.vertcat(g, linear), a=ca.densify(A_s),
+             lba=lba_s, uba=uba_s, lbx=lbx_s, ubx=ubx_s, x0=ca.vertcat(z0, 0.0), lam_x0=ca.vertcat(lam_x0, 0.0),
+             lam_a0=ca.vertcat(lam_a0[:n], ca.fmax(lam_a0[n:], 0.0), ca.fmin(lam_a0[n:], 0.0)))
+    z, lam_a = sol["x"], sol["lam_a"]
+    return [z[:n], sol["lam_x"][:n], ca.vertcat(lam_a[:n], lam_a[n:2 * n] + lam_a[2 * n:]),
+            _solved(A_s, z, lba_s, uba_s, lbx_s, ubx_s)]
 
 
 def model_step(rti: RealTimeIteration, x, torque, d):

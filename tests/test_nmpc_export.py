@@ -47,6 +47,30 @@ def test_the_generated_iteration_is_the_kernels_iteration():
         assert float(out[4]) == pytest.approx(change, rel=1e-12, abs=1e-9)
 
 
+@pytest.mark.timeout(120)
+def test_the_generated_iteration_softens_the_voltage_limit_where_the_kernels_do():
+    """The top drive at the steady speed that needs 110 % of the voltage limit: the hard QP is infeasible, and
+    the generated iteration's softened branch gives the kernels' softened QP solution, moves within 1e-11 of
+    their scale (measured 4.5e-13) and multipliers within 1e-10 (measured 1.1e-13)."""
+    from scipy.optimize import brentq
+
+    plant, scenario = _setup()
+    rti = build_nmpc(plant, scenario, {}).rti
+    m = rti.model
+    row, feed = m.voltage
+    limit = rti.limits[3]
+    w = brentq(lambda v: float(row @ m.steady_state(v)[0] + feed * m.steady_state(v)[1]) - 1.1 * limit, 1.0, 300.0)
+    x, u = m.steady_state(w)
+    guess = np.full(rti.n, u)
+    rti.z0[:], rti.lam_x0[:], rti.lam_a0[:] = 0.0, 0.0, 0.0
+    _, _, ok, status, _ = rti._iteration(x, 0.3 * w, u, 0.0, guess)
+    assert ok and status.startswith("voltage limit softened")
+    out = iteration_function(rti)(x, 0.3 * w, u, 0.0, guess, np.zeros(rti.n), np.zeros(rti.n), np.zeros(len(rti.lam_a)))
+    assert bool(float(out[5]))
+    assert np.max(np.abs(np.asarray(out[0]).ravel() - rti.z)) <= 1e-11 * max(1.0, np.max(np.abs(rti.z)))
+    assert np.max(np.abs(np.asarray(out[2]).ravel() - rti.lam_a)) <= 1e-10
+
+
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("estimator", ["true", "ekf"])
 @pytest.mark.parametrize("name", ["two-dof", "rom"])

@@ -9,6 +9,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 import plants
 from controllers import build_controller
@@ -121,6 +122,101 @@ def test_rti_fixed_point_is_the_converged_nlp_solution(model):
     limited = np.abs(np.abs(np.diff(np.concatenate([[u], reference]))) - rate) < 1e-6 * rate
     assert model != "two-dof" or limited.sum() >= 2  # the 2-DOF's plan starts on the rate limit: active bounds agree
     np.testing.assert_allclose(np.abs(np.diff(np.concatenate([[u], U])))[limited], rate, rtol=1e-9)
+
+
+def _iterated(nmpc, x, u, r):
+    """The RTI iterated at one sample until its plan stops moving: (plan [N·m], QP solution, multipliers)."""
+    rti, info = nmpc.rti, {}
+    rti.reset()
+    for _ in range(40):
+        U = rti.step(x, r, u, 0.0, info)
+        assert U is not None, info["status"]
+        rti.plan = U.copy()
+        rti.z0[:] = 0.0
+    return U, rti.z.copy(), rti.lam_a.copy()
+
+
+def _ipopt_plan(nmpc, x, u, r, hard: bool):
+    """The multiple-shooting NLP by IPOPT to 1e-12 with its bounds held exactly; ``hard`` fixes the voltage
+    slack at 0 (the voltage limit as a hard constraint). Returns (status, plan [N·m], slack)."""
+    nmpc._build_nlp()
+    precise = ca.nlpsol("precise", "ipopt", nmpc._nlp, {
+        **SOLVERS["ipopt"][1], "expand": True, "ipopt.tol": 1e-12, "ipopt.acceptable_tol": 1e-12,
+        "ipopt.max_iter": 500, "ipopt.mu_init": 1e-8, "ipopt.warm_start_init_point": "no",
+        "ipopt.bound_relax_factor": 0.0})
+    nmpc.applied = u
+    ubw = nmpc.ubw.copy()
+    if hard:
+        ubw[-1] = 0.0
+    sol = precise(x0=nmpc._rollout(x), p=np.concatenate([x, [r, u, 0.0]]), lbx=nmpc.lbw, ubx=ubw,
+                  lbg=nmpc.lbg, ubg=nmpc.ubg)
+    wv = np.array(sol["x"]).ravel()
+    return precise.stats()["return_status"], nmpc._unpack(wv)[1], float(wv[-1])
+
+
+def _speed_at_voltage(nmpc, fraction: float) -> float:
+    """The steady speed [rad/s] at which the prediction model's drive needs ``fraction`` of the voltage limit."""
+    m = nmpc.model
+    row, feed = m.voltage
+
+    def excess(w):
+        x, u = m.steady_state(w)
+        return float(row @ x + feed * u) - fraction * nmpc.settings["voltage_limit"]
+
+    return brentq(excess, 1.0, 300.0)
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("factor", [1.2, 1.5, 2.0])
+def test_the_soft_voltage_limit_is_exact_where_the_hard_one_can_be_met(factor):
+    """From the steady state at 97 % of the voltage limit, asked for `factor` times that speed: the plan rides
+    the voltage limit (at least 10 of its rows active) and is the one IPOPT finds with the limit hard (slack
+    fixed at 0), measured within 7.1e-10, 1.9e-10 and 2.0e-10 of the largest command, bound 1e-8. The softened
+    QP on the same data (the one solved where the hard one fails) gives the same moves with σ = 0, as the exact
+    penalty promises (the sums of the voltage multipliers 4.0–8.6 against ρ = 10⁴): measured within 3.4e-11–5.4e-11
+    of the largest move, bound 1e-9; and so does the converged scheme's softened NLP (IPOPT: measured
+    1.9e-8–8.4e-8, its slack interior to its bound; bound 1e-6)."""
+    nmpc = _controller("two-dof")
+    rti, n = nmpc.rti, nmpc.rti.n
+    w = _speed_at_voltage(nmpc, 0.97)
+    x, u = nmpc.model.steady_state(w)
+    r = factor * w
+    U, z, lam = _iterated(nmpc, x, u, r)
+    assert np.count_nonzero(np.abs(lam[n:]) > 1e-9) >= 10
+    status, hard, _ = _ipopt_plan(nmpc, x, u, r, hard=True)
+    assert status == "Solve_Succeeded"
+    assert np.max(np.abs(U - hard)) <= 1e-8 * np.max(np.abs(hard))
+    rti._prepare_data(x, r, u, 0.0, U)
+    rti.z0[:], rti.lam_x0[:], rti.lam_a0[:] = z, 0.0, lam
+    ok, _ = rti.soft.solve(rti)
+    assert ok and abs(rti.soft.z[n]) <= 1e-12
+    np.testing.assert_allclose(rti.z, z, rtol=0, atol=1e-9 * np.max(np.abs(z)))
+    status, soft, _ = _ipopt_plan(nmpc, x, u, r, hard=False)
+    assert status == "Solve_Succeeded"
+    assert np.max(np.abs(soft - hard)) <= 1e-6 * np.max(np.abs(hard))
+
+
+@pytest.mark.timeout(120)
+def test_a_state_beyond_the_voltage_limit_still_gets_a_plan_that_minimises_the_overshoot():
+    """The top drive already at the speed that needs 110 % of the voltage limit, at that steady torque: the
+    hard problem is infeasible (IPOPT says so: no torque within one rate-limited move brings the voltage
+    down), the RTI's hard QP fails and its softened QP gives the plan and slack of the soft problem by IPOPT,
+    the overshoot σ > 0 (0.070): measured within 2.4e-10 of the largest command and 1.5e-11 relative in σ;
+    bounds 1e-8 and 1e-9."""
+    nmpc = _controller("two-dof")
+    w = _speed_at_voltage(nmpc, 1.10)
+    x, u = nmpc.model.steady_state(w)
+    r = 0.3 * w
+    assert _ipopt_plan(nmpc, x, u, r, hard=True)[0] == "Infeasible_Problem_Detected"
+    U, _, _ = _iterated(nmpc, x, u, r)
+    status, reference, slack = _ipopt_plan(nmpc, x, u, r, hard=False)
+    assert status == "Solve_Succeeded" and slack > 0.01
+    assert nmpc.rti.soft.z[nmpc.rti.n] == pytest.approx(slack, rel=1e-9)
+    assert np.max(np.abs(U - reference)) <= 1e-8 * np.max(np.abs(reference))
+    info = {}
+    nmpc.rti.reset()
+    nmpc.rti.step(x, r, u, 0.0, info)
+    assert info["status"].startswith("voltage limit softened")
 
 
 @pytest.mark.parametrize("scenario_name", ["phase2-stick-slip", "phase1-stick-slip"])
