@@ -51,11 +51,15 @@ __all__ = ["Nmpc", "NMPC_DEFAULTS", "SCHEMES", "SOLVERS"]
 #: ``rti`` takes up to ``rti_iterations`` real-time iterations (:mod:`controllers.rti`, QP solver ``qp_solver``).
 SCHEMES = ("converged", "rti")
 
-#: Solver options offered: name → (CasADi plugin, its options).
+#: Solver options offered: name → (CasADi plugin, its options). IPOPT to 1e-8 (and up to ``max_iter`` = 300
+#: iterations): at 1e-6 and 25 iterations the converged scheme was not the converged law — predicting the ROM
+#: in phase-1 stick–slip with the 2-DOF, 72 % of its solves stopped at 25 iterations, and predicting the
+#: 200-DOF its closed-loop ssi was 0.42 at 1e-6, 0.22 at 1e-8 and 0.23 at 1e-10; from 1e-8 to 1e-10 the ssi of
+#: the four such cases moved by at most 0.016 (docs/guide/nmpc.md).
 SOLVERS = {
     "ipopt": ("ipopt", {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                        "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3, "ipopt.tol": 1e-6,
-                        "ipopt.acceptable_tol": 1e-4}),
+                        "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3, "ipopt.tol": 1e-8,
+                        "ipopt.acceptable_tol": 1e-8}),
     "sqp": ("sqpmethod", {"print_time": False, "print_header": False, "print_iteration": False,
                           "print_status": False, "qpsol": "qrqp", "tol_pr": 1e-6, "tol_du": 1e-6,
                           "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False,
@@ -73,8 +77,8 @@ NMPC_DEFAULTS = {
     "friction_smoothing": 0.1, "torque_limit": DriveLimits.torque_limit,
     "torque_rate_limit": DriveLimits.torque_rate_limit, "voltage_limit": DriveLimits.voltage_limit,
     "current_time_constant": DriveLimits.current_time_constant, "scheme": "rti", "qp_solver": "daqp",
-    "rti_iterations": 4, "rti_tolerance": 1e-3, "backend": "python",
-    "solver": "ipopt", "max_iter": 25, "deadline": None,
+    "rti_iterations": 20, "rti_tolerance": 1e-6, "backend": "python",
+    "solver": "ipopt", "max_iter": 300, "deadline": None,
     "estimator": "true", "fallback": "soft-speed",
     "ekf_sigma_speed": 0.1, "ekf_sigma_torque": 1000.0, "ekf_sigma_current": 50.0, "ekf_sigma_mwd": 0.2,
     "ekf_sigma_bit": 2000.0, "ekf_sigma_td": 500.0, "ekf_sigma_disturbance": 500.0,

@@ -4,7 +4,7 @@ Settings (``--set controller.KEY=VALUE``; SI units):
 
 - ``model``: the prediction model — by default the run's plant, or, for a plant of more than
   :data:`controllers.nmpc_setup.MAX_DEFAULT_MODEL_STATES` states, its balanced ROM of ``model_order`` states (default 16,
-  balanced with the drive closed: the 200-DOF's 400 states would take an estimated 37-160 s a solve);
+  balanced with the drive closed: the 200-DOF's 400 states would take an estimated 49-178 s a solve);
   ``plant`` (the run's plant itself, whatever its size: with the converged scheme a large one warns with
   the expected solve time, :func:`controllers.nmpc_setup.expected_solve_time`; the real-time iteration's
   time hardly grows with the model's order, 0.49 ms a sample (median) measured for the
@@ -69,11 +69,12 @@ __all__ = ["build_nmpc", "NMPC_KEYS", "MAX_DEFAULT_MODEL_STATES", "MEASURED_SOLV
 MAX_DEFAULT_MODEL_STATES = 40
 #: Median IPOPT solve per sample [s] against the prediction model's states: phase2-stick-slip on the
 #: 200-DOF, default settings (2 s horizon, 50 ms samples), the 2-DOF and ROMs of order 8-64, 3 s
-#: simulated each; measured 2026-12-17 (``bench/bench_nmpc.py``, its table against the model order).
-MEASURED_SOLVE_TIME = ((4, 0.018), (8, 0.021), (16, 0.045), (32, 0.143), (64, 0.648))
-#: Beyond the largest measured model: the growth from 32 to 64 states (n^2.2) and a dense
+#: simulated each, IPOPT to 1e-8; measured 2026-12-17 (``bench/bench_nmpc.py``, its table against the model
+#: order).
+MEASURED_SOLVE_TIME = ((4, 0.0095), (8, 0.0173), (16, 0.0433), (32, 0.150), (64, 0.728))
+#: Beyond the largest measured model: the growth from 32 to 64 states (n^2.3) and a dense
 #: factorisation's (n^3) bound the extrapolation.
-_EXTRAPOLATION_EXPONENTS = (2.2, 3.0)
+_EXTRAPOLATION_EXPONENTS = (2.3, 3.0)
 
 
 class SlowModelWarning(UserWarning):
@@ -83,7 +84,7 @@ class SlowModelWarning(UserWarning):
 def expected_solve_time(n_states: int) -> tuple[float, float]:
     """(low, high) median solve time per sample [s] of a prediction model of ``n_states`` states on this
     kind of machine: interpolated (log-log) in :data:`controllers.nmpc_setup.MEASURED_SOLVE_TIME`, low = high
-    there; beyond its largest model extrapolated as n^2.2 (low: the measured growth from 32 to 64 states)
+    there; beyond its largest model extrapolated as n^2.3 (low: the measured growth from 32 to 64 states)
     and n^3 (high: a dense factorisation's)."""
     if n_states <= MEASURED_SOLVE_TIME[0][0]:
         return (MEASURED_SOLVE_TIME[0][1],) * 2

@@ -1,6 +1,6 @@
 """The NMPC's fidelity gap: designed on the 2-DOF or on a ROM, run on the 200-DOF and on its own model.
 
-    python studies/nmpc_fidelity.py --out reports/nmpc [--jobs 2] [--duration 100]
+    python studies/nmpc_fidelity.py --out reports/nmpc [--jobs 2] [--duration 100] [--scheme converged]
 
 For each design model (``two-dof``; ``rom`` = balanced truncation of the
 200-DOF to 16 states with the drive closed), estimator (true, ekf) and
@@ -18,6 +18,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from controllers import build_controller
+from controllers.nmpc import NMPC_DEFAULTS, SCHEMES
 from plants.sources import PlantSource
 from workbench.analysis.metrics import DEFAULT_WINDOW, all_metrics
 from workbench.sim.loop import simulate
@@ -35,17 +36,19 @@ DESIGNS = {
 TRUTH = ("catalog", "multi-dof", {})
 
 
-def run_case(design: str, estimator: str, scenario_name: str, evaluated_on: str, duration: float) -> dict:
+def run_case(design: str, estimator: str, scenario_name: str, evaluated_on: str, duration: float,
+             scheme: str) -> dict:
     with one_blas_thread():  # reproducible bit for bit (workbench.threads says why)
-        return _run_case(design, estimator, scenario_name, evaluated_on, duration)
+        return _run_case(design, estimator, scenario_name, evaluated_on, duration, scheme)
 
 
-def _run_case(design: str, estimator: str, scenario_name: str, evaluated_on: str, duration: float) -> dict:
+def _run_case(design: str, estimator: str, scenario_name: str, evaluated_on: str, duration: float,
+              scheme: str) -> dict:
     scenario = get_scenario(scenario_name)
     settings, own = DESIGNS[design]
     kind, name, overrides = own if evaluated_on == "own" else TRUTH
     plant = PlantSource(kind, name).build(scenario.phase, overrides)
-    controller = build_controller("nmpc", plant, scenario, {**settings, "estimator": estimator})
+    controller = build_controller("nmpc", plant, scenario, {**settings, "estimator": estimator, "scheme": scheme})
     start = time.perf_counter()
     result = simulate(plant, scenario, controller, duration=duration)
     return {"design": design, "estimator": estimator, "scenario": scenario_name,
@@ -69,8 +72,9 @@ def main() -> None:
     parser.add_argument("--out", default="reports/nmpc")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--duration", type=float, default=100.0)
+    parser.add_argument("--scheme", choices=SCHEMES, default=NMPC_DEFAULTS["scheme"])
     args = parser.parse_args()
-    cases = [(d, e, s, on, args.duration) for d in DESIGNS for e in ESTIMATORS for s in SCENARIOS for on in ("own", "truth")]
+    cases = [(d, e, s, on, args.duration, args.scheme) for d in DESIGNS for e in ESTIMATORS for s in SCENARIOS for on in ("own", "truth")]
     rows = []
     with ProcessPoolExecutor(args.jobs) as pool:
         futures = {pool.submit(run_case, *case): case for case in cases}
@@ -83,8 +87,8 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "nmpc_fidelity.json").write_text(json.dumps(rows, indent=2, default=float))
     (out / "nmpc_fidelity.md").write_text(
-        f"NMPC fidelity gap ({args.duration:g} s runs, metrics over the last {DEFAULT_WINDOW:g} s); "
-        f"`python studies/nmpc_fidelity.py --out {args.out}`\n\n" + _table(rows))
+        f"NMPC fidelity gap ({args.duration:g} s runs, metrics over the last {DEFAULT_WINDOW:g} s, the {args.scheme} "
+        f"scheme); `python studies/nmpc_fidelity.py --out {args.out} --scheme {args.scheme}`\n\n" + _table(rows))
     print(f"table in {out / 'nmpc_fidelity.md'}")
 
 

@@ -20,12 +20,16 @@ START_UP = 10.0
 
 
 @lru_cache(maxsize=None)
-def nmpc_run(scenario_name: str, estimator: str, duration: float = 60.0, scheme: str = "converged"):
+def nmpc_run(scenario_name: str, estimator: str, duration: float = 60.0, scheme: str = "converged",
+             max_iter: int | None = None):
     """The NMPC on the 2-DOF predicting with itself; the converged scheme unless ``scheme`` says otherwise (the
-    real-time iteration's own tests are in tests/test_rti.py)."""
+    real-time iteration's own tests are in tests/test_rti.py), at its default iteration limit unless given."""
     scenario = get_scenario(scenario_name)
     plant = plants.build_plant("two-dof", scenario.phase)
-    controller = build_controller("nmpc", plant, scenario, {"estimator": estimator, "scheme": scheme})
+    settings = {"estimator": estimator, "scheme": scheme}
+    if max_iter is not None:
+        settings["max_iter"] = max_iter
+    controller = build_controller("nmpc", plant, scenario, settings)
     return simulate(plant, scenario, controller, duration=duration)
 
 
@@ -135,10 +139,10 @@ def _failures_around_breakaway(result) -> tuple[int, int]:
 
 @pytest.mark.parametrize("scenario", ["phase1-stick-slip", "phase2-stick-slip"])
 def test_start_up_from_the_stuck_bit_and_steady_operation_have_no_failed_solves(scenario):
-    """With each solve's last iterate carried to the next sample, only the first (cold) solve fails: measured
-    1 start-up failure in each scenario, where a cold start after every failure failed 10 (phase 1) and 39
-    (phase 2) solves, all while the bit was still stuck; steady operation has none."""
-    result = nmpc_run(scenario, "true")
+    """At 25 iterations a solve, with each solve's last iterate carried to the next sample, only the first
+    (cold) solve fails: measured 1 start-up failure in each scenario, where a cold start after every failure
+    failed 10 (phase 1) and 39 (phase 2) solves, all while the bit was still stuck; steady operation has none."""
+    result = nmpc_run(scenario, "true", max_iter=25)
     metrics = all_metrics(result)
     startup, steady = _failures_around_breakaway(result)
     assert (metrics["nmpc_failures_startup"], metrics["nmpc_failures"]) == (startup, steady)

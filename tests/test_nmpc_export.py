@@ -78,8 +78,8 @@ def test_the_compiled_controller_gives_the_python_torque_sequence(name, estimato
     """20 s of phase-2 stick–slip from the stuck bit, the NMPC on its own model (the true state: for the 2-DOF
     solved from the outputs, for the ROM 16 the model driven by the measured friction; or the EKF on the
     measured speed, torque and current), every sample through the compiled library: the drive torque equals
-    the Python backend's within 1e-12 relative (measured 8e-15 and 4e-14 with the true state, 2.1e-13 and
-    1.4e-13 with the EKF, whose gain solves a 3 × 3 system by QR where numpy uses LU) and no sample fails."""
+    the Python backend's within 1e-12 relative (measured 1.4e-14 and 2.3e-14 with the true state, 1.7e-13 and
+    2.0e-13 with the EKF, whose gain solves a 3 × 3 system by QR where numpy uses LU) and no sample fails."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))  # compiled here, not in the user's cache
     if name == "rom":
         plant = reduce_plant(plants.build_plant("multi-dof", 2), order=16, channels="torque")

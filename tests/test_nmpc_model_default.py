@@ -65,7 +65,7 @@ def test_the_expected_solve_time_interpolates_the_measured_medians_and_brackets_
     assert low == high == pytest.approx(t16 * (t32 / t16) ** (np.log(24 / 16) / np.log(2)), rel=1e-12)
     low, high = expected_solve_time(400)
     t64 = dict(MEASURED_SOLVE_TIME)[64]
-    assert low == pytest.approx(t64 * (400 / 64) ** 2.2) and high == pytest.approx(t64 * (400 / 64) ** 3)
+    assert low == pytest.approx(t64 * (400 / 64) ** 2.3) and high == pytest.approx(t64 * (400 / 64) ** 3)
 
 
 @pytest.mark.timeout(240)
