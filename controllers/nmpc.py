@@ -99,7 +99,9 @@ class Nmpc:
         self.assumed_drive = DriveLimits(**{key: s[key] for key in DRIVE_KEYS})
         self.fallback, self.description = fallback, description
         self.n = round(s["horizon"] / s["dt"])
-        self.torque_scale = max(model.t_static, 1.0)
+        #: The torque [N·m] that scales the moves in the cost and the QP: the bit's static torque at the model's WOB, or,
+        #: off bottom (no bit torque), the drive's torque limit.
+        self.torque_scale = max(model.t_static, 1.0) if model.t_static > 0.0 else s["torque_limit"]
         self.rti = RealTimeIteration(model, self.n, s, self.torque_scale) if s["scheme"] == "rti" else None
         self._nlp = None
         if self.rti is None:

@@ -49,6 +49,8 @@ import warnings
 from pathlib import Path
 
 import casadi
+import control
+import numpy as np
 
 from controllers.estimators import ESTIMATORS
 from controllers.industrial import INDUSTRIAL, build_industrial
@@ -58,12 +60,12 @@ from controllers.nmpc_export import BACKENDS, exportable, require_tools
 from controllers.rti import QP_SOLVERS, missing_qp_plugin
 from plants.catalog import PLANTS
 from plants.friction import FrictionLaw
-from plants.rom import RomPlant, reduce_plant
+from plants.rom import RomPlant, balanced_channels, reduce_plant
 from plants.sources import PlantSource
 from plants.validation import ConfigError, require_integer, require_nonnegative, require_positive
 
 __all__ = ["build_nmpc", "NMPC_KEYS", "MAX_DEFAULT_MODEL_STATES", "MEASURED_SOLVE_TIME", "expected_solve_time",
-           "SlowModelWarning"]
+           "SlowModelWarning", "PoorModelWarning", "ROM_STEADY_GAIN_TOLERANCE"]
 
 #: A run's plant with more states than this is predicted by default with its balanced ROM, not itself.
 MAX_DEFAULT_MODEL_STATES = 40
@@ -79,6 +81,24 @@ _EXTRAPOLATION_EXPONENTS = (2.3, 3.0)
 
 class SlowModelWarning(UserWarning):
     """A prediction model asked for explicitly whose converged solves will be far slower than its sample period."""
+
+
+class PoorModelWarning(UserWarning):
+    """The default prediction model, a plant's balanced ROM, misses the plant's steady response to torque."""
+
+
+#: The default ROM warns when its steady speed per torque (top drive or bit, the drive closed) is further than
+#: this (relative) from its plant's: the paper's 200-DOF's ROM 16 is within 3.4e-4 in both phases, Well B's
+#: (its rigid-body mode ranked 73rd of its Hankel values) keeps 7e-5 of it (measured 2026-12-17).
+ROM_STEADY_GAIN_TOLERANCE = 0.1
+
+
+def _steady_gain_error(plant, rom) -> float:
+    """The largest relative error of ``rom``'s steady speeds (top drive, bit) per torque command, the drive's current
+    loop closed, against ``plant``'s — the response balanced truncation can lose on a string with little damping to
+    ground."""
+    full, reduced = (np.asarray(control.dcgain(balanced_channels(p, "torque")))[:2, 0] for p in (plant, rom))
+    return float(np.max(np.abs(reduced - full) / np.abs(full)))
 
 
 def expected_solve_time(n_states: int) -> tuple[float, float]:
@@ -142,6 +162,8 @@ def _validated(settings: dict) -> dict:
         raise ConfigError(f"controller.backend = {s['backend']}: {why}")
     if s["backend"] == "c":
         require_tools()
+    if s["estimator"] is True:  # ``--set controller.estimator=true``: the command line reads the word as a boolean
+        s["estimator"] = "true"
     if s["estimator"] not in ESTIMATORS:
         raise ConfigError(f"controller.estimator = {s['estimator']!r}: unknown; expected one of {', '.join(ESTIMATORS)}")
     require_integer("controller.rti_iterations", s["rti_iterations"], 1)
@@ -195,9 +217,16 @@ def _model_plant(plant, scenario, s: dict):
             return plant, None
         order = _order(s)
         if name is None:  # balanced with the drive closed: the system the NMPC predicts
-            return reduce_plant(plant, order=order, channels="torque"), (
-                f"the run's plant has {n} states, more than {MAX_DEFAULT_MODEL_STATES}: predicted with its "
-                f"balanced ROM of order {order}")
+            rom = reduce_plant(plant, order=order, channels="torque")
+            error = _steady_gain_error(plant, rom)
+            if error > ROM_STEADY_GAIN_TOLERANCE:
+                warnings.warn(f"controller.model: {plant.name!r} has {n} states and is predicted by default with its "
+                              f"balanced ROM of order {order}, whose steady speed per torque is {error:.0%} off the "
+                              "plant's (balanced truncation ranked its slow modes low); name a model "
+                              "(controller.model = a catalog plant or a plant file) or raise controller.model_order",
+                              PoorModelWarning, stacklevel=3)
+            return rom, (f"the run's plant has {n} states, more than {MAX_DEFAULT_MODEL_STATES}: predicted with its "
+                         f"balanced ROM of order {order}")
         if s["scheme"] != "converged":  # the real-time iteration's cost hardly depends on the model's order
             return plant, None
         low, high = expected_solve_time(n)
@@ -240,7 +269,7 @@ def build_nmpc(plant, scenario, settings: dict | None = None, model_plant=None) 
     if model_plant is not None and s["model"] is not None:
         raise ConfigError("controller.model: the prediction model is given twice (the study's design plant and model)")
     model_plant, default_note = (model_plant, None) if model_plant is not None else _model_plant(plant, scenario, s)
-    wob = scenario.wob if s["model_wob"] is None else require_positive("controller.model_wob", s["model_wob"])
+    wob = scenario.wob if s["model_wob"] is None else require_nonnegative("controller.model_wob", s["model_wob"])
     model = PredictionModel.from_plant(model_plant, wob, s["dt"], s["friction_smoothing"],
                                        s["current_time_constant"], _model_friction(model_plant, s))
     fallback = None

@@ -41,7 +41,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from plants.drive import DriveLimits, drive_closed
-from plants.validation import ConfigError, require_positive
+from plants.validation import ConfigError, require_nonnegative, require_positive
 
 __all__ = ["PredictionModel", "surrogate_friction", "surrogate_slope"]
 
@@ -134,7 +134,7 @@ class PredictionModel:
         """The model of ``plant`` at weight on bit ``wob`` [N], the drive's current loop at τ_c =
         ``current_time_constant`` [s]; ``friction`` (a FrictionLaw) overrides the plant's."""
         require_positive("controller.friction_smoothing", friction_smoothing)
-        require_positive("controller.model_wob", wob)
+        require_nonnegative("controller.model_wob", wob)  # off bottom: no bit torque
         A_d, b_t, b_f, outputs, friction_feed = _drive_closed(
             plant, DriveLimits(current_time_constant=require_positive("controller.current_time_constant",
                                                                       current_time_constant)))

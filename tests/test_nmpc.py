@@ -213,3 +213,23 @@ def test_nan_measurements_use_the_shifted_plan_and_are_counted(estimator):
     after = log["t"] >= 16.0
     assert np.all(log["success"][after] == 1.0)  # it recovers
     assert not np.any(result["stuck"][result.t > START_UP])
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("estimator", ["true", "ekf"])
+def test_off_bottom_the_nmpc_spins_the_string_up_to_the_set_point(estimator):
+    """Off bottom there is no bit torque, so the moves are scaled by the drive's torque limit, not the bit's static
+    torque (zero): Well B's 2-DOF from rest, 40 rpm through Aarsnes & Shor's 1 s filter, with no friction at all is
+    a linear plant the NMPC must bring to the set-point exactly. Measured over 30-60 s: RMS error 1.7e-9
+    (true state) and 4.5e-6 rad/s (EKF); bound 1e-3 rad/s. Scaled by 1 N·m, as before, the NMPC hardly moved the
+    torque (the bit at 0.11 rad/s after 10 s)."""
+    scenario = get_scenario("aarsnes-shor-startup")
+    plant = plants.build_plant("well-b-2dof", None)
+    controller = build_controller("nmpc", plant, scenario, {"estimator": estimator})
+    assert controller.torque_scale == controller.torque_limit
+    result = simulate(plant, scenario, controller, duration=60.0)
+    late = result.t >= 30.0
+    assert scenario.omega_d == pytest.approx(40.0 * math.pi / 30.0)
+    assert np.sqrt(np.mean((result["omega_bit"][late] - scenario.omega_d) ** 2)) < 1e-3
+    metrics = all_metrics(result)
+    assert metrics["nmpc_failures_startup"] + metrics["nmpc_failures"] == 0

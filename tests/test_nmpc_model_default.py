@@ -9,12 +9,14 @@ import subprocess
 import sys
 import warnings
 
+import control
 import numpy as np
 import pytest
 
 import plants
 from controllers import build_controller
-from controllers.nmpc_setup import MAX_DEFAULT_MODEL_STATES, MEASURED_SOLVE_TIME, SlowModelWarning, expected_solve_time
+from controllers.nmpc_setup import (MAX_DEFAULT_MODEL_STATES, MEASURED_SOLVE_TIME, PoorModelWarning, SlowModelWarning,
+                                    expected_solve_time)
 from controllers.prediction import PredictionModel
 from plants.drive import DriveLimits
 from workbench.sim.scenarios import get_scenario
@@ -88,6 +90,35 @@ def test_asking_for_a_large_plant_itself_warns_with_the_expected_solve_time(tmp_
     warning = [line for line in proc.stderr.splitlines() if "warning" in line]
     assert warning == [f"workbench: warning: controller.model = plant: 'multi-dof' has {n} states; expect about "
                        f"{expected_solve_time(n)[0]:.2g} s per solve against a 0.05 s sample period (its ROM of "
-                       f"order 16, the default for more than {MAX_DEFAULT_MODEL_STATES} states, about 45 ms)"], proc.stderr
+                       f"order 16, the default for more than {MAX_DEFAULT_MODEL_STATES} states, about "
+                       f"{dict(MEASURED_SOLVE_TIME)[16] * 1e3:.0f} ms)"], proc.stderr
     metrics = json.loads((tmp_path / "multi-dof" / "metrics.json").read_text())
     assert "model_default" not in json.dumps(metrics)
+
+
+@pytest.mark.timeout(240)
+def test_a_default_rom_that_loses_the_steady_response_warns(tmp_path):
+    """Well B's string (damping to ground only through κ = 0.0833 1/s, distributed) turns steadily at
+    ω = τ / (ρ·κ·Σ J_i·L_i) = τ / 56.35 N·m·s/rad in any model of it: the full linearisation does (checked
+    against that sum), its balanced ROM 16 does not, and the NMPC's default warns; the paper's 200-DOF, whose
+    ROM keeps it, does not warn."""
+    well_b = plants.build_plant("aarsnes-shor-well-b", None)
+    damping = sum(s.density * s.damping * s.polar_moment * s.length for s in well_b.sections)
+    assert np.asarray(control.dcgain(well_b.linear_part()))[:2, 0] == pytest.approx([1.0 / damping] * 2, rel=1e-9)
+    scenario = get_scenario("aarsnes-shor-startup")
+    with pytest.warns(PoorModelWarning, match=r"balanced ROM of order 16, whose steady speed per torque is 100% off"):
+        build_controller("nmpc", well_b, scenario, {})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        build_controller("nmpc", plants.build_plant("multi-dof", SCENARIO.phase), SCENARIO, {})
+        build_controller("nmpc", well_b, scenario, {"model": "well-b-2dof"})
+    proc = subprocess.run(
+        [sys.executable, "-m", "workbench", "simulate", "--plant", "aarsnes-shor-well-b", "--scenario",
+         "aarsnes-shor-startup", "--controller", "nmpc", "--duration", "0.1", "--no-plots", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=200)
+    assert proc.returncode == 0, proc.stderr
+    assert [line for line in proc.stderr.splitlines() if "warning" in line] == [
+        "workbench: warning: controller.model: 'aarsnes-shor-well-b' has 399 states and is predicted by default with "
+        "its balanced ROM of order 16, whose steady speed per torque is 100% off the plant's (balanced truncation "
+        "ranked its slow modes low); name a model (controller.model = a catalog plant or a plant file) or raise "
+        "controller.model_order"], proc.stderr

@@ -145,3 +145,17 @@ def test_torque_scenario_file_derives_its_reference_speed(tmp_path, capsys):
     assert "no stable steady sliding state" in capsys.readouterr().err
     # linear needs no reference speed
     assert main(["linear", "--plant", "navarro-lopez-2dof", "--scenario-file", str(scen)]) == 0
+
+
+def test_the_word_true_names_the_true_state_estimator(tmp_path):
+    """``--set controller.estimator=true`` (read as a boolean by the command line) is the true-state estimator,
+    the default: both runs give the same torque sequence, bit for bit."""
+    runs = {}
+    for name, extra in (("default", []), ("word", ["--set", "controller.estimator=true"])):
+        out = tmp_path / name
+        assert main(["simulate", "--plant", "two-dof", "--scenario", "phase2-stick-slip", "--controller", "nmpc",
+                     "--duration", "1", "--no-plots", "--out", str(out), *extra]) == 0
+        metrics = json.loads((out / "two-dof" / "metrics.json").read_text())
+        assert metrics["config"]["controller"]["estimator"] == "true"
+        runs[name] = np.loadtxt(out / "two-dof" / "timeseries.csv", delimiter=",", skiprows=1)
+    assert np.array_equal(runs["default"], runs["word"])
