@@ -66,9 +66,22 @@ def per_unit(sys: control.StateSpace, inputs: np.ndarray, outputs: np.ndarray, i
     return control.ss(sys.A, sys.B * i, sys.C / o[:, None], sys.D * i / o[:, None])
 
 
+#: A pole whose real part is above −ZERO_POLE·‖A‖₁ counts as on the imaginary axis: an exact zero (the rigid-body
+#: mode of a string with no damping to ground) comes out of LAPACK as ±1e-17 or so, its sign depending on the
+#: machine's BLAS, and a mode decaying 1e10 times slower than the system's fastest is not balanceable anyway.
+ZERO_POLE = 1e-10
+
+
+def _slowest_pole(A) -> float:
+    """The largest real part of A's eigenvalues [1/s], or 0 where it is zero to working accuracy."""
+    A = np.asarray(A, dtype=float)
+    worst = float(np.max(np.linalg.eigvals(A).real))
+    return 0.0 if worst > -ZERO_POLE * np.linalg.norm(A, 1) else worst
+
+
 def _stable_linear_part(plant) -> control.StateSpace:
     sys = plant.linear_part()
-    worst = float(np.max(np.linalg.eigvals(sys.A).real))
+    worst = _slowest_pole(sys.A)
     if worst >= 0.0:
         raise ConfigError(
             f"plant {plant.name!r}: the linear part has a pole at Re = {worst:.3g} >= 0 (an undamped mode, or "
@@ -87,7 +100,7 @@ def _in_channels(plant, channels: str):
     if channels == "command":
         return sys, scales, None
     closed = drive_closed(plant)
-    worst = float(np.max(np.linalg.eigvals(closed.A).real))
+    worst = _slowest_pole(closed.A)
     if worst >= 0.0:
         raise ConfigError(f"plant {plant.name!r}: with the drive closed the linear part has a pole at "
                           f"Re = {worst:.3g} >= 0; balanced truncation needs it stable")
