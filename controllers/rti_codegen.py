@@ -17,7 +17,7 @@ counts the nodes that had not converged by then (the kernel allows 60 steps: a n
 meets its bounds and rows (scaled to O(1)) within 1e-5 — the generated code returns no solver status; DAQP's
 primal tolerance is 1e-6, and in one sample of an EKF start-up it reported success at a violation between
 1e-6 and 1e-5, which a 1e-6 test called a failure. For a dc-motor drive, where that test fails the QP with the
-voltage limit softened (:class:`controllers.rti.SoftVoltageQp`) is solved instead, in a branch
+voltage limit softened (``controllers.rti.SoftVoltageQp``) is solved instead, in a branch
 (``Function.if_else``) that runs only then, as the kernels do.
 
 The graph is MX: one node's Newton solve is a small SX Function called once per node, the recursions and
