@@ -11,7 +11,9 @@ LOCK := requirements.lock
 $(STAMP): pyproject.toml $(LOCK)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c $(LOCK) -e ".[test]"
+	# --no-compile: modules are byte-compiled when first imported, not all of every package at install
+	# (33 s instead of 81 s here for the whole stack, measured 2026-12-17)
+	$(BIN)/python -m pip install --quiet --no-compile -c $(LOCK) -e ".[test]"
 	touch $(STAMP)
 
 demo: $(STAMP)
