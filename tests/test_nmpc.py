@@ -220,9 +220,9 @@ def test_nan_measurements_use_the_shifted_plan_and_are_counted(estimator):
 def test_off_bottom_the_nmpc_spins_the_string_up_to_the_set_point(estimator):
     """Off bottom there is no bit torque, so the moves are scaled by the drive's torque limit, not the bit's static
     torque (zero): Well B's 2-DOF from rest, 40 rpm through Aarsnes & Shor's 1 s filter, with no friction at all is
-    a linear plant the NMPC must bring to the set-point exactly. Measured over 30-60 s: RMS error 1.7e-9
-    (true state) and 4.5e-6 rad/s (EKF); bound 1e-3 rad/s. Scaled by 1 N·m, as before, the NMPC hardly moved the
-    torque (the bit at 0.11 rad/s after 10 s)."""
+    a linear plant the NMPC must bring to the set-point exactly. Measured RMS error of the bit speed over 30-60 s:
+    1.1e-13 rad/s (true state: round-off; bound 1e-10) and 4.4e-7 rad/s (EKF; bound 5e-6, 11x). Scaled by
+    1 N·m, as before, the NMPC hardly moved the torque (3.0 rad/s RMS error; the bit at 0.11 rad/s after 10 s)."""
     scenario = get_scenario("aarsnes-shor-startup")
     plant = plants.build_plant("well-b-2dof", None)
     controller = build_controller("nmpc", plant, scenario, {"estimator": estimator})
@@ -230,6 +230,7 @@ def test_off_bottom_the_nmpc_spins_the_string_up_to_the_set_point(estimator):
     result = simulate(plant, scenario, controller, duration=60.0)
     late = result.t >= 30.0
     assert scenario.omega_d == pytest.approx(40.0 * math.pi / 30.0)
-    assert np.sqrt(np.mean((result["omega_bit"][late] - scenario.omega_d) ** 2)) < 1e-3
+    error = np.sqrt(np.mean((result["omega_bit"][late] - scenario.omega_d) ** 2))
+    assert error < {"true": 1e-10, "ekf": 5e-6}[estimator]
     metrics = all_metrics(result)
     assert metrics["nmpc_failures_startup"] + metrics["nmpc_failures"] == 0
