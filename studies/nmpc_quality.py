@@ -9,16 +9,39 @@ defaults), runs both into ``OUT/converged`` and ``OUT/rti`` (resumable, as any s
 ``tracking_rms``, their steady-state failures, and whether they agree within the bounds of issue 14 —
 ssi within 0.02, stick fraction within 0.01, tracking RMS within 10 % (or both below
 :data:`TRACKING_FLOOR`) — and have the same verdict (ssi >= 0.15).
+
+Some of these closed loops stick–slip chaotically: a change of the weight on bit by a millionth moves
+their stick fraction by more than the bound, so one run of each scheme cannot show whether the two
+agree. The script finds those cases and judges them by ensembles:
+
+1. **Screening.** Each case is run with the iteration :data:`SCREEN_SAMPLES` more times, the WOB drawn
+   (scrambled Sobol) within ±:data:`PERTURBATION` of its value (``[uncertainty]``, into ``OUT/screen``).
+   A case whose metrics, over those runs and the nominal one, spread over at least
+   :data:`SENSITIVE` of a bound is *sensitive*.
+2. **Ensembles.** Each sensitive case is run :data:`ENSEMBLE_SAMPLES` times with each scheme on the same
+   WOB draws (the iteration's extending its screening in ``OUT/screen``; ``OUT/ensemble-converged``), and the two ensembles' means are compared
+   (:func:`judge`): within a bound is *shown* when the Welch 95 % confidence interval of the difference
+   (:func:`scipy.stats.ttest_ind`) lies inside it, *outside* when the interval lies beyond it, and *not
+   resolved* otherwise — the ensembles are then too small to tell. The verdicts compare the ensembles'
+   mean ssi with 0.15.
+
+Every run is a case of a study: interrupted, the script resumes where it stopped.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import re
 import tomllib
 from pathlib import Path
 
+import numpy as np
+from scipy import stats
+
 from workbench import study
+from workbench.sim.scenarios import get_scenario
+from workbench.study.runner import run as run_cases
 
 FIDELITY = Path(__file__).with_name("fidelity.toml")
 SCHEMES = ("converged", "rti")
@@ -27,21 +50,39 @@ SCHEMES = ("converged", "rti")
 #: 5.5e-7–7.9e-6 rad/s, the iteration within 6.5e-9–7.1e-6 (measured 2026-12-17).
 TRACKING_FLOOR = 1e-4
 BOUNDS = {"ssi": 0.02, "stick_fraction": 0.01, "tracking_rms": 0.10}
+METRICS = tuple(BOUNDS)
 STICK_SLIP = 0.15
+#: Relative half-width of the WOB band the screening and the ensembles draw from: far below what a rig
+#: knows its WOB to (about 1 %), far above round-off.
+PERTURBATION = 1e-6
+#: Runs of each case with the iteration to screen it (a power of 2, for the Sobol design).
+SCREEN_SAMPLES = 8
+#: Runs of a sensitive case with each scheme (the screening's runs are the first half of the iteration's).
+ENSEMBLE_SAMPLES = 16
+#: The fraction of a bound the screening's spread must reach for a case to be judged by ensembles.
+SENSITIVE = 0.5
 
 
-def study_text(scheme: str) -> str:
-    """The fidelity study's plants and scenarios with its NMPC controllers, all at ``scheme``."""
+def study_text(scheme: str, scenario: str | None = None, samples: int = 0) -> str:
+    """The fidelity study's plants and scenarios with its NMPC controllers, all at ``scheme``; with
+    ``scenario`` and ``samples``, that scenario alone, its WOB drawn ``samples`` times within
+    ±:data:`PERTURBATION`."""
     text = FIDELITY.read_text()
     head = text.split("[[controllers]]")[0].replace('name = "fidelity"', f'name = "nmpc-quality-{scheme}"', 1)
     designs = [c.get("design") for c in tomllib.loads(text)["controllers"] if c["name"] == "nmpc"]
     tables = [f'[[controllers]]\nname = "nmpc"\n' + (f'design = "{d}"\n' if d else "")
               + f'set = {{ "scheme" = "{scheme}" }}\n' for d in designs]
-    return head + "\n".join(tables)
+    if scenario is None:
+        return head + "\n".join(tables)
+    wob_kn = get_scenario(scenario).wob / 1e3
+    head = re.sub(r"(?m)^scenarios = .*$", f'scenarios = ["{scenario}"]', head)
+    band = f"low = {wob_kn * (1 - PERTURBATION)!r}, high = {wob_kn * (1 + PERTURBATION)!r}"
+    return (head + "\n".join(tables) + f"\n[uncertainty]\nsamples = {samples}\nseed = 0\n\n"
+            f'[uncertainty.parameters]\nwob_kN = {{ distribution = "uniform", {band} }}\n')
 
 
 def agree(a: dict, b: dict) -> bool:
-    """Whether two runs' metrics agree within :data:`BOUNDS`."""
+    """Whether two runs' metrics (or two ensembles' means) agree within :data:`BOUNDS`."""
     if not (a["ssi"] == b["ssi"] or abs(a["ssi"] - b["ssi"]) <= BOUNDS["ssi"]):
         return False
     if abs(a["stick_fraction"] - b["stick_fraction"]) > BOUNDS["stick_fraction"]:
@@ -50,13 +91,37 @@ def agree(a: dict, b: dict) -> bool:
     return max(ta, tb) < TRACKING_FLOOR or abs(ta - tb) <= BOUNDS["tracking_rms"] * ta
 
 
+def spread(runs: list[dict]) -> dict:
+    """Each metric's range over ``runs``, as a fraction of its bound (tracking RMS: of the bound times the
+    runs' smallest tracking RMS, and 0 when all are below :data:`TRACKING_FLOOR`)."""
+    out = {}
+    for key in METRICS:
+        values = np.array([r[key] for r in runs])
+        width = values.max() - values.min()
+        if key == "tracking_rms":
+            out[key] = 0.0 if values.max() < TRACKING_FLOOR else width / (BOUNDS[key] * values.min())
+        else:
+            out[key] = width / BOUNDS[key]
+    return out
+
+
 def _rows(out: Path) -> dict:
     frame = study.collect(out)
     return {(r["design"], r["plant"], r["scenario"]): r for r in frame.to_dict("records")}
 
 
+def _samples(out: Path) -> dict:
+    """{(design, plant, scenario): [each sample's metrics, by sample number]} of the ensemble runs in ``out``."""
+    groups: dict = {}
+    if not (out / "cases").is_dir():
+        return groups
+    for r in sorted(study.collect(out).to_dict("records"), key=lambda r: r["grid.sample"]):
+        groups.setdefault((r["design"], r["plant"], r["scenario"]), []).append(r)
+    return groups
+
+
 def table(converged: dict, rti: dict) -> str:
-    """The Markdown table of the comparison, and the counts under it."""
+    """The Markdown table of the single runs' comparison, and the counts under it."""
     lines = ["| designed on | run on | scenario | ssi: converged / rti | stick fraction | tracking RMS [rad/s] "
              "| steady failures | within bounds |", "|---|---|---|---:|---:|---:|---:|:---:|"]
     within = same = 0
@@ -65,11 +130,92 @@ def table(converged: dict, rti: dict) -> str:
         ok, verdict = agree(a, b), (a["ssi"] >= STICK_SLIP) == (b["ssi"] >= STICK_SLIP)
         within, same = within + ok, same + verdict
         mark = "yes" if ok else "no (same verdict)" if verdict else "no (the verdict differs)"
-        cells = " | ".join(f"{a[k]:.3f} / {b[k]:.3f}" for k in ("ssi", "stick_fraction", "tracking_rms"))
+        cells = " | ".join(f"{a[k]:.3f} / {b[k]:.3f}" for k in METRICS)
         lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {cells} | "
                      f"{a['nmpc_failures']:.0f} / {b['nmpc_failures']:.0f} | {mark} |")
     lines.append(f"\n{within} of {len(converged)} within the bounds; {same} of {len(converged)} with the same verdict.")
     return "\n".join(lines) + "\n"
+
+
+def screen_table(rti: dict, screened: dict) -> tuple[str, list]:
+    """The screening's table (each metric's spread as a fraction of its bound) and the sensitive cases."""
+    lines = ["| designed on | run on | scenario | runs | ssi spread / bound | stick fraction | tracking RMS "
+             "| sensitive |", "|---|---|---|---:|---:|---:|---:|:---:|"]
+    sensitive = []
+    for key in sorted(rti):
+        runs = [rti[key], *screened[key]]
+        s = spread(runs)
+        hit = max(s.values()) >= SENSITIVE
+        sensitive += [key] if hit else []
+        lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {len(runs)} | "
+                     + " | ".join(f"{s[k]:.3g}" for k in METRICS) + f" | {'yes' if hit else 'no'} |")
+    lines.append(f"\n{len(sensitive)} of {len(rti)} sensitive (a spread of at least {SENSITIVE} of a bound).")
+    return "\n".join(lines) + "\n", sensitive
+
+
+def judge(x: np.ndarray, y: np.ndarray, bound: float) -> tuple[str, tuple[float, float]]:
+    """Whether ensemble ``y``'s mean is within ``bound`` of ``x``'s: "shown" if the Welch 95 % confidence
+    interval of the difference lies inside ±bound, "outside" if it lies beyond, else "not resolved"
+    (with where the mean difference is); and that interval."""
+    if np.ptp(x) == 0.0 and np.ptp(y) == 0.0:  # no spread (e.g. no stick at all): the difference is exact
+        low = high = float(y[0] - x[0])
+    else:
+        ci = stats.ttest_ind(y, x, equal_var=False).confidence_interval(0.95)
+        low, high = float(ci.low), float(ci.high)
+    if -bound <= low and high <= bound:
+        return "shown", (low, high)
+    if low > bound or high < -bound:
+        return "outside", (low, high)
+    inside = abs(y.mean() - x.mean()) <= bound
+    return f"not resolved, mean {'inside' if inside else 'outside'}", (low, high)
+
+
+def ensemble_table(converged: dict, rti: dict) -> str:
+    """The ensembles' comparison: each metric's means and ranges, the difference of the means with its
+    Welch 95 % interval, and :func:`judge`'s answer; a case is within the bounds if every metric is
+    shown within, outside if one is outside, else not resolved."""
+    lines = ["| designed on | run on | scenario | runs | metric | converged: mean (range) | rti: mean (range) "
+             "| rti − converged [95 % CI] | within bound |", "|---|---|---|---:|---|---:|---:|---:|:---|"]
+    counts = {"within the bounds": 0, "not resolved": 0, "outside": 0}
+    same = 0
+    for key in sorted(converged):
+        a, b = converged[key], rti[key]
+        answers = []
+        for k in METRICS:
+            x, y = np.array([r[k] for r in a]), np.array([r[k] for r in b])
+            bound = BOUNDS[k] * (x.mean() if k == "tracking_rms" else 1.0)
+            if k == "tracking_rms" and max(x.max(), y.max()) < TRACKING_FLOOR:
+                answer, (low, high) = "shown", (y.mean() - x.mean(),) * 2
+            else:
+                answer, (low, high) = judge(x, y, bound)
+            answers.append(answer)
+            lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {len(x)} / {len(y)} | {k} | "
+                         f"{x.mean():.4f} ({x.min():.4f}–{x.max():.4f}) | {y.mean():.4f} ({y.min():.4f}–{y.max():.4f}) | "
+                         f"{y.mean() - x.mean():+.4f} [{low:+.4f}, {high:+.4f}] | {answer} (±{bound:.4g}) |")
+        verdicts = [np.mean([r["ssi"] for r in runs]) >= STICK_SLIP for runs in (a, b)]
+        same += verdicts[0] == verdicts[1]
+        counts["within the bounds" if all(x == "shown" for x in answers)
+               else "outside" if "outside" in answers else "not resolved"] += 1
+    lines.append(f"\nOf {len(converged)} sensitive cases: " + ", ".join(f"{v} {k}" for k, v in counts.items())
+                 + f"; {same} of {len(converged)} with the same verdict (ensemble mean ssi against {STICK_SLIP}).")
+    return "\n".join(lines) + "\n"
+
+
+def _ensembles(out: Path, scheme: str, keys: list, samples: int, jobs: int) -> dict:
+    """Run ``samples`` perturbed runs of each case in ``keys`` with ``scheme`` into ``out``; their metrics."""
+    out.mkdir(parents=True, exist_ok=True)
+    for scenario in sorted({k[2] for k in keys}):
+        path = out / f"{scenario}-{samples}.toml"
+        path.write_text(study_text(scheme, scenario, samples))
+        spec = study.load(path)
+        cases = [c for c in study.plan(spec) if (c.design, c.plant, c.scenario) in keys]
+        run_cases(spec, out, jobs=jobs, cases=cases)
+    groups = _samples(out)
+    missing = [k for k in keys if len(groups.get(k, [])) < samples]
+    failed = [k for k in keys for r in groups.get(k, []) if r["status"] != "ok"]
+    if missing or failed:
+        raise SystemExit(f"{out}: runs missing or failed for {(missing + failed)[0]}: see {out}/cases")
+    return {k: groups[k][:samples] for k in keys}
 
 
 def main() -> None:
@@ -88,10 +234,20 @@ def main() -> None:
         results[scheme] = _rows(out / scheme)
     if any(math.isnan(r["ssi"]) for rows in results.values() for r in rows.values()):
         raise SystemExit(f"a case failed: see {out}/*/report.md")
-    text = (f"The real-time iteration against the converged scheme, every NMPC case of {FIDELITY.name} "
-            f"(`python studies/nmpc_quality.py --out {args.out}`; converged / rti in each cell)\n\n")
-    (out / "nmpc_quality.md").write_text(text + table(results["converged"], results["rti"]))
-    print(table(results["converged"], results["rti"]), end="")
+    keys = sorted(results["rti"])
+    screened = _ensembles(out / "screen", "rti", keys, SCREEN_SAMPLES, args.jobs)
+    screening, sensitive = screen_table(results["rti"], screened)
+    # the iteration's ensembles extend its screening runs (the same first draws), in the same folder
+    ensembles = {s: _ensembles(out / ("screen" if s == "rti" else f"ensemble-{s}"), s, sensitive, ENSEMBLE_SAMPLES,
+                               args.jobs) for s in SCHEMES}
+    text = (f"# The real-time iteration against the converged scheme\n\nEvery NMPC case of {FIDELITY.name} "
+            f"(`python studies/nmpc_quality.py --out {args.out}`).\n\n## One run of each scheme "
+            f"(converged / rti in each cell)\n\n{table(results['converged'], results['rti'])}\n"
+            f"## Screening: {SCREEN_SAMPLES} more runs of the iteration, the WOB within ±{PERTURBATION:g}\n\n"
+            f"{screening}\n## The sensitive cases by ensembles of {ENSEMBLE_SAMPLES} runs of each scheme\n\n"
+            + (ensemble_table(ensembles["converged"], ensembles["rti"]) if sensitive else "None.\n"))
+    (out / "nmpc_quality.md").write_text(text)
+    print(text, end="")
     print(f"table in {out / 'nmpc_quality.md'}")
 
 

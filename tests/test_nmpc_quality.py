@@ -1,0 +1,82 @@
+"""``studies/nmpc_quality.py`` (issue 14, item 2): the ensembles it judges chaotic cases by perturb nothing
+but the weight on bit, by a millionth at most, and its screening and comparison apply the issue's bounds."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from workbench import study
+from workbench.sim.scenarios import get_scenario
+
+_SPEC = importlib.util.spec_from_file_location(
+    "nmpc_quality", Path(__file__).resolve().parents[1] / "studies" / "nmpc_quality.py")
+quality = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(quality)
+
+pytestmark = pytest.mark.timeout(60)
+
+
+def _plan(tmp_path, scheme, scenario, samples):
+    path = tmp_path / f"{scheme}-{samples}.toml"
+    path.write_text(quality.study_text(scheme, scenario, samples))
+    return study.plan(study.load(path))
+
+
+def test_the_ensembles_perturb_only_the_weight_on_bit_by_a_millionth(tmp_path):
+    nominal = get_scenario("phase2-stick-slip").config()
+    cases = _plan(tmp_path, "converged", "phase2-stick-slip", 8)
+    assert len(cases) == 3 * 2 * 8  # the fidelity study's plants x its NMPC controllers x the samples
+    wobs = set()
+    for case in cases:
+        scenario = dict(case.config["scenario"])
+        wob = scenario.pop("wob")
+        assert scenario == {k: v for k, v in nominal.items() if k != "wob"}
+        assert 0.0 < abs(wob / nominal["wob"] - 1.0) <= quality.PERTURBATION
+        assert case.config["controller"]["settings"] == {"scheme": "converged"}
+        wobs.add(wob)
+    assert len(wobs) == 8
+    # the screening's runs are the first half of a 16-run ensemble: the script reuses them
+    assert {c.id for c in cases} <= {c.id for c in _plan(tmp_path, "converged", "phase2-stick-slip", 16)}
+
+
+def test_the_spread_is_a_fraction_of_each_bound():
+    runs = [{"ssi": 1.0, "stick_fraction": 0.10, "tracking_rms": 2.0},
+            {"ssi": 1.01, "stick_fraction": 0.105, "tracking_rms": 2.2}]
+    assert quality.spread(runs) == pytest.approx({"ssi": 0.5, "stick_fraction": 0.5, "tracking_rms": 1.0})
+    quiet = [{"ssi": 0.0, "stick_fraction": 0.0, "tracking_rms": t} for t in (1e-6, 5e-5)]
+    assert quality.spread(quiet)["tracking_rms"] == 0.0  # both below the floor: solver noise
+
+
+def test_ensembles_are_judged_by_the_confidence_interval_of_their_means():
+    tight = np.array([1.0, 1.001, 0.999, 1.0005, 0.9995])
+    # a difference of 0.005 known to within about 0.001: shown within 0.02, shown outside 0.002
+    assert quality.judge(tight, tight + 0.005, 0.02)[0] == "shown"
+    assert quality.judge(tight, tight + 0.005, 0.002)[0] == "outside"
+    # the same means, spread a hundred times wider: five runs cannot tell
+    wide = 1.0 + 100.0 * (tight - 1.0)
+    answer, (low, high) = quality.judge(wide, wide + 0.005, 0.02)
+    assert answer == "not resolved, mean inside" and low < -0.02 and high > 0.02
+    # the Welch interval of two samples of equal size and spread: ± t(0.975, dof) · s · sqrt(2 / n)
+    half = stats.t.ppf(0.975, 8) * np.std(wide, ddof=1) * np.sqrt(2 / 5)
+    assert (low, high) == pytest.approx((0.005 - half, 0.005 + half), rel=1e-12)
+    # no spread in either (a stick fraction of 0 throughout): the difference itself
+    assert quality.judge(np.zeros(4), np.zeros(4), 0.01) == ("shown", (0.0, 0.0))
+
+
+def test_a_case_is_within_the_bounds_only_if_every_metric_is_shown_within():
+    def ensemble(ssi, stick, tracking, scale):
+        return [{"ssi": ssi + d, "stick_fraction": stick + d / 10, "tracking_rms": tracking * (1 + d)}
+                for d in scale * np.array([-1.0, -0.5, 0.0, 0.5, 1.0])]
+
+    key = ("two-dof", "multi-dof", "phase2-stick-slip")
+    near = quality.ensemble_table({key: ensemble(1.08, 0.12, 5.0, 1e-3)}, {key: ensemble(1.085, 0.122, 5.1, 1e-3)})
+    assert "1 within the bounds, 0 not resolved, 0 outside" in near
+    wide = quality.ensemble_table({key: ensemble(1.08, 0.12, 5.0, 0.05)}, {key: ensemble(1.085, 0.122, 5.1, 0.05)})
+    assert "0 within the bounds, 1 not resolved, 0 outside" in wide
+    far = quality.ensemble_table({key: ensemble(1.08, 0.12, 5.0, 1e-3)}, {key: ensemble(1.08, 0.15, 5.0, 1e-3)})
+    assert "0 within the bounds, 0 not resolved, 1 outside" in far and "1 of 1 with the same verdict" in far
