@@ -212,7 +212,7 @@ def _ensembles(out: Path, scheme: str, keys: list, samples: int, jobs: int) -> d
         run_cases(spec, out, jobs=jobs, cases=cases)
     groups = _samples(out)
     missing = [k for k in keys if len(groups.get(k, [])) < samples]
-    failed = [k for k in keys for r in groups.get(k, []) if r["status"] != "ok"]
+    failed = [k for k in keys for r in groups.get(k, [])[:samples] if r["status"] != "ok"]
     if missing or failed:
         raise SystemExit(f"{out}: runs missing or failed for {(missing + failed)[0]}: see {out}/cases")
     return {k: groups[k][:samples] for k in keys}
