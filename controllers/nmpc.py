@@ -66,6 +66,8 @@ SOLVERS = {
                                             "max_iter": 200}}),
 }
 _ITERATIONS = {"ipopt": "ipopt.max_iter", "sqp": "max_iter"}
+#: The options ``nlp_tolerance`` sets, per solver (its default, None, keeps those of :data:`SOLVERS`).
+_TOLERANCES = {"ipopt": ("ipopt.tol", "ipopt.acceptable_tol"), "sqp": ("tol_pr", "tol_du")}
 
 #: Settings and defaults (units: :func:`controllers.nmpc_setup.build_nmpc`); None = derived.
 NMPC_DEFAULTS = {
@@ -78,7 +80,7 @@ NMPC_DEFAULTS = {
     "torque_rate_limit": DriveLimits.torque_rate_limit, "voltage_limit": DriveLimits.voltage_limit,
     "current_time_constant": DriveLimits.current_time_constant, "scheme": "rti", "qp_solver": "daqp",
     "rti_iterations": 20, "rti_tolerance": 1e-6, "backend": "python",
-    "solver": "ipopt", "max_iter": 300, "deadline": None,
+    "solver": "ipopt", "max_iter": 300, "nlp_tolerance": None, "deadline": None,
     "estimator": "true", "fallback": "soft-speed",
     "ekf_sigma_speed": 0.1, "ekf_sigma_torque": 1000.0, "ekf_sigma_current": 50.0, "ekf_sigma_mwd": 0.2,
     "ekf_sigma_bit": 2000.0, "ekf_sigma_td": 500.0, "ekf_sigma_disturbance": 500.0,
@@ -186,6 +188,8 @@ class Nmpc:
         nlp = {"x": ca.vertcat(*w), "f": cost, "g": ca.vertcat(*g), "p": ca.vertcat(x0, r, u_last, dist)}
         plugin, options = SOLVERS[s["solver"]]
         options = {**options, "expand": True, _ITERATIONS[s["solver"]]: int(s["max_iter"])}
+        if s["nlp_tolerance"] is not None:
+            options.update(dict.fromkeys(_TOLERANCES[s["solver"]], s["nlp_tolerance"]))
         self.solver = ca.nlpsol("nmpc", plugin, nlp, options)
         self._nlp = nlp
 

@@ -29,7 +29,8 @@ Settings (``--set controller.KEY=VALUE``; SI units):
   along the prediction, :mod:`controllers.rti`, solved by ``qp_solver``: one of
   :data:`controllers.rti.QP_SOLVERS`; another follows while one moves the plan by more than
   ``rti_tolerance``·T_s, up to ``rti_iterations`` a sample) or ``converged`` (the NLP solved each sample by ``solver``,
-  ipopt | sqp, up to ``max_iter`` (>= 0) iterations). A solver or QP solver whose plug-in the installed
+  ipopt | sqp, up to ``max_iter`` (>= 0) iterations, to ``nlp_tolerance`` (> 0; default the solver's:
+  IPOPT 1e-8, sqp 1e-6)). A solver or QP solver whose plug-in the installed
   CasADi lacks is refused. ``deadline`` [s] or none: a slower sample counts as failed (real-time
   emulation, not deterministic).
 - ``estimator`` (true | ekf) and the EKF's ``ekf_sigma_*`` (speed [rad/s],
@@ -168,6 +169,8 @@ def _validated(settings: dict) -> dict:
         raise ConfigError(f"controller.estimator = {s['estimator']!r}: unknown; expected one of {', '.join(ESTIMATORS)}")
     require_integer("controller.rti_iterations", s["rti_iterations"], 1)
     require_integer("controller.max_iter", s["max_iter"], 0)
+    if s["nlp_tolerance"] is not None:
+        s["nlp_tolerance"] = require_positive("controller.nlp_tolerance", s["nlp_tolerance"])
     if s["deadline"] is not None and s["deadline"] != "none":
         s["deadline"] = require_positive("controller.deadline", s["deadline"])
     else:

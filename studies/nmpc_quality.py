@@ -24,6 +24,10 @@ agree. The script finds those cases and judges them by ensembles:
    (:func:`scipy.stats.ttest_ind`) lies inside it, *outside* when the interval lies beyond it, and *not
    resolved* otherwise — the ensembles are then too small to tell. The verdicts compare the ensembles'
    mean ssi with 0.15.
+3. **The reference against itself.** Each sensitive case is run :data:`ENSEMBLE_SAMPLES` more times with the
+   converged scheme at IPOPT :data:`REFERENCE_TOLERANCE` (``controller.nlp_tolerance``; into
+   ``OUT/ensemble-converged-1e-10``) on the same draws, and judged against the default converged ensemble
+   by the same bounds: how precisely the reference itself defines these closed loops' statistics.
 
 Every run is a case of a study: interrupted, the script resumes where it stopped.
 """
@@ -59,19 +63,24 @@ PERTURBATION = 1e-6
 SCREEN_SAMPLES = 8
 #: Runs of a sensitive case with each scheme (the screening's runs are the first half of the iteration's).
 ENSEMBLE_SAMPLES = 16
+#: IPOPT's tolerance for the reference's own ensembles on the sensitive cases (its default is 1e-8): how far the
+#: converged scheme's closed loop moves when its solves are made tighter, against the same bounds.
+REFERENCE_TOLERANCE = 1e-10
 #: The fraction of a bound the screening's spread must reach for a case to be judged by ensembles.
 SENSITIVE = 0.5
 
 
-def study_text(scheme: str, scenario: str | None = None, samples: int = 0) -> str:
-    """The fidelity study's plants and scenarios with its NMPC controllers, all at ``scheme``; with
-    ``scenario`` and ``samples``, that scenario alone, its WOB drawn ``samples`` times within
-    ±:data:`PERTURBATION`."""
+def study_text(scheme: str, scenario: str | None = None, samples: int = 0, tolerance: float | None = None) -> str:
+    """The fidelity study's plants and scenarios with its NMPC controllers, all at ``scheme`` (and, if given,
+    ``controller.nlp_tolerance``); with ``scenario`` and ``samples``, that scenario alone, its WOB drawn
+    ``samples`` times within ±:data:`PERTURBATION`."""
     text = FIDELITY.read_text()
-    head = text.split("[[controllers]]")[0].replace('name = "fidelity"', f'name = "nmpc-quality-{scheme}"', 1)
+    name = f"nmpc-quality-{scheme}" + ("" if tolerance is None else f"-{tolerance:g}")
+    head = text.split("[[controllers]]")[0].replace('name = "fidelity"', f'name = "{name}"', 1)
     designs = [c.get("design") for c in tomllib.loads(text)["controllers"] if c["name"] == "nmpc"]
+    extra = "" if tolerance is None else f', "nlp_tolerance" = {tolerance!r}'
     tables = [f'[[controllers]]\nname = "nmpc"\n' + (f'design = "{d}"\n' if d else "")
-              + f'set = {{ "scheme" = "{scheme}" }}\n' for d in designs]
+              + f'set = {{ "scheme" = "{scheme}"{extra} }}\n' for d in designs]
     if scenario is None:
         return head + "\n".join(tables)
     wob_kn = get_scenario(scenario).wob / 1e3
@@ -170,12 +179,14 @@ def judge(x: np.ndarray, y: np.ndarray, bound: float) -> tuple[str, tuple[float,
     return f"not resolved, mean {'inside' if inside else 'outside'}", (low, high)
 
 
-def ensemble_table(converged: dict, rti: dict) -> str:
-    """The ensembles' comparison: each metric's means and ranges, the difference of the means with its
-    Welch 95 % interval, and :func:`judge`'s answer; a case is within the bounds if every metric is
-    shown within, outside if one is outside, else not resolved."""
-    lines = ["| designed on | run on | scenario | runs | metric | converged: mean (range) | rti: mean (range) "
-             "| rti − converged [95 % CI] | within bound |", "|---|---|---|---:|---|---:|---:|---:|:---|"]
+def ensemble_table(converged: dict, rti: dict, names: tuple[str, str] = SCHEMES) -> str:
+    """The ensembles' comparison (``rti`` against ``converged``, called ``names`` in the table): each metric's
+    means and ranges, the difference of the means with its Welch 95 % interval, and :func:`judge`'s answer;
+    a case is within the bounds if every metric is shown within, outside if one is outside, else not
+    resolved."""
+    first, second = names
+    lines = [f"| designed on | run on | scenario | runs | metric | {first}: mean (range) | {second}: mean (range) "
+             f"| {second} − {first} [95 % CI] | within bound |", "|---|---|---|---:|---|---:|---:|---:|:---|"]
     counts = {"within the bounds": 0, "not resolved": 0, "outside": 0}
     same = 0
     for key in sorted(converged):
@@ -201,12 +212,13 @@ def ensemble_table(converged: dict, rti: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _ensembles(out: Path, scheme: str, keys: list, samples: int, jobs: int) -> dict:
-    """Run ``samples`` perturbed runs of each case in ``keys`` with ``scheme`` into ``out``; their metrics."""
+def _ensembles(out: Path, scheme: str, keys: list, samples: int, jobs: int, tolerance: float | None = None) -> dict:
+    """Run ``samples`` perturbed runs of each case in ``keys`` with ``scheme`` (at ``nlp_tolerance`` =
+    ``tolerance`` if given) into ``out``; their metrics."""
     out.mkdir(parents=True, exist_ok=True)
     for scenario in sorted({k[2] for k in keys}):
         path = out / f"{scenario}-{samples}.toml"
-        path.write_text(study_text(scheme, scenario, samples))
+        path.write_text(study_text(scheme, scenario, samples, tolerance))
         spec = study.load(path)
         cases = [c for c in study.plan(spec) if (c.design, c.plant, c.scenario) in keys]
         run_cases(spec, out, jobs=jobs, cases=cases)
@@ -240,12 +252,18 @@ def main() -> None:
     # the iteration's ensembles extend its screening runs (the same first draws), in the same folder
     ensembles = {s: _ensembles(out / ("screen" if s == "rti" else f"ensemble-{s}"), s, sensitive, ENSEMBLE_SAMPLES,
                                args.jobs) for s in SCHEMES}
+    tight = _ensembles(out / f"ensemble-converged-{REFERENCE_TOLERANCE:g}", "converged", sensitive, ENSEMBLE_SAMPLES,
+                       args.jobs, REFERENCE_TOLERANCE)
+    tight_name = f"converged at {REFERENCE_TOLERANCE:g}"
     text = (f"# The real-time iteration against the converged scheme\n\nEvery NMPC case of {FIDELITY.name} "
             f"(`python studies/nmpc_quality.py --out {args.out}`).\n\n## One run of each scheme "
             f"(converged / rti in each cell)\n\n{table(results['converged'], results['rti'])}\n"
             f"## Screening: {SCREEN_SAMPLES} more runs of the iteration, the WOB within ±{PERTURBATION:g}\n\n"
             f"{screening}\n## The sensitive cases by ensembles of {ENSEMBLE_SAMPLES} runs of each scheme\n\n"
-            + (ensemble_table(ensembles["converged"], ensembles["rti"]) if sensitive else "None.\n"))
+            + (ensemble_table(ensembles["converged"], ensembles["rti"]) if sensitive else "None.\n")
+            + f"\n## The reference against itself: the converged scheme at IPOPT {REFERENCE_TOLERANCE:g} against its "
+            f"default, on the same draws\n\n"
+            + (ensemble_table(ensembles["converged"], tight, ("converged", tight_name)) if sensitive else "None.\n"))
     (out / "nmpc_quality.md").write_text(text)
     print(text, end="")
     print(f"table in {out / 'nmpc_quality.md'}")
