@@ -58,6 +58,8 @@ CASES = [
     (["--controller", "nmpc", "--set", "controller.scheme=sqp-rti"], ["controller.scheme", "sqp-rti", "converged, rti"]),
     (["--controller", "nmpc", "--set", "controller.qp_solver=gurobi"], ["controller.qp_solver", "gurobi", "daqp"]),
     (["--controller", "nmpc", "--set", "controller.rti_iterations=0"], ["controller.rti_iterations", "0", "integer >= 1"]),
+    (["--controller", "nmpc", "--set", "controller.scheme=converged", "--set", "controller.nlp_tolerance=0"],
+     ["controller.nlp_tolerance", "0", "> 0"]),
     (["--controller", "nmpc", "--set", "controller.rti_tolerance=-1"], ["controller.rti_tolerance", "-1"]),
     (["--controller", "nmpc", "--set", "controller.estimator=ukf"], ["controller.estimator", "ukf", "ekf"]),
     (["--controller", "nmpc", "--set", "controller.fallback=open-loop"], ["controller.fallback", "open-loop"]),

@@ -243,3 +243,28 @@ def test_a_deadline_shorter_than_every_iteration_counts_every_sample_and_runs_on
     assert metrics["deadline_misses"] == n
     assert metrics["nmpc_failures_startup"] + metrics["nmpc_failures"] == n
     assert set(result.log["source"]) == {"fallback soft-speed"}
+
+
+def test_nlp_tolerance_sets_the_converged_schemes_precision():
+    """``controller.nlp_tolerance`` reaches IPOPT: one converged solve from a sliding state at 1e-12 gives the RTI's
+    fixed point at that sample (a separate method: condensed Gauss–Newton QPs iterated to rest) within 5.2e-9 of the
+    largest command (bound 5e-8), at 1e-4 only within 3.8e-4 (asserted worse than 1e-5); left unset it is IPOPT's
+    default 1e-8, the same solve as at 1e-8 (2.6e-6, 13 iterations, both)."""
+    nmpc = _controller("two-dof")
+    m = nmpc.model
+    x, u = m.steady_state(0.6 * SCENARIO.omega_d)
+    fixed_point, _, _ = _iterated(nmpc, x, u, SCENARIO.omega_d)
+    plant = plants.build_plant("two-dof", SCENARIO.phase)
+    errors, iterations = {}, {}
+    for tolerance in (None, 1e-4, 1e-8, 1e-12):
+        settings = {"scheme": "converged"} | ({} if tolerance is None else {"nlp_tolerance": tolerance})
+        converged = build_controller("nmpc", plant, SCENARIO, settings)
+        converged.applied = u
+        info = {}
+        _, ok = converged._solve(x, SCENARIO.omega_d, info)
+        assert ok, info["status"]
+        errors[tolerance] = np.max(np.abs(converged.plan - fixed_point)) / np.max(np.abs(fixed_point))
+        iterations[tolerance] = info["iterations"]
+    assert errors[1e-12] < 5e-8
+    assert errors[1e-4] > 1e-5
+    assert errors[None] == errors[1e-8] and iterations[None] == iterations[1e-8]
