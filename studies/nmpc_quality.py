@@ -27,7 +27,8 @@ agree. The script finds those cases and judges them by ensembles:
 3. **The reference against itself.** Each sensitive case is run :data:`ENSEMBLE_SAMPLES` more times with the
    converged scheme at IPOPT :data:`REFERENCE_TOLERANCE` (``controller.nlp_tolerance``; into
    ``OUT/ensemble-converged-1e-10``) on the same draws, and judged against the default converged ensemble
-   by the same bounds: how precisely the reference itself defines these closed loops' statistics.
+   by the same bounds: how precisely the reference itself defines these closed loops' statistics; and the
+   iteration's ensembles against those.
 
 Every run is a case of a study: interrupted, the script resumes where it stopped.
 """
@@ -263,7 +264,9 @@ def main() -> None:
             + (ensemble_table(ensembles["converged"], ensembles["rti"]) if sensitive else "None.\n")
             + f"\n## The reference against itself: the converged scheme at IPOPT {REFERENCE_TOLERANCE:g} against its "
             f"default, on the same draws\n\n"
-            + (ensemble_table(ensembles["converged"], tight, ("converged", tight_name)) if sensitive else "None.\n"))
+            + (ensemble_table(ensembles["converged"], tight, ("converged", tight_name)) if sensitive else "None.\n")
+            + f"\n## The iteration against the reference at IPOPT {REFERENCE_TOLERANCE:g}\n\n"
+            + (ensemble_table(tight, ensembles["rti"], (tight_name, "rti")) if sensitive else "None.\n"))
     (out / "nmpc_quality.md").write_text(text)
     print(text, end="")
     print(f"table in {out / 'nmpc_quality.md'}")
