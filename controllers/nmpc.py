@@ -79,7 +79,7 @@ NMPC_DEFAULTS = {
     "friction_smoothing": 0.1, "torque_limit": DriveLimits.torque_limit,
     "torque_rate_limit": DriveLimits.torque_rate_limit, "voltage_limit": DriveLimits.voltage_limit,
     "current_time_constant": DriveLimits.current_time_constant, "scheme": "rti", "qp_solver": "daqp",
-    "rti_iterations": 20, "rti_tolerance": 1e-6, "backend": "python",
+    "rti_iterations": 20, "rti_tolerance": 1e-6, "rti_globalization": "none", "backend": "python",
     "solver": "ipopt", "max_iter": 300, "nlp_tolerance": None, "deadline": None,
     "estimator": "true", "fallback": "soft-speed",
     "ekf_sigma_speed": 0.1, "ekf_sigma_torque": 1000.0, "ekf_sigma_current": 50.0, "ekf_sigma_mwd": 0.2,

@@ -76,6 +76,9 @@ def exportable(settings: dict, whole_sample: bool = True) -> str | None:
         return (f"controller.qp_solver = {settings['qp_solver']!r}: the export builds on "
                 f"{', '.join(CODEGEN_QP_SOLVERS)} (its C interface and static library come with CasADi); expected "
                 f"controller.qp_solver = {CODEGEN_QP_SOLVERS[0]}")
+    if settings["rti_globalization"] != "none":
+        return (f"controller.rti_globalization = {settings['rti_globalization']!r}: the exported iteration takes "
+                "every QP's plan whole; expected controller.rti_globalization = none")
     if not whole_sample:
         return None
     if settings["deadline"] not in (None, "none"):

@@ -28,7 +28,9 @@ Settings (``--set controller.KEY=VALUE``; SI units):
 - ``scheme``: ``rti`` (default: real-time iterations, each a condensed QP with the friction linearised
   along the prediction, :mod:`controllers.rti`, solved by ``qp_solver``: one of
   :data:`controllers.rti.QP_SOLVERS`; another follows while one moves the plan by more than
-  ``rti_tolerance``·T_s, up to ``rti_iterations`` a sample) or ``converged`` (the NLP solved each sample by ``solver``,
+  ``rti_tolerance``·T_s, up to ``rti_iterations`` a sample; ``rti_globalization``: ``none`` (default, every
+  QP's plan taken whole) or ``trust-region`` (each step judged by the NLP's objective, :mod:`controllers.rti`;
+  backend python only)) or ``converged`` (the NLP solved each sample by ``solver``,
   ipopt | sqp, up to ``max_iter`` (>= 0) iterations, to ``nlp_tolerance`` (> 0; default the solver's:
   IPOPT 1e-8, sqp 1e-6)). A solver or QP solver whose plug-in the installed
   CasADi lacks is refused. ``deadline`` [s] or none: a slower sample counts as failed (real-time
@@ -58,7 +60,7 @@ from controllers.industrial import INDUSTRIAL, build_industrial
 from controllers.nmpc import NMPC_DEFAULTS, SCHEMES, SOLVERS, Nmpc
 from controllers.prediction import PredictionModel
 from controllers.nmpc_export import BACKENDS, exportable, require_tools
-from controllers.rti import QP_SOLVERS, missing_qp_plugin
+from controllers.rti import GLOBALIZATIONS, QP_SOLVERS, missing_qp_plugin
 from plants.catalog import PLANTS
 from plants.friction import FrictionLaw
 from plants.rom import RomPlant, balanced_channels, reduce_plant
@@ -156,6 +158,9 @@ def _validated(settings: dict) -> dict:
     if s["scheme"] not in SCHEMES:
         raise ConfigError(f"controller.scheme = {s['scheme']!r}: unknown; expected one of {', '.join(SCHEMES)}")
     _require_solver(s, "qp_solver", QP_SOLVERS, _missing_qp_plugins, s["scheme"] == "rti")
+    if s["rti_globalization"] not in GLOBALIZATIONS:
+        raise ConfigError(f"controller.rti_globalization = {s['rti_globalization']!r}: unknown; expected one of "
+                          f"{', '.join(GLOBALIZATIONS)}")
     _require_solver(s, "solver", SOLVERS, _missing_plugins, s["scheme"] == "converged")
     if s["backend"] not in BACKENDS:
         raise ConfigError(f"controller.backend = {s['backend']!r}: unknown; expected one of {', '.join(BACKENDS)}")

@@ -28,6 +28,19 @@ friction back. Each sample:
 While an iteration moves the plan by more than ``rti_tolerance``·T_n, another follows, linearised along the
 new plan, up to ``rti_iterations``.
 
+**Globalisation** (``rti_globalization``). With ``none`` every QP's plan is taken whole. Where the bit is about
+to stick or break away the friction's slope along the prediction reaches ~10⁵ N·m·s/rad, valid over a few
+hundredths of a rad/s, and full steps can cycle: with the 2-DOF predicting the 200-DOF in phase-2 stick–slip,
+16 samples in 2000 ran to the 20-iteration limit, their first move 0.20 T_n (median; up to 1.1 T_n) from the
+NLP's optimum (IPOPT to 1e-10 started from the iteration's plan), where every other sample checked was within
+2.4e-7 T_n (measured 2026-12-18; docs/guide/nmpc.md). With ``trust-region`` each step is judged by the NLP's own objective as a function of the
+plan (:func:`_merit`: the cost along the nonlinear prediction, the voltage slack at its best): the ratio ρ of
+the objective's decrease to the QP's predicted one accepts the step (ρ >= :data:`TRUST_ACCEPT`) or rejects it
+and re-solves the same QP with every command within r of the current plan (rows of the QP: r = a quarter of the
+rejected step), widening r after a good step that reached it. The first step has no bound, so where full
+steps decrease the objective the iterates are the full-step ones. Stopping: a step below the tolerance, a
+trust region shrunk below it, or the iteration limit (the best plan so far is kept).
+
 Iterated at one state, it converges to the converged NMPC's solution: where the linearisation point is the
 QP's own solution, the QP's optimality conditions are the NLP's (the Gauss–Newton Hessian, which leaves out
 the friction's curvature, changes how fast the iterations get there, not where they stop);
@@ -47,7 +60,15 @@ from numba import njit
 from controllers.prediction import PredictionModel
 from plants.validation import ConfigError
 
-__all__ = ["QP_SOLVERS", "VOLTAGE_SLACK_COST", "Condensed", "RealTimeIteration", "missing_qp_plugin"]
+__all__ = ["QP_SOLVERS", "VOLTAGE_SLACK_COST", "GLOBALIZATIONS", "TRUST_ACCEPT", "Condensed", "RealTimeIteration",
+           "missing_qp_plugin"]
+
+#: ``rti_globalization``: ``none`` takes every QP's plan whole, ``trust-region`` judges each by the NLP's objective.
+GLOBALIZATIONS = ("none", "trust-region")
+#: The trust region accepts a step whose objective decrease is at least this fraction of the QP's prediction; it
+#: widens (×2) after one whose ratio exceeds :data:`TRUST_WIDEN` and that reached the bound, and a rejected step
+#: bounds the next within :data:`TRUST_SHRINK` of its length.
+TRUST_ACCEPT, TRUST_WIDEN, TRUST_SHRINK = 0.1, 0.75, 0.25
 
 #: The voltage limit's slack σ >= 0 (dc-motor drive; |V_k| <= V_max·(1 + σ) at every node): its cost
 #: (linear, quadratic) = ρ·σ + ρ₂·σ², in the objective's units. An exact penalty: where the hard limit can be met,
@@ -257,6 +278,37 @@ def _qp_data(y0, Y, guess, r, u_last, tn, weights, limits, has_voltage, H, g, At
             lba[n + k], uba[n + k] = (-vmax - base[2, k]) / vmax, (vmax - base[2, k]) / vmax
 
 
+@njit(cache=True)
+def _merit(y_free, u_maps, f_maps, U, fr, r, u_last, tn, weights, limits, has_voltage):
+    """The NLP's objective (:meth:`controllers.nmpc.Nmpc._build_nlp`) as a function of the commands U [N·m] alone,
+    its states, floor slacks and voltage slack at their best for U: the outputs y_i = y_free[i] + u_maps[i+1]·U +
+    f_maps[i+1]·F along the rollout's friction F = ``fr``, the tracking, rate and floor costs, and the voltage slack
+    σ = max(0, max_k |V_k|/V_max − 1) at its cost :data:`VOLTAGE_SLACK_COST` (dc-motor drive)."""
+    n = U.shape[0]
+    wb, wt, wr, wf, floor = weights[0], weights[1], weights[2], weights[3], weights[4]
+    scale = max(abs(r), 1.0)
+    total, excess, previous = 0.0, 0.0, u_last
+    y = np.zeros(3)
+    for k in range(n):
+        for i in range(3):
+            acc = y_free[i, k]
+            for j in range(k + 1):
+                acc += u_maps[i + 1, k, j] * U[j]
+            for j in range(n):
+                acc += f_maps[i + 1, k, j] * fr[j]
+            y[i] = acc
+        short = max(0.0, floor * r - y[0])
+        move = (U[k] - previous) / tn
+        total += (wb * ((y[0] - r) / scale) ** 2 + wt * ((y[1] - r) / scale) ** 2 + wr * move * move
+                  + wf * (short / scale) ** 2)
+        previous = U[k]
+        if has_voltage:
+            excess = max(excess, abs(y[2]) / limits[3] - 1.0)
+    if excess > 0.0:
+        total += VOLTAGE_SLACK_COST[0] * excess + VOLTAGE_SLACK_COST[1] * excess * excess
+    return total
+
+
 def _bound(qp: ca.Function, arguments: dict, results: dict) -> tuple:
     """``qp``'s evaluation buffer with its arguments and results bound to numpy arrays (shared with CasADi
     without copies): (buffer, evaluate)."""
@@ -324,6 +376,7 @@ class RealTimeIteration:
         s = settings
         self.model, self.n, self.tn = model, n, torque_scale
         self.iterations, self.tolerance = s["rti_iterations"], s["rti_tolerance"] * torque_scale
+        self.trust_region = s["rti_globalization"] == "trust-region"
         self.c = Condensed.of(model, n)
         self.weights = np.array([s["weight_bit"], s["weight_td"], s["weight_rate"], s["weight_floor"],
                                  s["speed_floor"]])
@@ -375,6 +428,13 @@ class RealTimeIteration:
                        m.t_static, m.t_coulomb, m.gamma, m.eps, phi, fr, slope)
         return phi, fr, slope, bad
 
+    def merit(self, x_hat: np.ndarray, r: float, u_last: float, disturbance: float, U: np.ndarray) -> float:
+        """The NLP's objective at commands U [N·m] from x̂ along the nonlinear prediction (:func:`_merit`)."""
+        q, y_free = self.free_parts(x_hat, disturbance)
+        fr = self.trajectory(q, U)[1]
+        return _merit(y_free, self.c.u, self.c.f, np.ascontiguousarray(U, dtype=float), fr, r, u_last, self.tn,
+                      self.weights, self.limits, self.c.has_voltage)
+
     def _prepare_data(self, x_hat, r, u_last, disturbance, guess) -> int:
         """The QP's data of this sample in the shared arrays: rollout along ``guess``, condensing, cost and rows.
         Returns the number of rollout nodes whose implicit friction solve hit its iteration limit."""
@@ -387,10 +447,11 @@ class RealTimeIteration:
                  self.H, self.g, self.At, self.lba, self.uba)
         return unconverged
 
-    def _iteration(self, x_hat, r, u_last, disturbance, guess) -> tuple:
+    def _iteration(self, x_hat, r, u_last, disturbance, guess, radius: float = math.inf) -> tuple:
         """One iteration from the warm start in ``z0``/``lam_*0``, its solution in ``z``/``lam_*``: (plan [N·m],
-        its largest change from ``guess`` [N·m], ok, the QP's status, unconverged rollout nodes). By the numba
-        kernels and the QP's CasADi interface, or by :attr:`function` (the same iteration as one CasADi Function,
+        its largest change from ``guess`` [N·m], ok, the QP's status, unconverged rollout nodes), every command
+        within ``radius`` [N·m] of ``guess`` (the trust region; rows of the QP). By the numba kernels and the QP's
+        CasADi interface, or by :attr:`function` (the same iteration as one CasADi Function,
         :func:`controllers.rti_codegen.iteration_function`, evaluated by CasADi's virtual machine) if it is set."""
         if self.function is not None:
             out = self.function(x_hat, r, u_last, disturbance, guess, self.z0, self.lam_x0, self.lam_a0)
@@ -398,6 +459,10 @@ class RealTimeIteration:
             ok = bool(float(out[5]))
             return np.asarray(out[3]).ravel(), float(out[4]), ok, "vm: " + ("solved" if ok else "failed"), int(float(out[6]))
         bad = self._prepare_data(x_hat, r, u_last, disturbance, guess)
+        if radius < math.inf:
+            n = self.n
+            self.lba[:n] = np.maximum(self.lba[:n], (guess - radius - u_last) / self.tn)
+            self.uba[:n] = np.maximum(np.minimum(self.uba[:n], (guess + radius - u_last) / self.tn), self.lba[:n])
         self.evaluate()
         stats = self.buffer.stats()
         ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(self.z)))
@@ -408,22 +473,43 @@ class RealTimeIteration:
         plan = u_last + self.tn * np.cumsum(self.z)
         return plan, float(np.max(np.abs(plan - guess))), ok, status, bad
 
+    def _predicted_decrease(self, u_last: float, guess: np.ndarray) -> float:
+        """The QP's objective at ``guess`` [N·m] less at its solution ``z``: the decrease it predicts (>= 0)."""
+        zg = np.diff(np.concatenate([[u_last], guess])) / self.tn
+        z = self.z
+        return float(0.5 * zg @ self.H @ zg + self.g @ zg - (0.5 * z @ self.H @ z + self.g @ z))
+
     def step(self, x_hat: np.ndarray, r: float, u_last: float, disturbance: float, info: dict) -> np.ndarray | None:
         """The plan U [N·m] of this sample, or None when a QP fails. The first iteration is linearised along the
         shifted previous plan; while an iteration moves the plan by more than ``rti_tolerance``·T_n, another
         follows, linearised along its plan, up to ``rti_iterations`` in all. ``info`` gets the QP's status,
         the iterations taken, the time [s] (rollouts, condensing and QPs) and ``friction_unconverged``, the
-        rollout nodes whose friction solve hit its iteration limit (their last iterate is used)."""
+        rollout nodes whose friction solve hit its iteration limit (their last iterate is used). With the trust
+        region a step the NLP's objective does not confirm is rejected and its QP solved again closer to the
+        plan (a rejected step counts as an iteration; the module's docstring)."""
         n = self.n
         start = time.perf_counter()
         guess = self.plan if self.plan is not None else np.full(n, u_last)
         unconverged, taken, ok, status = 0, 0, False, ""
+        radius = math.inf
+        merit = self.merit(x_hat, r, u_last, disturbance, guess) if self.trust_region else 0.0
         while taken < self.iterations:
-            plan, change, ok, status, bad = self._iteration(x_hat, r, u_last, disturbance, guess)
+            plan, change, ok, status, bad = self._iteration(x_hat, r, u_last, disturbance, guess, radius)
             unconverged += bad
             taken += 1
             if not ok:
                 break
+            if self.trust_region and change > self.tolerance:
+                trial = self.merit(x_hat, r, u_last, disturbance, plan)
+                predicted = self._predicted_decrease(u_last, guess)
+                if merit - trial < TRUST_ACCEPT * predicted:
+                    radius = TRUST_SHRINK * change  # rejected: the same QP again, its plan closer to this one
+                    if radius <= self.tolerance:
+                        break
+                    continue
+                if merit - trial > TRUST_WIDEN * predicted and change >= radius * (1.0 - 1e-9):
+                    radius *= 2.0
+                merit = trial
             guess = plan
             if change <= self.tolerance:
                 break

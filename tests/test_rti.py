@@ -14,7 +14,7 @@ from scipy.optimize import brentq
 import plants
 from controllers import build_controller
 from controllers.nmpc import SOLVERS
-from controllers.rti import _condense
+from controllers.rti import GLOBALIZATIONS, _condense
 from workbench.analysis.metrics import all_metrics
 from workbench.sim.loop import simulate
 from workbench.sim.scenarios import get_scenario
@@ -268,3 +268,99 @@ def test_nlp_tolerance_sets_the_converged_schemes_precision():
     assert errors[1e-12] < 5e-8
     assert errors[1e-4] > 1e-5
     assert errors[None] == errors[1e-8] and iterations[None] == iterations[1e-8]
+
+
+#: A sample where full steps cycle: the 2-DOF's state [x̂] and last command [N·m] at t = 88.6 s of phase-2 stick–slip
+#: on the 200-DOF (the bit about to stick), and the plan of the sample before, shifted, that the iteration starts
+#: from [N·m] (recorded 2026-12-18 from a closed loop of the 2-DOF predicting the 200-DOF).
+CYCLING_STATE = ([8.112244976734363, -24.334147271988464, 42.40122061817412, 137.68334042217296], 8630.379212522248)
+CYCLING_GUESS = np.array([18630.379212523025, 28630.379212523512, 38630.37921252334, 48630.37921252288, 58630.37921252305,
+    60000.00000000025, 59999.99999999998, 60000.00000000012, 59999.999999999796, 59999.99999999987,
+    59999.999999999745, 60000.00000000005, 59999.999999999665, 60000.00000000008, 60000.000000000065,
+    60000.00000000007, 60000.00000000028, 60000.000000000415, 60000.00000000002, 59999.999999999876,
+    60000.00000000004, 60000.000000000065, 60000.00000000007, 60000.00000000013, 60000.00000000016,
+    60000.00000000002, 60000.000000000015, 58104.429604373036, 50297.1403112043, 40528.82995214239,
+    30992.39671134603, 22693.217782934058, 15942.585481723765, 10745.004071863683, 6960.654491746764,
+    4422.544516801805, 2911.8426709199957, 2188.803588115936, 1969.8052128124464, 1969.8052128124464])
+
+
+def _from_plan(nmpc, x, r, U):
+    """The NLP's variables for the commands U [N·m] from x: the states by the model's step, the floor slacks and the
+    voltage slack at their best."""
+    m, s, parts = nmpc.model, nmpc.settings, []
+    for u in U:
+        x_next = m.step(x, u)[0]
+        parts += [x, [u, max(0.0, s["speed_floor"] * r - m.output("omega_bit", x_next, u))]]
+        x = x_next
+    return np.concatenate(parts + [x, nmpc.slack_start])
+
+
+def test_the_trust_region_reaches_the_nlps_optimum_where_full_steps_cycle():
+    """At :data:`CYCLING_STATE` full steps cycle (period 3) to the 20-iteration limit and end 0.55 T_n (first command)
+    and 9.3e-3 (objective, relative) from the optimum IPOPT to 1e-12 finds started from their plan (asserted over 0.3
+    and 5e-3). In the same 20 iterations the trust region, every step decreasing the objective, ends 0.057 T_n and
+    1.3e-4 from the optimum IPOPT finds from its plan (bounds 0.1 and 3e-4)."""
+    x, u = np.array(CYCLING_STATE[0]), CYCLING_STATE[1]
+    r = SCENARIO.omega_d
+    full = _controller("two-dof")
+    trust = build_controller("nmpc", plants.build_plant("two-dof", SCENARIO.phase), SCENARIO,
+                             {"model": "two-dof", "scheme": "rti", "rti_globalization": "trust-region"})
+    full._build_nlp()
+    precise = ca.nlpsol("precise", "ipopt", full._nlp, {
+        **SOLVERS["ipopt"][1], "expand": True, "ipopt.tol": 1e-12, "ipopt.acceptable_tol": 1e-12,
+        "ipopt.max_iter": 1000, "ipopt.mu_init": 1e-8})
+    tn = full.torque_scale
+    found = {}
+    for name, nmpc in (("full", full), ("trust", trust)):
+        rti, info = nmpc.rti, {}
+        rti.reset()
+        rti.plan = CYCLING_GUESS.copy()
+        U = rti.step(x, r, u, 0.0, info)
+        assert U is not None, info["status"]
+        full.applied = u
+        sol = precise(x0=_from_plan(full, x, r, U), p=np.concatenate([x, [r, u, 0.0]]), lbx=full.lbw, ubx=full.ubw,
+                      lbg=full.lbg, ubg=full.ubg)
+        assert precise.stats()["success"]
+        optimum = full._unpack(np.array(sol["x"]).ravel())[1]
+        found[name] = (info["iterations"], abs(U[0] - optimum[0]) / tn,
+                       (rti.merit(x, r, u, 0.0, U) - float(sol["f"])) / float(sol["f"]))
+    assert found["full"][0] == 20 and found["full"][1] > 0.3 and found["full"][2] > 5e-3
+    assert found["trust"][1] < 0.1 and found["trust"][2] < 3e-4
+
+
+def test_the_trust_region_takes_the_full_steps_where_they_decrease_the_objective():
+    """On the 2-DOF predicting itself through phase-2 stick–slip, start-up from the stuck bit included, every full
+    step decreases the NLP's objective enough: the closed loop is the same, bit for bit, with either globalisation
+    (measured: 1594 iterations in 60 s, none rejected)."""
+    plant = plants.build_plant("two-dof", SCENARIO.phase)
+    runs = [simulate(plant, SCENARIO, build_controller("nmpc", plant, SCENARIO,
+                                                       {"scheme": "rti", "rti_globalization": g}), duration=30.0)
+            for g in GLOBALIZATIONS]
+    for signal in ("omega_bit", "current"):
+        assert np.array_equal(runs[0][signal], runs[1][signal])
+    assert np.array_equal(runs[0].log["iterations"], runs[1].log["iterations"])
+
+
+@pytest.mark.parametrize("ramp", [1.0, -1.0])
+def test_the_merit_is_the_nlps_objective_at_the_plans_own_states(ramp):
+    """:meth:`RealTimeIteration.merit` against the NLP's objective evaluated by CasADi at the variables the plan
+    implies (states by the model's own step, the floor slacks and the voltage slack at their best), from the steady
+    state at 97 % of the voltage limit under commands ramped at the rate limit: up (the voltage limit broken, σ = 0.38)
+    and down (the bit up to 38 rad/s below the speed floor). Measured agreement 6.4e-15 and 7.7e-16 (relative);
+    bound 1e-12."""
+    nmpc = _controller("two-dof")
+    m, rti, s = nmpc.model, nmpc.rti, nmpc.settings
+    w = _speed_at_voltage(nmpc, 0.97)
+    x, u = m.steady_state(w)
+    U = np.clip(u + ramp * s["torque_rate_limit"] * nmpc.dt * np.arange(1, rti.n + 1), s["torque_min"], s["torque_max"])
+    nmpc._build_nlp()
+    objective = ca.Function("f", [nmpc._nlp["x"], nmpc._nlp["p"]], [nmpc._nlp["f"]])
+    r = w if ramp > 0 else 4.0 * w  # down: a reference the floor (30 % of it) puts above the slowing bit
+    v = _from_plan(nmpc, x, r, U)
+    states = nmpc._unpack(v)[0]
+    volts = [m.output("voltage", xk, uk) for xk, uk in zip(states, U)]
+    v[-1] = max(0.0, max(abs(volt) for volt in volts) / s["voltage_limit"] - 1.0)
+    floor_slacks = v[m.nx + 1: -1 - m.nx: m.nx + 2]
+    assert (v[-1] > 0.01) if ramp > 0 else (np.max(floor_slacks) > 1.0)
+    reference = float(objective(v, np.concatenate([x, [r, u, 0.0]])))
+    assert abs(rti.merit(x, r, u, 0.0, U) - reference) <= 1e-12 * reference
