@@ -402,6 +402,8 @@ class RealTimeIteration:
         #: The QP with the voltage limit softened, solved where the hard one fails (dc-motor drive).
         self.soft = SoftVoltageQp(self, plugin, options) if self.c.has_voltage else None
         self._prepare_data(np.zeros(model.nx), 0.0, 0.0, 0.0, np.zeros(n))  # compiles the kernels, not in the loop
+        if self.trust_region:
+            self.merit(np.zeros(model.nx), 0.0, 0.0, 0.0, np.zeros(n))
         #: The iteration as a CasADi Function to evaluate instead of the kernels (controller.backend = casadi).
         self.function: ca.Function | None = None
         self.reset()
@@ -430,7 +432,11 @@ class RealTimeIteration:
 
     def merit(self, x_hat: np.ndarray, r: float, u_last: float, disturbance: float, U: np.ndarray) -> float:
         """The NLP's objective at commands U [N·m] from x̂ along the nonlinear prediction (:func:`_merit`)."""
-        q, y_free = self.free_parts(x_hat, disturbance)
+        return self._merit_of(self.free_parts(x_hat, disturbance), r, u_last, U)
+
+    def _merit_of(self, free: tuple, r: float, u_last: float, U: np.ndarray) -> float:
+        """:meth:`merit` from the free parts ``free`` = :meth:`free_parts` (x̂, d) of this sample."""
+        q, y_free = free
         fr = self.trajectory(q, U)[1]
         return _merit(y_free, self.c.u, self.c.f, np.ascontiguousarray(U, dtype=float), fr, r, u_last, self.tn,
                       self.weights, self.limits, self.c.has_voltage)
@@ -492,7 +498,8 @@ class RealTimeIteration:
         guess = self.plan if self.plan is not None else np.full(n, u_last)
         unconverged, taken, ok, status = 0, 0, False, ""
         radius = math.inf
-        merit = self.merit(x_hat, r, u_last, disturbance, guess) if self.trust_region else 0.0
+        free = self.free_parts(x_hat, disturbance) if self.trust_region else None
+        merit = self._merit_of(free, r, u_last, guess) if self.trust_region else 0.0
         while taken < self.iterations:
             plan, change, ok, status, bad = self._iteration(x_hat, r, u_last, disturbance, guess, radius)
             unconverged += bad
@@ -500,7 +507,7 @@ class RealTimeIteration:
             if not ok:
                 break
             if self.trust_region and change > self.tolerance:
-                trial = self.merit(x_hat, r, u_last, disturbance, plan)
+                trial = self._merit_of(free, r, u_last, plan)
                 predicted = self._predicted_decrease(u_last, guess)
                 if merit - trial < TRUST_ACCEPT * predicted:
                     radius = TRUST_SHRINK * change  # rejected: the same QP again, its plan closer to this one
