@@ -39,7 +39,8 @@ the objective's decrease to the QP's predicted one accepts the step (ρ >= :data
 and re-solves the same QP with every command within r of the current plan (rows of the QP: r = a quarter of the
 rejected step), widening r after a good step that reached it. The first step has no bound, so where full
 steps decrease the objective the iterates are the full-step ones. Stopping: a step below the tolerance, a
-trust region shrunk below it, or the iteration limit (the best plan so far is kept).
+trust region shrunk below it, a bounded QP that fails (DAQP, at its 1e-6 primal tolerance, can call a region a
+few millionths of T_n wide infeasible), or the iteration limit; the last accepted plan is kept.
 
 Iterated at one state, it converges to the converged NMPC's solution: where the linearisation point is the
 QP's own solution, the QP's optimality conditions are the NLP's (the Gauss–Newton Hessian, which leaves out
@@ -479,6 +480,11 @@ class RealTimeIteration:
         plan = u_last + self.tn * np.cumsum(self.z)
         return plan, float(np.max(np.abs(plan - guess))), ok, status, bad
 
+    def _restore(self) -> None:
+        """The solution and multipliers of the last accepted plan (its warm start: the previous iteration's, or at
+        the first the shifted previous sample's) back in ``z``/``lam_*``, after a rejected step."""
+        self.z[:], self.lam_x[:], self.lam_a[:] = self.z0, self.lam_x0, self.lam_a0
+
     def _predicted_decrease(self, u_last: float, guess: np.ndarray) -> float:
         """The QP's objective at ``guess`` [N·m] less at its solution ``z``: the decrease it predicts (>= 0)."""
         zg = np.diff(np.concatenate([[u_last], guess])) / self.tn
@@ -504,6 +510,10 @@ class RealTimeIteration:
             plan, change, ok, status, bad = self._iteration(x_hat, r, u_last, disturbance, guess, radius)
             unconverged += bad
             taken += 1
+            if not ok and radius < math.inf:  # a bounded QP failed: the last accepted plan stands
+                ok, status = True, f"trust region's QP failed ({status}): the last accepted plan kept"
+                self._restore()
+                break
             if not ok:
                 break
             if self.trust_region and change > self.tolerance:
@@ -511,6 +521,7 @@ class RealTimeIteration:
                 predicted = self._predicted_decrease(u_last, guess)
                 if merit - trial < TRUST_ACCEPT * predicted:
                     radius = TRUST_SHRINK * change  # rejected: the same QP again, its plan closer to this one
+                    self._restore()
                     if radius <= self.tolerance:
                         break
                     continue
