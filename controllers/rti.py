@@ -34,7 +34,7 @@ hundredths of a rad/s, and full steps can cycle: with the 2-DOF predicting the 2
 16 samples in 2000 ran to the 20-iteration limit, their first move 0.20 T_n (median; up to 1.1 T_n) from the
 NLP's optimum (IPOPT to 1e-10 started from the iteration's plan), where every other sample checked was within
 2.4e-7 T_n (measured 2026-12-18; docs/guide/nmpc.md). With ``trust-region`` each step is judged by the NLP's own objective as a function of the
-plan (:func:`_merit`: the cost along the nonlinear prediction, the voltage slack at its best): the ratio ρ of
+plan (``_merit``: the cost along the nonlinear prediction, the voltage slack at its best): the ratio ρ of
 the objective's decrease to the QP's predicted one accepts the step (ρ >= :data:`TRUST_ACCEPT`) or rejects it
 and re-solves the same QP with every command within r of the current plan (rows of the QP: r = a quarter of the
 rejected step), widening r after a good step that reached it. The first step has no bound, so where full
@@ -61,15 +61,18 @@ from numba import njit
 from controllers.prediction import PredictionModel
 from plants.validation import ConfigError
 
-__all__ = ["QP_SOLVERS", "VOLTAGE_SLACK_COST", "GLOBALIZATIONS", "TRUST_ACCEPT", "Condensed", "RealTimeIteration",
-           "missing_qp_plugin"]
+__all__ = ["QP_SOLVERS", "VOLTAGE_SLACK_COST", "GLOBALIZATIONS", "TRUST_ACCEPT", "TRUST_WIDEN", "TRUST_SHRINK",
+           "Condensed", "RealTimeIteration", "missing_qp_plugin"]
 
 #: ``rti_globalization``: ``none`` takes every QP's plan whole, ``trust-region`` judges each by the NLP's objective.
 GLOBALIZATIONS = ("none", "trust-region")
-#: The trust region accepts a step whose objective decrease is at least this fraction of the QP's prediction; it
-#: widens (×2) after one whose ratio exceeds :data:`TRUST_WIDEN` and that reached the bound, and a rejected step
-#: bounds the next within :data:`TRUST_SHRINK` of its length.
-TRUST_ACCEPT, TRUST_WIDEN, TRUST_SHRINK = 0.1, 0.75, 0.25
+#: The trust region accepts a step whose objective decrease is at least this fraction of the QP's prediction.
+TRUST_ACCEPT = 0.1
+#: The trust region widens (×2) after a step whose decrease exceeds this fraction of the prediction and that
+#: reached the region's bound.
+TRUST_WIDEN = 0.75
+#: A rejected step bounds the next within this fraction of its length (largest change of a command).
+TRUST_SHRINK = 0.25
 
 #: The voltage limit's slack σ >= 0 (dc-motor drive; |V_k| <= V_max·(1 + σ) at every node): its cost
 #: (linear, quadratic) = ρ·σ + ρ₂·σ², in the objective's units. An exact penalty: where the hard limit can be met,
@@ -432,7 +435,7 @@ class RealTimeIteration:
         return phi, fr, slope, bad
 
     def merit(self, x_hat: np.ndarray, r: float, u_last: float, disturbance: float, U: np.ndarray) -> float:
-        """The NLP's objective at commands U [N·m] from x̂ along the nonlinear prediction (:func:`_merit`)."""
+        """The NLP's objective at commands U [N·m] from x̂ along the nonlinear prediction (the kernel ``_merit``)."""
         return self._merit_of(self.free_parts(x_hat, disturbance), r, u_last, U)
 
     def _merit_of(self, free: tuple, r: float, u_last: float, U: np.ndarray) -> float:
