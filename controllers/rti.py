@@ -405,7 +405,7 @@ class RealTimeIteration:
             {"x": self.z, "cost": self.cost, "lam_x": self.lam_x, "lam_a": self.lam_a})
         #: The QP with the voltage limit softened, solved where the hard one fails (dc-motor drive).
         self.soft = SoftVoltageQp(self, plugin, options) if self.c.has_voltage else None
-        self._prepare_data(np.zeros(model.nx), 0.0, 0.0, 0.0, np.zeros(n))  # compiles the kernels, not in the loop
+        self._prepare_data(self.free_parts(np.zeros(model.nx), 0.0), 0.0, 0.0, np.zeros(n))  # compiles the kernels
         if self.trust_region:
             self.merit(np.zeros(model.nx), 0.0, 0.0, 0.0, np.zeros(n))
         #: The iteration as a CasADi Function to evaluate instead of the kernels (controller.backend = casadi).
@@ -445,11 +445,12 @@ class RealTimeIteration:
         return _merit(y_free, self.c.u, self.c.f, np.ascontiguousarray(U, dtype=float), fr, r, u_last, self.tn,
                       self.weights, self.limits, self.c.has_voltage)
 
-    def _prepare_data(self, x_hat, r, u_last, disturbance, guess) -> int:
-        """The QP's data of this sample in the shared arrays: rollout along ``guess``, condensing, cost and rows.
-        Returns the number of rollout nodes whose implicit friction solve hit its iteration limit."""
+    def _prepare_data(self, free: tuple, r, u_last, guess) -> int:
+        """The QP's data of this sample in the shared arrays from its free parts ``free`` = :meth:`free_parts`
+        (x̂, d): rollout along ``guess``, condensing, cost and rows. Returns the number of rollout nodes whose
+        implicit friction solve hit its iteration limit."""
         n = self.n
-        q, y_free = self.free_parts(x_hat, disturbance)
+        q, y_free = free
         phi, fr, slope, unconverged = self.trajectory(q, guess)
         y0, Y = np.zeros((3, n)), np.zeros((3, n, n))
         _condense(q, y_free, self.c.u, self.c.f, phi, fr, slope, y0, Y)
@@ -457,10 +458,12 @@ class RealTimeIteration:
                  self.H, self.g, self.At, self.lba, self.uba)
         return unconverged
 
-    def _iteration(self, x_hat, r, u_last, disturbance, guess, radius: float = math.inf) -> tuple:
+    def _iteration(self, x_hat, r, u_last, disturbance, guess, radius: float = math.inf,
+                   free: tuple | None = None) -> tuple:
         """One iteration from the warm start in ``z0``/``lam_*0``, its solution in ``z``/``lam_*``: (plan [N·m],
         its largest change from ``guess`` [N·m], ok, the QP's status, unconverged rollout nodes), every command
-        within ``radius`` [N·m] of ``guess`` (the trust region; rows of the QP). By the numba kernels and the QP's
+        within ``radius`` [N·m] of ``guess`` (the trust region; rows of the QP); ``free``: the sample's
+        :meth:`free_parts` (x̂, d) if the caller has them. By the numba kernels and the QP's
         CasADi interface, or by :attr:`function` (the same iteration as one CasADi Function,
         :func:`controllers.rti_codegen.iteration_function`, evaluated by CasADi's virtual machine) if it is set."""
         if self.function is not None:
@@ -468,7 +471,7 @@ class RealTimeIteration:
             self.z[:], self.lam_x[:], self.lam_a[:] = (np.asarray(v).ravel() for v in out[:3])
             ok = bool(float(out[5]))
             return np.asarray(out[3]).ravel(), float(out[4]), ok, "vm: " + ("solved" if ok else "failed"), int(float(out[6]))
-        bad = self._prepare_data(x_hat, r, u_last, disturbance, guess)
+        bad = self._prepare_data(self.free_parts(x_hat, disturbance) if free is None else free, r, u_last, guess)
         if radius < math.inf:
             n = self.n
             self.lba[:n] = np.maximum(self.lba[:n], (guess - radius - u_last) / self.tn)
@@ -507,10 +510,10 @@ class RealTimeIteration:
         guess = self.plan if self.plan is not None else np.full(n, u_last)
         unconverged, taken, ok, status = 0, 0, False, ""
         radius = math.inf
-        free = self.free_parts(x_hat, disturbance) if self.trust_region else None
+        free = self.free_parts(x_hat, disturbance) if self.function is None else None  # the same every iteration
         merit = self._merit_of(free, r, u_last, guess) if self.trust_region else 0.0
         while taken < self.iterations:
-            plan, change, ok, status, bad = self._iteration(x_hat, r, u_last, disturbance, guess, radius)
+            plan, change, ok, status, bad = self._iteration(x_hat, r, u_last, disturbance, guess, radius, free)
             unconverged += bad
             taken += 1
             if not ok and radius < math.inf:  # a bounded QP failed: the last accepted plan stands

@@ -186,7 +186,7 @@ def test_the_soft_voltage_limit_is_exact_where_the_hard_one_can_be_met(factor):
     status, hard, _ = _ipopt_plan(nmpc, x, u, r, hard=True)
     assert status == "Solve_Succeeded"
     assert np.max(np.abs(U - hard)) <= 1e-8 * np.max(np.abs(hard))
-    rti._prepare_data(x, r, u, 0.0, U)
+    rti._prepare_data(rti.free_parts(x, 0.0), r, u, U)
     rti.z0[:], rti.lam_x0[:], rti.lam_a0[:] = z, 0.0, lam
     ok, _ = rti.soft.solve(rti)
     assert ok and abs(rti.soft.z[n]) <= 1e-12
