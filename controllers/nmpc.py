@@ -118,9 +118,11 @@ class Nmpc:
                 sigma_disturbance=s["ekf_sigma_disturbance"])
         self.compiled = None
         if s["backend"] == "casadi":  # the exported iteration, evaluated by CasADi's virtual machine
-            from controllers.rti_codegen import iteration_function
+            from controllers.rti_codegen import iteration_function, merit_function
 
             self.rti.function = iteration_function(self.rti)
+            if self.rti.trust_region:
+                self.rti.merit_function = merit_function(self.rti)
         elif s["backend"] == "c":  # the exported C library runs the whole sample (controllers.nmpc_export)
             from controllers.nmpc_export import compiled_nmpc
 

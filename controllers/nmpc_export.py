@@ -9,7 +9,9 @@ loop (``controller.backend = c``).
   (:func:`controllers.rti_codegen.ekf_function`);
 - ``nmpc.c``/``nmpc.h``: the sample around them, written out here — the estimator (the EKF; or the true
   state: the model state solved from the outputs, or the model driven by the measured bit friction), up to
-  ``rti_iterations`` iterations with the tolerance test, the shift and warm start of the plan, the recovery of
+  ``rti_iterations`` iterations with the tolerance test (and, with ``rti_globalization = trust-region``, each
+  step judged by the NLP's objective, :func:`controllers.rti_codegen.merit_function`, as
+  :meth:`controllers.rti.RealTimeIteration.step` judges it), the shift and warm start of the plan, the recovery of
   a failed sample (the next move of the last good plan, else the host's fallback command, else hold) and the
   torque and rate limits — the logic of :class:`controllers.nmpc.Nmpc` with the RTI scheme;
 - ``include/daqp/`` and ``lib/libdaqpstat.a``: DAQP's headers and static library (MIT licence), copied from
@@ -38,6 +40,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -47,7 +50,8 @@ import numpy as np
 
 from controllers.estimators import ExtendedKalman
 from controllers.nmpc import NMPC_DEFAULTS
-from controllers.rti_codegen import CODEGEN_QP_SOLVERS, NEWTON_STEPS, ekf_function, iteration_function
+from controllers.rti import TRUST_ACCEPT, TRUST_FLOOR, TRUST_SHRINK, TRUST_WIDEN
+from controllers.rti_codegen import CODEGEN_QP_SOLVERS, NEWTON_STEPS, ekf_function, iteration_function, merit_function
 from plants.validation import ConfigError
 
 __all__ = ["export_nmpc", "compile_export", "CompiledNmpc", "compiled_nmpc", "TRUTH", "SOURCES", "BACKENDS",
@@ -76,9 +80,6 @@ def exportable(settings: dict, whole_sample: bool = True) -> str | None:
         return (f"controller.qp_solver = {settings['qp_solver']!r}: the export builds on "
                 f"{', '.join(CODEGEN_QP_SOLVERS)} (its C interface and static library come with CasADi); expected "
                 f"controller.qp_solver = {CODEGEN_QP_SOLVERS[0]}")
-    if settings["rti_globalization"] != "none":
-        return (f"controller.rti_globalization = {settings['rti_globalization']!r}: the exported iteration takes "
-                "every QP's plan whole; expected controller.rti_globalization = none")
     if not whole_sample:
         return None
     if settings["deadline"] not in (None, "none"):
@@ -140,6 +141,9 @@ int nmpc_step(nmpc_t* s, const double* y, double r, int finite, double fallback,
 #define NX NMPC_NX
 #define N NMPC_N
 #define ROWS NMPC_ROWS
+#define TRUST_REGION {int(rti.trust_region)}  /* rti_globalization = trust-region: steps judged by nmpc_rti_merit */
+static const double TRUST_ACCEPT = {TRUST_ACCEPT!r}, TRUST_WIDEN = {TRUST_WIDEN!r}, TRUST_SHRINK = {TRUST_SHRINK!r},
+  TRUST_FLOOR = {TRUST_FLOOR!r};
 static const int ITERATIONS = {int(s['rti_iterations'])};
 static const double TOLERANCE = {rti.tolerance!r};   /* rti_tolerance * T_n [N m] */
 static const double RATE = {float(s['torque_rate_limit'] * s['dt'])!r};  /* torque change per sample [N m] */
@@ -168,7 +172,7 @@ struct nmpc {{
   int has_rti_plan;
   double plan[N];
   int has_plan, plan_index;
-  double z[N], lam_x[N], lam_a[ROWS], iterate[N], change, ok, unconverged;
+  double z[N], lam_x[N], lam_a[ROWS], iterate[N], change, ok, unconverged, predicted;
   const casadi_real** arg;
   casadi_real** res;
   casadi_int* iw;
@@ -184,12 +188,19 @@ nmpc_t* nmpc_create(void) {{
   if (a > sz_arg) sz_arg = a; if (b > sz_res) sz_res = b; if (c > sz_iw) sz_iw = c; if (d > sz_w) sz_w = d;
   nmpc_ekf_mwd_work(&a, &b, &c, &d);
   if (a > sz_arg) sz_arg = a; if (b > sz_res) sz_res = b; if (c > sz_iw) sz_iw = c; if (d > sz_w) sz_w = d;
-  s->arg = (const casadi_real**)calloc(sz_arg > 8 ? sz_arg : 8, sizeof(casadi_real*));
-  s->res = (casadi_real**)calloc(sz_res > 7 ? sz_res : 7, sizeof(casadi_real*));
+#if TRUST_REGION
+  nmpc_rti_merit_work(&a, &b, &c, &d);
+  if (a > sz_arg) sz_arg = a; if (b > sz_res) sz_res = b; if (c > sz_iw) sz_iw = c; if (d > sz_w) sz_w = d;
+#endif
+  s->arg = (const casadi_real**)calloc(sz_arg > 9 ? sz_arg : 9, sizeof(casadi_real*));
+  s->res = (casadi_real**)calloc(sz_res > 8 ? sz_res : 8, sizeof(casadi_real*));
   s->iw = (casadi_int*)calloc(sz_iw > 1 ? sz_iw : 1, sizeof(casadi_int));
   s->w = (casadi_real*)calloc(sz_w > 1 ? sz_w : 1, sizeof(casadi_real));
   if (!s->arg || !s->res || !s->iw || !s->w) {{ nmpc_free(s); return 0; }}
   nmpc_rti_iteration_incref(); nmpc_ekf_incref(); nmpc_ekf_mwd_incref();
+#if TRUST_REGION
+  nmpc_rti_merit_incref();
+#endif
   nmpc_reset(s);
   return s;
 }}
@@ -257,16 +268,37 @@ static int estimate(nmpc_t* s, const double* truth, double torque) {{
   return 1;
 }}
 
-static int iterate(nmpc_t* s, double r, const double* guess) {{
+static int iterate(nmpc_t* s, double r, const double* guess, double radius) {{
   double d = EKF ? s->ez[NX] : 0.0, u = s->applied;  /* the estimated bit-torque disturbance [N m] */
   s->arg[0] = s->x; s->arg[1] = &r; s->arg[2] = &u; s->arg[3] = &d; s->arg[4] = guess;
-  s->arg[5] = s->z0; s->arg[6] = s->lam_x0; s->arg[7] = s->lam_a0;
+  s->arg[5] = s->z0; s->arg[6] = s->lam_x0; s->arg[7] = s->lam_a0; s->arg[8] = &radius;
   s->res[0] = s->z; s->res[1] = s->lam_x; s->res[2] = s->lam_a; s->res[3] = s->iterate;
-  s->res[4] = &s->change; s->res[5] = &s->ok; s->res[6] = &s->unconverged;
+  s->res[4] = &s->change; s->res[5] = &s->ok; s->res[6] = &s->unconverged; s->res[7] = &s->predicted;
   int mem = nmpc_rti_iteration_checkout();
   int flag = nmpc_rti_iteration(s->arg, s->res, s->iw, s->w, mem);
   nmpc_rti_iteration_release(mem);
   return flag == 0 && s->ok > 0.5;
+}}
+
+static double objective(nmpc_t* s, double r, const double* U) {{
+  /* the NLP's objective at the commands U along the nonlinear prediction (trust region only) */
+  double value = 0.0;
+#if TRUST_REGION
+  double d = EKF ? s->ez[NX] : 0.0, u = s->applied;
+  s->arg[0] = s->x; s->arg[1] = &r; s->arg[2] = &u; s->arg[3] = &d; s->arg[4] = U;
+  s->res[0] = &value;
+  int mem = nmpc_rti_merit_checkout();
+  int flag = nmpc_rti_merit(s->arg, s->res, s->iw, s->w, mem);
+  nmpc_rti_merit_release(mem);
+  if (flag != 0) value = INFINITY;  /* not reached: the objective's graph has no solver; a step is then rejected */
+#endif
+  return value;
+}}
+
+static void restore(nmpc_t* s) {{
+  /* the last accepted plan's solution and multipliers (its warm start) back, after a rejected step */
+  memcpy(s->z, s->z0, sizeof(s->z)); memcpy(s->lam_x, s->lam_x0, sizeof(s->lam_x));
+  memcpy(s->lam_a, s->lam_a0, sizeof(s->lam_a));
 }}
 
 int nmpc_step(nmpc_t* s, const double* y, double r, int finite, double fallback, double* out) {{
@@ -278,12 +310,28 @@ int nmpc_step(nmpc_t* s, const double* y, double r, int finite, double fallback,
   out[6] = EKF ? s->ez[NX] : 0.0;
   for (i = 0; i < NX; ++i) if (!isfinite(s->x[i])) finite = 0;
   if (finite) {{
+    double radius = INFINITY, merit, trial;
     for (i = 0; i < N; ++i) guess[i] = s->has_rti_plan ? s->rti_plan[i] : s->applied;
+    merit = TRUST_REGION ? objective(s, r, guess) : 0.0;
     while (taken < ITERATIONS) {{
-      ok = iterate(s, r, guess);
+      ok = iterate(s, r, guess, radius);
       taken += 1;
       unconverged += s->unconverged;
+      if (!ok && radius < INFINITY) {{ ok = 1; restore(s); break; }}  /* a bounded QP failed: the last plan stands */
       if (!ok) break;
+      if (TRUST_REGION && s->change > TOLERANCE) {{
+        trial = objective(s, r, s->iterate);
+        if (s->predicted > TRUST_FLOOR * fmax(1.0, fabs(merit))) {{  /* else too small to judge: taken whole */
+          if (merit - trial < TRUST_ACCEPT * s->predicted) {{  /* rejected: the same QP again, closer to the plan */
+            radius = TRUST_SHRINK * s->change;
+            restore(s);
+            if (radius <= TOLERANCE) break;
+            continue;
+          }}
+          if (merit - trial > TRUST_WIDEN * s->predicted && s->change >= radius * (1.0 - 1e-9)) radius *= 2.0;
+        }}
+        merit = trial;
+      }}
       memcpy(guess, s->iterate, sizeof(guess));
       if (s->change <= TOLERANCE) break;
       memcpy(s->z0, s->z, sizeof(s->z0)); memcpy(s->lam_x0, s->lam_x, sizeof(s->lam_x0));
@@ -370,6 +418,24 @@ def _ekf_of(nmpc):
                                                                  "sigma_mwd", "sigma_bit", "sigma_td", "sigma_disturbance")})
 
 
+#: The check CasADi's code generation puts after a conic solve: with ``error_on_fail`` false it returns −1, which
+#: the calling code takes for a failed evaluation of the whole iteration (``if (flag) return 1;``), where CasADi's
+#: virtual machine goes on with the QP's result.
+_FAILED_QP_RETURN = re.compile(r"if \(!d_qp\.success\) \{\s*return -1;\s*\}")
+
+
+def _keep_going_on_failed_qps(source: Path, expected: int) -> None:
+    """Remove from the generated ``source`` the early return after each of its ``expected`` QP solves
+    (:data:`_FAILED_QP_RETURN`), so that the compiled iteration, as the virtual machine does, goes on to its own
+    test of the QP's solution (``ok``) and, where the hard QP failed, to the QP with the voltage limit softened.
+    Raises RuntimeError if the generated code does not hold that check ``expected`` times (another CasADi)."""
+    text, found = _FAILED_QP_RETURN.subn("/* a failed QP: judged by the iteration's own test (ok) */", source.read_text())
+    if found != expected:
+        raise RuntimeError(f"export: CasADi {ca.__version__}'s generated code has {found} failed-QP returns where "
+                           f"{expected} were expected; the export is written for CasADi 3.8")
+    source.write_text(text)
+
+
 def export_nmpc(nmpc, out, reference: float = 1.0) -> dict:
     """Write the C sources of ``nmpc``'s per-sample computation, DAQP's headers and library, a Makefile and an
     example program (run at the ``reference`` speed [rad/s]) into ``out`` (module docstring); returns the
@@ -381,9 +447,12 @@ def export_nmpc(nmpc, out, reference: float = 1.0) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     generator = ca.CodeGenerator("nmpc_generated.c", {"with_header": True})
     generator.add(iteration_function(nmpc.rti, "nmpc_rti_iteration"))
+    if nmpc.rti.trust_region:
+        generator.add(merit_function(nmpc.rti, "nmpc_rti_merit"))
     for mwd, name in ((False, "nmpc_ekf"), (True, "nmpc_ekf_mwd")):
         generator.add(ekf_function(nmpc.rti, _ekf_of(nmpc), mwd, name))
     generator.generate(f"{out}{os.sep}")
+    _keep_going_on_failed_qps(out / "nmpc_generated.c", 2 if nmpc.rti.soft is not None else 1)
     header, body = _driver(nmpc)
     (out / "nmpc.h").write_text(header)
     (out / "nmpc.c").write_text(body)

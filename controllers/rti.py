@@ -61,7 +61,7 @@ from numba import njit
 from controllers.prediction import PredictionModel
 from plants.validation import ConfigError
 
-__all__ = ["QP_SOLVERS", "VOLTAGE_SLACK_COST", "GLOBALIZATIONS", "TRUST_ACCEPT", "TRUST_WIDEN", "TRUST_SHRINK",
+__all__ = ["QP_SOLVERS", "VOLTAGE_SLACK_COST", "GLOBALIZATIONS", "TRUST_ACCEPT", "TRUST_WIDEN", "TRUST_SHRINK", "TRUST_FLOOR",
            "Condensed", "RealTimeIteration", "missing_qp_plugin"]
 
 #: ``rti_globalization``: ``none`` takes every QP's plan whole, ``trust-region`` judges each by the NLP's objective.
@@ -73,6 +73,13 @@ TRUST_ACCEPT = 0.1
 TRUST_WIDEN = 0.75
 #: A rejected step bounds the next within this fraction of its length (largest change of a command).
 TRUST_SHRINK = 0.25
+#: A step whose predicted decrease is at most this fraction of the objective (or of 1, if the objective is
+#: smaller) is taken whole, unjudged: the objective is known to about 1e-14 of itself (the numba kernel and its
+#: CasADi graph agree within 1.2e-14, median 2.8e-16, over the 1554 evaluations of 20 s of the 2-DOF predicting
+#: the 200-DOF in phase-2 stick–slip, measured 2026-12-18), so the ratio test cannot judge a smaller decrease —
+#: there it rejected steps whose predicted decrease was −3.4e-13 and 8.5e-14, and the two implementations
+#: judged them differently.
+TRUST_FLOOR = 1e-11
 
 #: The voltage limit's slack σ >= 0 (dc-motor drive; |V_k| <= V_max·(1 + σ) at every node): its cost
 #: (linear, quadratic) = ρ·σ + ρ₂·σ², in the objective's units. An exact penalty: where the hard limit can be met,
@@ -408,8 +415,12 @@ class RealTimeIteration:
         self._prepare_data(self.free_parts(np.zeros(model.nx), 0.0), 0.0, 0.0, np.zeros(n))  # compiles the kernels
         if self.trust_region:
             self.merit(np.zeros(model.nx), 0.0, 0.0, 0.0, np.zeros(n))
-        #: The iteration as a CasADi Function to evaluate instead of the kernels (controller.backend = casadi).
+        #: The iteration and the NLP's objective as CasADi Functions to evaluate instead of the kernels
+        #: (controller.backend = casadi: :func:`controllers.rti_codegen.iteration_function` and ``merit_function``);
+        #: ``predicted`` the last evaluated iteration's predicted decrease.
         self.function: ca.Function | None = None
+        self.merit_function: ca.Function | None = None
+        self.predicted = 0.0
         self.reset()
 
     def reset(self) -> None:
@@ -436,22 +447,22 @@ class RealTimeIteration:
 
     def merit(self, x_hat: np.ndarray, r: float, u_last: float, disturbance: float, U: np.ndarray) -> float:
         """The NLP's objective at commands U [N·m] from x̂ along the nonlinear prediction (the kernel ``_merit``)."""
-        return self._merit_of(self.free_parts(x_hat, disturbance), r, u_last, U)
+        free = self.free_parts(x_hat, disturbance)
+        return self._merit_along(free, r, u_last, U, self.trajectory(free[0], U))
 
-    def _merit_of(self, free: tuple, r: float, u_last: float, U: np.ndarray) -> float:
-        """:meth:`merit` from the free parts ``free`` = :meth:`free_parts` (x̂, d) of this sample."""
-        q, y_free = free
-        fr = self.trajectory(q, U)[1]
-        return _merit(y_free, self.c.u, self.c.f, np.ascontiguousarray(U, dtype=float), fr, r, u_last, self.tn,
+    def _merit_along(self, free: tuple, r: float, u_last: float, U: np.ndarray, path: tuple) -> float:
+        """:meth:`merit` from the free parts ``free`` = :meth:`free_parts` (x̂, d) of this sample and the rollout
+        ``path`` = :meth:`trajectory` along U."""
+        return _merit(free[1], self.c.u, self.c.f, np.ascontiguousarray(U, dtype=float), path[1], r, u_last, self.tn,
                       self.weights, self.limits, self.c.has_voltage)
 
-    def _prepare_data(self, free: tuple, r, u_last, guess) -> int:
+    def _prepare_data(self, free: tuple, r, u_last, guess, path: tuple | None = None) -> int:
         """The QP's data of this sample in the shared arrays from its free parts ``free`` = :meth:`free_parts`
-        (x̂, d): rollout along ``guess``, condensing, cost and rows. Returns the number of rollout nodes whose
-        implicit friction solve hit its iteration limit."""
+        (x̂, d): rollout along ``guess`` (or ``path``, that rollout if the caller has it), condensing, cost and
+        rows. Returns the number of rollout nodes whose implicit friction solve hit its iteration limit."""
         n = self.n
         q, y_free = free
-        phi, fr, slope, unconverged = self.trajectory(q, guess)
+        phi, fr, slope, unconverged = self.trajectory(q, guess) if path is None else path
         y0, Y = np.zeros((3, n)), np.zeros((3, n, n))
         _condense(q, y_free, self.c.u, self.c.f, phi, fr, slope, y0, Y)
         _qp_data(y0, Y, guess, r, u_last, self.tn, self.weights, self.limits, self.c.has_voltage,
@@ -459,19 +470,21 @@ class RealTimeIteration:
         return unconverged
 
     def _iteration(self, x_hat, r, u_last, disturbance, guess, radius: float = math.inf,
-                   free: tuple | None = None) -> tuple:
+                   free: tuple | None = None, path: tuple | None = None) -> tuple:
         """One iteration from the warm start in ``z0``/``lam_*0``, its solution in ``z``/``lam_*``: (plan [N·m],
         its largest change from ``guess`` [N·m], ok, the QP's status, unconverged rollout nodes), every command
         within ``radius`` [N·m] of ``guess`` (the trust region; rows of the QP); ``free``: the sample's
-        :meth:`free_parts` (x̂, d) if the caller has them. By the numba kernels and the QP's
+        :meth:`free_parts` (x̂, d) and ``path`` the rollout along ``guess`` if the caller has them. By the numba kernels and the QP's
         CasADi interface, or by :attr:`function` (the same iteration as one CasADi Function,
         :func:`controllers.rti_codegen.iteration_function`, evaluated by CasADi's virtual machine) if it is set."""
         if self.function is not None:
-            out = self.function(x_hat, r, u_last, disturbance, guess, self.z0, self.lam_x0, self.lam_a0)
+            out = self.function(x_hat, r, u_last, disturbance, guess, self.z0, self.lam_x0, self.lam_a0, radius)
             self.z[:], self.lam_x[:], self.lam_a[:] = (np.asarray(v).ravel() for v in out[:3])
+            self.predicted = float(out[7])
             ok = bool(float(out[5]))
             return np.asarray(out[3]).ravel(), float(out[4]), ok, "vm: " + ("solved" if ok else "failed"), int(float(out[6]))
-        bad = self._prepare_data(self.free_parts(x_hat, disturbance) if free is None else free, r, u_last, guess)
+        bad = self._prepare_data(self.free_parts(x_hat, disturbance) if free is None else free, r, u_last, guess,
+                                 path)
         if radius < math.inf:
             n = self.n
             self.lba[:n] = np.maximum(self.lba[:n], (guess - radius - u_last) / self.tn)
@@ -493,6 +506,8 @@ class RealTimeIteration:
 
     def _predicted_decrease(self, u_last: float, guess: np.ndarray) -> float:
         """The QP's objective at ``guess`` [N·m] less at its solution ``z``: the decrease it predicts (>= 0)."""
+        if self.function is not None:
+            return self.predicted
         zg = np.diff(np.concatenate([[u_last], guess])) / self.tn
         z = self.z
         return float(0.5 * zg @ self.H @ zg + self.g @ zg - (0.5 * z @ self.H @ z + self.g @ z))
@@ -511,9 +526,17 @@ class RealTimeIteration:
         unconverged, taken, ok, status = 0, 0, False, ""
         radius = math.inf
         free = self.free_parts(x_hat, disturbance) if self.function is None else None  # the same every iteration
-        merit = self._merit_of(free, r, u_last, guess) if self.trust_region else 0.0
+
+        def objective(U: np.ndarray) -> tuple:
+            """The NLP's objective at U and the rollout along U (the next iteration's, if U is accepted)."""
+            if self.merit_function is not None:
+                return float(self.merit_function(x_hat, r, u_last, disturbance, U)), None
+            path = self.trajectory(free[0], U)
+            return self._merit_along(free, r, u_last, U, path), path
+
+        merit, path = objective(guess) if self.trust_region else (0.0, None)
         while taken < self.iterations:
-            plan, change, ok, status, bad = self._iteration(x_hat, r, u_last, disturbance, guess, radius, free)
+            plan, change, ok, status, bad = self._iteration(x_hat, r, u_last, disturbance, guess, radius, free, path)
             unconverged += bad
             taken += 1
             if not ok and radius < math.inf:  # a bounded QP failed: the last accepted plan stands
@@ -523,17 +546,18 @@ class RealTimeIteration:
             if not ok:
                 break
             if self.trust_region and change > self.tolerance:
-                trial = self._merit_of(free, r, u_last, plan)
+                trial, trial_path = objective(plan)
                 predicted = self._predicted_decrease(u_last, guess)
-                if merit - trial < TRUST_ACCEPT * predicted:
-                    radius = TRUST_SHRINK * change  # rejected: the same QP again, its plan closer to this one
-                    self._restore()
-                    if radius <= self.tolerance:
-                        break
-                    continue
-                if merit - trial > TRUST_WIDEN * predicted and change >= radius * (1.0 - 1e-9):
-                    radius *= 2.0
-                merit = trial
+                if predicted > TRUST_FLOOR * max(1.0, abs(merit)):  # else too small to judge: taken whole
+                    if merit - trial < TRUST_ACCEPT * predicted:
+                        radius = TRUST_SHRINK * change  # rejected: the same QP again, its plan closer to this one
+                        self._restore()
+                        if radius <= self.tolerance:
+                            break
+                        continue
+                    if merit - trial > TRUST_WIDEN * predicted and change >= radius * (1.0 - 1e-9):
+                        radius *= 2.0
+                merit, path = trial, trial_path
             guess = plan
             if change <= self.tolerance:
                 break

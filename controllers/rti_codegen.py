@@ -7,8 +7,13 @@ guess, the condensing, the QP's data and the QP itself (the ``daqp`` conic plug-
 as C that calls DAQP's library) — with the same formulas in the same order as the numba kernels of
 :mod:`controllers.rti`:
 
-    rti_iteration(x_hat[nx], r, u_last, d, guess[N], z0[N], lam_x0[N], lam_a0[rows])
-        -> (z[N], lam_x[N], lam_a[rows], plan[N], change, ok, unconverged)
+    rti_iteration(x_hat[nx], r, u_last, d, guess[N], z0[N], lam_x0[N], lam_a0[rows], radius)
+        -> (z[N], lam_x[N], lam_a[rows], plan[N], change, ok, unconverged, predicted)
+
+``radius`` [N·m] bounds every command within it of ``guess`` (the trust region of ``rti_globalization =
+trust-region``; ``inf`` leaves the QP unbounded, the same arithmetic as without it) and ``predicted`` is the
+decrease of the QP's objective from ``guess`` to its solution; :func:`merit_function` is the NLP's objective
+that judges the step, ``rti_merit(x_hat, r, u_last, d, U[N]) -> merit`` (the kernel ``controllers.rti._merit``).
 
 The rollout's safeguarded Newton runs a fixed :data:`NEWTON_STEPS` steps per node, each one a no-op once the
 node has converged (by the numba kernel's own tests), so it stops where the kernel stops; ``unconverged``
@@ -32,7 +37,7 @@ import numpy as np
 
 from controllers.rti import QP_SOLVERS, VOLTAGE_SLACK_COST, RealTimeIteration
 
-__all__ = ["iteration_function", "ekf_function", "model_step", "NEWTON_STEPS", "CODEGEN_QP_SOLVERS"]
+__all__ = ["iteration_function", "merit_function", "ekf_function", "model_step", "NEWTON_STEPS", "CODEGEN_QP_SOLVERS"]
 
 #: Newton steps per node of the generated rollout.
 NEWTON_STEPS = 24
@@ -126,10 +131,8 @@ def iteration_function(rti: RealTimeIteration, name: str = "rti_iteration") -> c
     rows = 2 * n if c.has_voltage else n
     x_hat, r, u_last, d = ca.MX.sym("x_hat", m.nx), ca.MX.sym("r"), ca.MX.sym("u_last"), ca.MX.sym("d")
     guess, z0 = ca.MX.sym("guess", n), ca.MX.sym("z0", n)
-    lam_x0, lam_a0 = ca.MX.sym("lam_x0", n), ca.MX.sym("lam_a0", rows)
-    # free parts (RealTimeIteration.free_parts)
-    f_start = _friction(ca.mtimes(ca.DM(c.bit_row).T, x_hat), m.t_static, m.t_coulomb, m.gamma, m.eps)[0]
-    free = [ca.mtimes(ca.DM(c.free[i]), x_hat) + ca.DM(c.f0[i]) * f_start + ca.DM(c.d[i]) * d for i in range(4)]
+    lam_x0, lam_a0, radius = ca.MX.sym("lam_x0", n), ca.MX.sym("lam_a0", rows), ca.MX.sym("radius")
+    free = _free_parts(rti, x_hat, d)
     q = free[0]
     phi, fr, slope, unconverged = _rollout(rti, q, guess)
     # condensing (controllers.rti._condense)
@@ -156,6 +159,8 @@ def iteration_function(rti: RealTimeIteration, name: str = "rti_iteration") -> c
     g = 2.0 * (wb * ca.mtimes(gb.T, eb) + wt * ca.mtimes(gt.T, et) + wf * ca.mtimes(gba.T, ef))
     A = ca.DM(np.tril(np.ones((n, n))))
     lba, uba = ca.repmat((t_min - u_last) / tn, n, 1), ca.repmat((t_max - u_last) / tn, n, 1)
+    lba = ca.fmax(lba, (guess - radius - u_last) / tn)  # the trust region (RealTimeIteration._iteration)
+    uba = ca.fmax(ca.fmin(uba, (guess + radius - u_last) / tn), lba)
     if c.has_voltage:
         A = ca.vertcat(A, G[2] / vmax)
         lba = ca.vertcat(lba, (-vmax - base[2]) / vmax)
@@ -176,10 +181,39 @@ def iteration_function(rti: RealTimeIteration, name: str = "rti_iteration") -> c
         z, lam_x, lam_a, ok = ca.Function.if_else("rti_voltage", keep, soft)(ok, *data, z, lam_x, lam_a)
     plan = u_last + tn * ca.cumsum(z)
     change = ca.mmax(ca.fabs(plan - guess))
-    return ca.Function(name, [x_hat, r, u_last, d, guess, z0, lam_x0, lam_a0],
-                       [z, lam_x, lam_a, plan, change, ok, unconverged],
-                       ["x_hat", "r", "u_last", "d", "guess", "z0", "lam_x0", "lam_a0"],
-                       ["z", "lam_x", "lam_a", "plan", "change", "ok", "unconverged"])
+    zg = (guess - ca.vertcat(u_last, guess[:-1])) / tn  # RealTimeIteration._predicted_decrease
+    predicted = (0.5 * ca.bilin(H, zg, zg) + ca.dot(g, zg)) - (0.5 * ca.bilin(H, z, z) + ca.dot(g, z))
+    return ca.Function(name, [x_hat, r, u_last, d, guess, z0, lam_x0, lam_a0, radius],
+                       [z, lam_x, lam_a, plan, change, ok, unconverged, predicted],
+                       ["x_hat", "r", "u_last", "d", "guess", "z0", "lam_x0", "lam_a0", "radius"],
+                       ["z", "lam_x", "lam_a", "plan", "change", "ok", "unconverged", "predicted"])
+
+
+def _free_parts(rti: RealTimeIteration, x_hat, d) -> list:
+    """The free parts of φ and the three outputs at x̂ with disturbance d (MX; RealTimeIteration.free_parts)."""
+    m, c = rti.model, rti.c
+    f_start = _friction(ca.mtimes(ca.DM(c.bit_row).T, x_hat), m.t_static, m.t_coulomb, m.gamma, m.eps)[0]
+    return [ca.mtimes(ca.DM(c.free[i]), x_hat) + ca.DM(c.f0[i]) * f_start + ca.DM(c.d[i]) * d for i in range(4)]
+
+
+def merit_function(rti: RealTimeIteration, name: str = "rti_merit") -> ca.Function:
+    """The NLP's objective at commands U [N·m] along the nonlinear prediction from x̂ (MX), as the kernel
+    ``controllers.rti._merit`` computes it: ``(x_hat, r, u_last, d, U) -> merit``."""
+    m, c, n, tn = rti.model, rti.c, rti.n, rti.tn
+    x_hat, r, u_last, d, U = ca.MX.sym("x_hat", m.nx), ca.MX.sym("r"), ca.MX.sym("u_last"), ca.MX.sym("d"), ca.MX.sym("U", n)
+    free = _free_parts(rti, x_hat, d)
+    fr = _rollout(rti, free[0], U)[1]
+    y = [free[i + 1] + ca.mtimes(_sparse(c.u[i + 1]), U) + ca.mtimes(ca.DM(c.f[i + 1]), fr) for i in range(3)]
+    wb, wt, wr, wf, floor = (float(v) for v in rti.weights)
+    scale = ca.fmax(ca.fabs(r), 1.0)
+    moves = (U - ca.vertcat(u_last, U[:-1])) / tn
+    short = ca.fmax(0.0, floor * r - y[0])
+    total = ca.sum1(wb * ((y[0] - r) / scale) ** 2 + wt * ((y[1] - r) / scale) ** 2 + wr * moves * moves
+                    + wf * (short / scale) ** 2)
+    if c.has_voltage:
+        excess = ca.fmax(0.0, ca.mmax(ca.fabs(y[2])) / float(rti.limits[3]) - 1.0)
+        total = total + VOLTAGE_SLACK_COST[0] * excess + VOLTAGE_SLACK_COST[1] * excess * excess
+    return ca.Function(name, [x_hat, r, u_last, d, U], [total], ["x_hat", "r", "u_last", "d", "U"], ["merit"])
 
 
 def _solved(A, z, lba, uba, lbx, ubx):

@@ -62,8 +62,6 @@ CASES = [
      ["controller.nlp_tolerance", "0", "> 0"]),
     (["--controller", "nmpc", "--set", "controller.rti_globalization=line-search"],
      ["controller.rti_globalization", "line-search", "none, trust-region"]),
-    (["--controller", "nmpc", "--set", "controller.rti_globalization=trust-region", "--set", "controller.backend=casadi"],
-     ["controller.backend = casadi", "controller.rti_globalization", "expected controller.rti_globalization = none"]),
     (["--controller", "nmpc", "--set", "controller.rti_tolerance=-1"], ["controller.rti_tolerance", "-1"]),
     (["--controller", "nmpc", "--set", "controller.estimator=ukf"], ["controller.estimator", "ukf", "ekf"]),
     (["--controller", "nmpc", "--set", "controller.fallback=open-loop"], ["controller.fallback", "open-loop"]),

@@ -4,6 +4,7 @@ by `make` alone into a library that needs only libc and libm, and bad input in o
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -13,6 +14,7 @@ import pytest
 
 import plants
 from controllers.nmpc_setup import build_nmpc
+from controllers.rti import RealTimeIteration
 from controllers.rti_codegen import iteration_function
 from plants.rom import reduce_plant
 from plants.validation import ConfigError
@@ -40,7 +42,7 @@ def test_the_generated_iteration_is_the_kernels_iteration():
         guess = torque + 2000.0 * rng.normal(size=rti.n)
         rti.z0[:], rti.lam_x0[:], rti.lam_a0[:] = 0.0, 0.0, 0.0
         plan, change, ok, _, bad = rti._iteration(x, scenario.omega_d, torque, 0.0, guess)
-        out = function(x, scenario.omega_d, torque, 0.0, guess, np.zeros(rti.n), np.zeros(rti.n), np.zeros(rows))
+        out = function(x, scenario.omega_d, torque, 0.0, guess, np.zeros(rti.n), np.zeros(rti.n), np.zeros(rows), math.inf)
         z = np.asarray(out[0]).ravel()
         assert ok and bool(float(out[5])) and bad == int(float(out[6])) == 0
         assert np.max(np.abs(z - rti.z)) <= 1e-13 * max(1.0, np.max(np.abs(rti.z)))
@@ -65,7 +67,7 @@ def test_the_generated_iteration_softens_the_voltage_limit_where_the_kernels_do(
     rti.z0[:], rti.lam_x0[:], rti.lam_a0[:] = 0.0, 0.0, 0.0
     _, _, ok, status, _ = rti._iteration(x, 0.3 * w, u, 0.0, guess)
     assert ok and status.startswith("voltage limit softened")
-    out = iteration_function(rti)(x, 0.3 * w, u, 0.0, guess, np.zeros(rti.n), np.zeros(rti.n), np.zeros(len(rti.lam_a)))
+    out = iteration_function(rti)(x, 0.3 * w, u, 0.0, guess, np.zeros(rti.n), np.zeros(rti.n), np.zeros(len(rti.lam_a)), math.inf)
     assert bool(float(out[5]))
     assert np.max(np.abs(np.asarray(out[0]).ravel() - rti.z)) <= 1e-11 * max(1.0, np.max(np.abs(rti.z)))
     assert np.max(np.abs(np.asarray(out[2]).ravel() - rti.lam_a)) <= 1e-10
@@ -95,6 +97,39 @@ def test_the_compiled_controller_gives_the_python_torque_sequence(name, estimato
     assert np.all(np.asarray(c.log["success"], dtype=bool)) and set(c.log["source"]) == {"nmpc"}
     assert np.array_equal(c.log["iterations"], python.log["iterations"])
     assert np.max(np.abs(np.asarray(c.log["omega_bit_est"]) - python.log["omega_bit_est"])) <= 1e-9
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("globalization", ["none", "trust-region"])
+def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(globalization, tmp_path, monkeypatch):
+    """10 s of the 2-DOF predicting the 200-DOF in phase-2 stick–slip from the stuck bit. Its hard QP fails in
+    two samples of the start-up (6 and 7: the voltage limit cannot be met, measured), so the QP with the voltage
+    limit softened is solved there, and with the trust region four steps of sample 7 are rejected (measured). The compiled library and the exported iteration in
+    CasADi's virtual machine give the Python backend's drive torque within 1e-11 relative (measured 8.0e-13; it
+    grows to ~1e-9 by 20 s, where this closed loop's stick–slip amplifies round-off), the same iterations, and
+    no failed sample — before the generated code was freed of CasADi's early return on a failed QP, the C
+    failed the samples the softened QP serves."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    rejected = []
+    restore = RealTimeIteration._restore
+    monkeypatch.setattr(RealTimeIteration, "_restore", lambda self: (rejected.append(1), restore(self)))
+    scenario = get_scenario("phase2-stick-slip")
+    plant = plants.build_plant("multi-dof", scenario.phase)
+    scenario = with_reference_speed(plant, scenario)
+    settings = {"model": "two-dof", "scheme": "rti", "rti_globalization": globalization}
+    runs = {}
+    for backend in ("python", "casadi", "c"):
+        runs[backend] = simulate(plant, scenario, build_nmpc(plant, scenario, dict(settings, backend=backend)),
+                                 duration=10.0)
+        if backend == "python":
+            assert (len(rejected) > 0) == (globalization == "trust-region")
+    python = runs["python"]
+    assert sum("voltage limit softened" in str(s) for s in python.log["status"]) >= 2
+    scale = np.max(np.abs(python["torque_td"]))
+    for backend in ("casadi", "c"):
+        assert np.max(np.abs(runs[backend]["torque_td"] - python["torque_td"])) <= 1e-11 * scale
+        assert np.all(np.asarray(runs[backend].log["success"], dtype=bool))
+        assert np.array_equal(runs[backend].log["iterations"], python.log["iterations"])
 
 
 @pytest.mark.timeout(300)

@@ -15,6 +15,7 @@ import plants
 from controllers import build_controller
 from controllers.nmpc import SOLVERS
 from controllers.rti import GLOBALIZATIONS, _condense
+from controllers.rti_codegen import merit_function
 from workbench.analysis.metrics import all_metrics
 from workbench.sim.loop import simulate
 from workbench.sim.scenarios import get_scenario
@@ -347,7 +348,9 @@ def test_the_merit_is_the_nlps_objective_at_the_plans_own_states(ramp):
     implies (states by the model's own step, the floor slacks and the voltage slack at their best), from the steady
     state at 97 % of the voltage limit under commands ramped at the rate limit: up (the voltage limit broken, σ = 0.38)
     and down (the bit up to 38 rad/s below the speed floor). Measured agreement 6.4e-15 and 7.7e-16 (relative);
-    bound 1e-12."""
+    bound 1e-12. The objective's CasADi graph, which the exported C and the VM backend judge steps by
+    (:func:`controllers.rti_codegen.merit_function`), is held to the same reference and bound (measured 7.0e-15
+    and 5.8e-16)."""
     nmpc = _controller("two-dof")
     m, rti, s = nmpc.model, nmpc.rti, nmpc.settings
     w = _speed_at_voltage(nmpc, 0.97)
@@ -364,3 +367,4 @@ def test_the_merit_is_the_nlps_objective_at_the_plans_own_states(ramp):
     assert (v[-1] > 0.01) if ramp > 0 else (np.max(floor_slacks) > 1.0)
     reference = float(objective(v, np.concatenate([x, [r, u, 0.0]])))
     assert abs(rti.merit(x, r, u, 0.0, U) - reference) <= 1e-12 * reference
+    assert abs(float(merit_function(rti)(x, r, u, 0.0, U)) - reference) <= 1e-12 * reference
