@@ -5,7 +5,7 @@ order 16, balanced with the drive closed) and scheme (the converged NLP with eac
 NLP solver, the real-time iteration with each QP solver this CasADi has and with daqp and the trust region
 (``controller.rti_globalization``), and the exported iteration — the
 CasADi Function the C is generated from — in CasADi's virtual machine and as the compiled C library,
-``controller.backend`` casadi and c), a closed loop of
+``controller.backend`` casadi and c, the latter also with the trust region), a closed loop of
 phase2-stick-slip at the default horizon (2 s, 40 intervals of 50 ms) with the
 true state, on the design model itself and (the ROM) on the 200-DOF, all on one BLAS thread. The time
 per sample is the wall time of one NLP solve (converged) or of one iteration's rollout, condensing and QP
@@ -95,7 +95,9 @@ def _schemes():
     exported = {"scheme": "rti", "qp_solver": "daqp"}
     rows.append(("rti daqp, trust region", {**exported, "rti_globalization": "trust-region"}))
     return rows + [("rti daqp, exported iteration in CasADi's VM", {**exported, "backend": "casadi"}),
-                   ("rti daqp, exported C library", {**exported, "backend": "c"})]
+                   ("rti daqp, exported C library", {**exported, "backend": "c"}),
+                   ("rti daqp, trust region, exported C library",
+                    {**exported, "rti_globalization": "trust-region", "backend": "c"})]
 
 
 def main() -> None:

@@ -30,7 +30,7 @@ Settings (``--set controller.KEY=VALUE``; SI units):
   :data:`controllers.rti.QP_SOLVERS`; another follows while one moves the plan by more than
   ``rti_tolerance``·T_s, up to ``rti_iterations`` a sample; ``rti_globalization``: ``none`` (default, every
   QP's plan taken whole) or ``trust-region`` (each step judged by the NLP's objective, :mod:`controllers.rti`;
-  backend python only)) or ``converged`` (the NLP solved each sample by ``solver``,
+  on every backend)) or ``converged`` (the NLP solved each sample by ``solver``,
   ipopt | sqp, up to ``max_iter`` (>= 0) iterations, to ``nlp_tolerance`` (> 0; default the solver's:
   IPOPT 1e-8, sqp 1e-6)). A solver or QP solver whose plug-in the installed
   CasADi lacks is refused. ``deadline`` [s] or none: a slower sample counts as failed (real-time

@@ -37,7 +37,8 @@ NLP's optimum (IPOPT to 1e-10 started from the iteration's plan), where every ot
 plan (``_merit``: the cost along the nonlinear prediction, the voltage slack at its best): the ratio ρ of
 the objective's decrease to the QP's predicted one accepts the step (ρ >= :data:`TRUST_ACCEPT`) or rejects it
 and re-solves the same QP with every command within r of the current plan (rows of the QP: r = a quarter of the
-rejected step), widening r after a good step that reached it. The first step has no bound, so where full
+rejected step), widening r after a good step that reached it; a step whose predicted decrease is below
+:data:`TRUST_FLOOR` of the objective is taken unjudged. The first step has no bound, so where full
 steps decrease the objective the iterates are the full-step ones. Stopping: a step below the tolerance, a
 trust region shrunk below it, a bounded QP that fails (DAQP, at its 1e-6 primal tolerance, can call a region a
 few millionths of T_n wide infeasible), or the iteration limit; the last accepted plan is kept.
