@@ -1,10 +1,12 @@
 """The real-time iteration against the converged scheme on every NMPC case of ``studies/fidelity.toml``.
 
-    python studies/nmpc_quality.py --out reports/nmpc_quality [--jobs 2]
+    python studies/nmpc_quality.py --out reports/nmpc_quality [--jobs 2] [--globalization trust-region]
 
 Writes two copies of the fidelity study's plants and scenarios with its NMPC controllers only, one with
 ``controller.scheme = converged`` and one with ``rti`` (each controller's other settings at their
-defaults), runs both into ``OUT/converged`` and ``OUT/rti`` (resumable, as any study) and writes
+defaults; ``--globalization`` sets the iteration's ``controller.rti_globalization``, whose runs then go to
+``OUT/rti-<it>`` and ``OUT/screen-<it>`` and whose table to ``OUT/nmpc_quality-<it>.md``, the converged runs
+shared), runs both into ``OUT/converged`` and ``OUT/rti`` (resumable, as any study) and writes
 ``OUT/nmpc_quality.md``: for every case the two schemes' ``ssi``, ``stick_fraction`` and
 ``tracking_rms``, their steady-state failures, and whether they agree within the bounds of issue 14 —
 ssi within 0.02, stick fraction within 0.01, tracking RMS within 10 % (or both below
@@ -44,6 +46,8 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from controllers.nmpc import NMPC_DEFAULTS
+from controllers.rti import GLOBALIZATIONS
 from workbench import study
 from workbench.sim.scenarios import get_scenario
 from workbench.study.runner import run as run_cases
@@ -71,15 +75,18 @@ REFERENCE_TOLERANCE = 1e-10
 SENSITIVE = 0.5
 
 
-def study_text(scheme: str, scenario: str | None = None, samples: int = 0, tolerance: float | None = None) -> str:
+def study_text(scheme: str, scenario: str | None = None, samples: int = 0, tolerance: float | None = None,
+               globalization: str | None = None) -> str:
     """The fidelity study's plants and scenarios with its NMPC controllers, all at ``scheme`` (and, if given,
-    ``controller.nlp_tolerance``); with ``scenario`` and ``samples``, that scenario alone, its WOB drawn
-    ``samples`` times within ±:data:`PERTURBATION`."""
+    ``controller.nlp_tolerance`` and ``controller.rti_globalization``); with ``scenario`` and ``samples``, that
+    scenario alone, its WOB drawn ``samples`` times within ±:data:`PERTURBATION`."""
     text = FIDELITY.read_text()
-    name = f"nmpc-quality-{scheme}" + ("" if tolerance is None else f"-{tolerance:g}")
+    name = (f"nmpc-quality-{scheme}" + ("" if tolerance is None else f"-{tolerance:g}")
+            + ("" if globalization is None else f"-{globalization}"))
     head = text.split("[[controllers]]")[0].replace('name = "fidelity"', f'name = "{name}"', 1)
     designs = [c.get("design") for c in tomllib.loads(text)["controllers"] if c["name"] == "nmpc"]
-    extra = "" if tolerance is None else f', "nlp_tolerance" = {tolerance!r}'
+    extra = ("" if tolerance is None else f', "nlp_tolerance" = {tolerance!r}') + (
+        "" if globalization is None else f', "rti_globalization" = "{globalization}"')
     tables = [f'[[controllers]]\nname = "nmpc"\n' + (f'design = "{d}"\n' if d else "")
               + f'set = {{ "scheme" = "{scheme}"{extra} }}\n' for d in designs]
     if scenario is None:
@@ -213,13 +220,14 @@ def ensemble_table(converged: dict, rti: dict, names: tuple[str, str] = SCHEMES)
     return "\n".join(lines) + "\n"
 
 
-def _ensembles(out: Path, scheme: str, keys: list, samples: int, jobs: int, tolerance: float | None = None) -> dict:
+def _ensembles(out: Path, scheme: str, keys: list, samples: int, jobs: int, tolerance: float | None = None,
+               globalization: str | None = None) -> dict:
     """Run ``samples`` perturbed runs of each case in ``keys`` with ``scheme`` (at ``nlp_tolerance`` =
-    ``tolerance`` if given) into ``out``; their metrics."""
+    ``tolerance`` and ``rti_globalization`` = ``globalization`` if given) into ``out``; their metrics."""
     out.mkdir(parents=True, exist_ok=True)
     for scenario in sorted({k[2] for k in keys}):
         path = out / f"{scenario}-{samples}.toml"
-        path.write_text(study_text(scheme, scenario, samples, tolerance))
+        path.write_text(study_text(scheme, scenario, samples, tolerance, globalization))
         spec = study.load(path)
         cases = [c for c in study.plan(spec) if (c.design, c.plant, c.scenario) in keys]
         run_cases(spec, out, jobs=jobs, cases=cases)
@@ -235,29 +243,37 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="reports/nmpc_quality")
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--globalization", choices=GLOBALIZATIONS, default=NMPC_DEFAULTS["rti_globalization"],
+                        help="the iteration's controller.rti_globalization (its runs in OUT/rti-<it> and "
+                             "OUT/screen-<it> unless it is the default)")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    # the iteration's runs and the table apart from the default's, with a globalisation other than the default
+    glob = None if args.globalization == NMPC_DEFAULTS["rti_globalization"] else args.globalization
+    tag = "" if glob is None else f"-{glob}"
+    folder = {"converged": out / "converged", "rti": out / f"rti{tag}"}
+    command = f"python studies/nmpc_quality.py --out {args.out}" + ("" if glob is None else f" --globalization {glob}")
     results = {}
     for scheme in SCHEMES:
-        path = out / f"{scheme}.toml"
-        path.write_text(study_text(scheme))
-        study.run(study.load(path), out / scheme, jobs=args.jobs,
-                  command=f"python studies/nmpc_quality.py --out {args.out}")
-        results[scheme] = _rows(out / scheme)
+        path = folder[scheme].with_suffix(".toml")
+        path.write_text(study_text(scheme, globalization=glob if scheme == "rti" else None))
+        study.run(study.load(path), folder[scheme], jobs=args.jobs, command=command)
+        results[scheme] = _rows(folder[scheme])
     if any(math.isnan(r["ssi"]) for rows in results.values() for r in rows.values()):
         raise SystemExit(f"a case failed: see {out}/*/report.md")
     keys = sorted(results["rti"])
-    screened = _ensembles(out / "screen", "rti", keys, SCREEN_SAMPLES, args.jobs)
+    screen = out / f"screen{tag}"
+    screened = _ensembles(screen, "rti", keys, SCREEN_SAMPLES, args.jobs, globalization=glob)
     screening, sensitive = screen_table(results["rti"], screened)
     # the iteration's ensembles extend its screening runs (the same first draws), in the same folder
-    ensembles = {s: _ensembles(out / ("screen" if s == "rti" else f"ensemble-{s}"), s, sensitive, ENSEMBLE_SAMPLES,
-                               args.jobs) for s in SCHEMES}
+    ensembles = {"converged": _ensembles(out / "ensemble-converged", "converged", sensitive, ENSEMBLE_SAMPLES, args.jobs),
+                 "rti": _ensembles(screen, "rti", sensitive, ENSEMBLE_SAMPLES, args.jobs, globalization=glob)}
     tight = _ensembles(out / f"ensemble-converged-{REFERENCE_TOLERANCE:g}", "converged", sensitive, ENSEMBLE_SAMPLES,
                        args.jobs, REFERENCE_TOLERANCE)
     tight_name = f"converged at {REFERENCE_TOLERANCE:g}"
     text = (f"# The real-time iteration against the converged scheme\n\nEvery NMPC case of {FIDELITY.name} "
-            f"(`python studies/nmpc_quality.py --out {args.out}`).\n\n## One run of each scheme "
+            f"(`{command}`).\n\n## One run of each scheme "
             f"(converged / rti in each cell)\n\n{table(results['converged'], results['rti'])}\n"
             f"## Screening: {SCREEN_SAMPLES} more runs of the iteration, the WOB within ±{PERTURBATION:g}\n\n"
             f"{screening}\n## The sensitive cases by ensembles of {ENSEMBLE_SAMPLES} runs of each scheme\n\n"
@@ -267,9 +283,9 @@ def main() -> None:
             + (ensemble_table(ensembles["converged"], tight, ("converged", tight_name)) if sensitive else "None.\n")
             + f"\n## The iteration against the reference at IPOPT {REFERENCE_TOLERANCE:g}\n\n"
             + (ensemble_table(tight, ensembles["rti"], (tight_name, "rti")) if sensitive else "None.\n"))
-    (out / "nmpc_quality.md").write_text(text)
+    (out / f"nmpc_quality{tag}.md").write_text(text)
     print(text, end="")
-    print(f"table in {out / 'nmpc_quality.md'}")
+    print(f"table in {out / f'nmpc_quality{tag}.md'}")
 
 
 if __name__ == "__main__":

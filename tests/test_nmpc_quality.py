@@ -80,3 +80,16 @@ def test_a_case_is_within_the_bounds_only_if_every_metric_is_shown_within():
     assert "0 within the bounds, 1 not resolved, 0 outside" in wide
     far = quality.ensemble_table({key: ensemble(1.08, 0.12, 5.0, 1e-3)}, {key: ensemble(1.08, 0.15, 5.0, 1e-3)})
     assert "0 within the bounds, 0 not resolved, 1 outside" in far and "1 of 1 with the same verdict" in far
+
+
+def test_the_iterations_globalisation_reaches_its_cases_and_keeps_them_apart(tmp_path):
+    """``--globalization trust-region`` sets the iteration's cases' ``rti_globalization`` (and only theirs), so
+    their ids differ from the default's: the two sets of runs cannot be taken for each other."""
+    plain = quality.study_text("rti", "phase2-stick-slip", 8)
+    trust = quality.study_text("rti", "phase2-stick-slip", 8, globalization="trust-region")
+    (tmp_path / "plain.toml").write_text(plain)
+    (tmp_path / "trust.toml").write_text(trust)
+    cases = {name: study.plan(study.load(tmp_path / f"{name}.toml")) for name in ("plain", "trust")}
+    assert {c.config["controller"]["settings"]["rti_globalization"] for c in cases["trust"]} == {"trust-region"}
+    assert all("rti_globalization" not in c.config["controller"]["settings"] for c in cases["plain"])
+    assert not {c.id for c in cases["plain"]} & {c.id for c in cases["trust"]}
