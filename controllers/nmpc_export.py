@@ -179,23 +179,31 @@ struct nmpc {{
   casadi_real* w;
 }};
 
+typedef int (*work_size)(casadi_int*, casadi_int*, casadi_int*, casadi_int*);
+
+static void fit(casadi_int* sizes, work_size work) {{
+  /* sizes (arg, res, iw, w) at least those a generated function needs: one work area serves them all */
+  casadi_int k, more[4];
+  work(more, more + 1, more + 2, more + 3);
+  for (k = 0; k < 4; ++k) {{
+    if (more[k] > sizes[k]) sizes[k] = more[k];
+  }}
+}}
+
 nmpc_t* nmpc_create(void) {{
-  casadi_int sz_arg, sz_res, sz_iw, sz_w, a, b, c, d;
+  casadi_int sizes[4] = {{9, 8, 1, 1}};  /* the iteration's 9 arguments and 8 results at least */
   nmpc_t* s = (nmpc_t*)calloc(1, sizeof(nmpc_t));
   if (!s) return 0;
-  nmpc_rti_iteration_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  nmpc_ekf_work(&a, &b, &c, &d);  /* the work of the largest function serves all three */
-  if (a > sz_arg) sz_arg = a; if (b > sz_res) sz_res = b; if (c > sz_iw) sz_iw = c; if (d > sz_w) sz_w = d;
-  nmpc_ekf_mwd_work(&a, &b, &c, &d);
-  if (a > sz_arg) sz_arg = a; if (b > sz_res) sz_res = b; if (c > sz_iw) sz_iw = c; if (d > sz_w) sz_w = d;
+  fit(sizes, nmpc_rti_iteration_work);
+  fit(sizes, nmpc_ekf_work);
+  fit(sizes, nmpc_ekf_mwd_work);
 #if TRUST_REGION
-  nmpc_rti_merit_work(&a, &b, &c, &d);
-  if (a > sz_arg) sz_arg = a; if (b > sz_res) sz_res = b; if (c > sz_iw) sz_iw = c; if (d > sz_w) sz_w = d;
+  fit(sizes, nmpc_rti_merit_work);
 #endif
-  s->arg = (const casadi_real**)calloc(sz_arg > 9 ? sz_arg : 9, sizeof(casadi_real*));
-  s->res = (casadi_real**)calloc(sz_res > 8 ? sz_res : 8, sizeof(casadi_real*));
-  s->iw = (casadi_int*)calloc(sz_iw > 1 ? sz_iw : 1, sizeof(casadi_int));
-  s->w = (casadi_real*)calloc(sz_w > 1 ? sz_w : 1, sizeof(casadi_real));
+  s->arg = (const casadi_real**)calloc(sizes[0], sizeof(casadi_real*));
+  s->res = (casadi_real**)calloc(sizes[1], sizeof(casadi_real*));
+  s->iw = (casadi_int*)calloc(sizes[2], sizeof(casadi_int));
+  s->w = (casadi_real*)calloc(sizes[3], sizeof(casadi_real));
   if (!s->arg || !s->res || !s->iw || !s->w) {{ nmpc_free(s); return 0; }}
   nmpc_rti_iteration_incref(); nmpc_ekf_incref(); nmpc_ekf_mwd_incref();
 #if TRUST_REGION
@@ -291,6 +299,8 @@ static double objective(nmpc_t* s, double r, const double* U) {{
   int flag = nmpc_rti_merit(s->arg, s->res, s->iw, s->w, mem);
   nmpc_rti_merit_release(mem);
   if (flag != 0) value = INFINITY;  /* not reached: the objective's graph has no solver; a step is then rejected */
+#else
+  (void)s; (void)r; (void)U;  /* full steps: not called */
 #endif
   return value;
 }}

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import plants
+from controllers.nmpc_export import compiler
 from controllers.nmpc_setup import build_nmpc
 from controllers.rti import RealTimeIteration
 from controllers.rti_codegen import iteration_function
@@ -133,16 +134,23 @@ def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(glob
 
 
 @pytest.mark.timeout(300)
-def test_the_export_builds_with_make_into_a_library_of_libc_and_libm(tmp_path):
+@pytest.mark.parametrize("globalization", ["none", "trust-region"])
+def test_the_export_builds_with_make_into_a_library_of_libc_and_libm(globalization, tmp_path):
     """`workbench export-nmpc`, then `make` and `make example` in the folder, nothing else: the library links
-    only libc and libm, and the example program starts the NMPC from a stuck bit at the torque-rate limit."""
+    only libc and libm, and the example program starts the NMPC from a stuck bit at the torque-rate limit. The
+    hand-written sources (``nmpc.c``, ``example.c``; not CasADi's generated code) compile without a warning
+    under ``-Wall -Wextra``, with either globalisation."""
     out = tmp_path / "export"
     proc = subprocess.run([sys.executable, "-m", "workbench", "export-nmpc", "--plant", "two-dof", "--scenario",
-                           "phase2-stick-slip", "--out", str(out)], capture_output=True, text=True, timeout=120)
+                           "phase2-stick-slip", "--set", f"controller.rti_globalization={globalization}",
+                           "--out", str(out)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     for target in ([], ["example"]):
         built = subprocess.run(["make", "-s", *target], cwd=out, capture_output=True, text=True, timeout=240)
         assert built.returncode == 0, built.stderr
+    strict = subprocess.run([compiler(), "-Wall", "-Wextra", "-Werror", "-fsyntax-only", "-Iinclude", "nmpc.c",
+                             "example.c"], cwd=out, capture_output=True, text=True, timeout=60)
+    assert strict.returncode == 0, strict.stderr
     libraries = subprocess.run(["ldd", str(out / "libnmpc.so")], capture_output=True, text=True).stdout
     linked = {line.split()[0] for line in libraries.splitlines() if "=>" in line}
     assert linked <= {"libc.so.6", "libm.so.6"}, linked
