@@ -439,7 +439,8 @@ def _keep_going_on_failed_qps(source: Path, expected: int) -> None:
     (:data:`_FAILED_QP_RETURN`), so that the compiled iteration, as the virtual machine does, goes on to its own
     test of the QP's solution (``ok``) and, where the hard QP failed, to the QP with the voltage limit softened.
     Raises RuntimeError if the generated code does not hold that check ``expected`` times (another CasADi)."""
-    text, found = _FAILED_QP_RETURN.subn("/* a failed QP: judged by the iteration's own test (ok) */", source.read_text())
+    marker = "/* a failed QP: judged by the iteration's own test (ok) */"
+    text, found = _FAILED_QP_RETURN.subn(marker, source.read_text())
     if found != expected:
         raise RuntimeError(f"export: CasADi {ca.__version__}'s generated code has {found} failed-QP returns where "
                            f"{expected} were expected; the export is written for CasADi 3.8")

@@ -62,8 +62,8 @@ from numba import njit
 from controllers.prediction import PredictionModel
 from plants.validation import ConfigError
 
-__all__ = ["QP_SOLVERS", "VOLTAGE_SLACK_COST", "GLOBALIZATIONS", "TRUST_ACCEPT", "TRUST_WIDEN", "TRUST_SHRINK", "TRUST_FLOOR",
-           "Condensed", "RealTimeIteration", "missing_qp_plugin"]
+__all__ = ["QP_SOLVERS", "VOLTAGE_SLACK_COST", "GLOBALIZATIONS", "TRUST_ACCEPT", "TRUST_WIDEN", "TRUST_SHRINK",
+           "TRUST_FLOOR", "Condensed", "RealTimeIteration", "missing_qp_plugin"]
 
 #: ``rti_globalization``: ``none`` takes every QP's plan whole, ``trust-region`` judges each by the NLP's objective.
 GLOBALIZATIONS = ("none", "trust-region")
@@ -475,8 +475,8 @@ class RealTimeIteration:
         """One iteration from the warm start in ``z0``/``lam_*0``, its solution in ``z``/``lam_*``: (plan [N·m],
         its largest change from ``guess`` [N·m], ok, the QP's status, unconverged rollout nodes), every command
         within ``radius`` [N·m] of ``guess`` (the trust region; rows of the QP); ``free``: the sample's
-        :meth:`free_parts` (x̂, d) and ``path`` the rollout along ``guess`` if the caller has them. By the numba kernels and the QP's
-        CasADi interface, or by :attr:`function` (the same iteration as one CasADi Function,
+        :meth:`free_parts` (x̂, d) and ``path`` the rollout along ``guess`` if the caller has them. By the numba
+        kernels and the QP's CasADi interface, or by :attr:`function` (the same iteration as one CasADi Function,
         :func:`controllers.rti_codegen.iteration_function`, evaluated by CasADi's virtual machine) if it is set."""
         if self.function is not None:
             out = self.function(x_hat, r, u_last, disturbance, guess, self.z0, self.lam_x0, self.lam_a0, radius)

@@ -200,7 +200,8 @@ def merit_function(rti: RealTimeIteration, name: str = "rti_merit") -> ca.Functi
     """The NLP's objective at commands U [N·m] along the nonlinear prediction from x̂ (MX), as the kernel
     ``controllers.rti._merit`` computes it: ``(x_hat, r, u_last, d, U) -> merit``."""
     m, c, n, tn = rti.model, rti.c, rti.n, rti.tn
-    x_hat, r, u_last, d, U = ca.MX.sym("x_hat", m.nx), ca.MX.sym("r"), ca.MX.sym("u_last"), ca.MX.sym("d"), ca.MX.sym("U", n)
+    x_hat, r, u_last, d = ca.MX.sym("x_hat", m.nx), ca.MX.sym("r"), ca.MX.sym("u_last"), ca.MX.sym("d")
+    U = ca.MX.sym("U", n)
     free = _free_parts(rti, x_hat, d)
     fr = _rollout(rti, free[0], U)[1]
     y = [free[i + 1] + ca.mtimes(_sparse(c.u[i + 1]), U) + ca.mtimes(ca.DM(c.f[i + 1]), fr) for i in range(3)]

@@ -267,7 +267,8 @@ def main() -> None:
     screened = _ensembles(screen, "rti", keys, SCREEN_SAMPLES, args.jobs, globalization=glob)
     screening, sensitive = screen_table(results["rti"], screened)
     # the iteration's ensembles extend its screening runs (the same first draws), in the same folder
-    ensembles = {"converged": _ensembles(out / "ensemble-converged", "converged", sensitive, ENSEMBLE_SAMPLES, args.jobs),
+    ensembles = {"converged": _ensembles(out / "ensemble-converged", "converged", sensitive, ENSEMBLE_SAMPLES,
+                                         args.jobs),
                  "rti": _ensembles(screen, "rti", sensitive, ENSEMBLE_SAMPLES, args.jobs, globalization=glob)}
     tight = _ensembles(out / f"ensemble-converged-{REFERENCE_TOLERANCE:g}", "converged", sensitive, ENSEMBLE_SAMPLES,
                        args.jobs, REFERENCE_TOLERANCE)

@@ -43,7 +43,8 @@ def test_the_generated_iteration_is_the_kernels_iteration():
         guess = torque + 2000.0 * rng.normal(size=rti.n)
         rti.z0[:], rti.lam_x0[:], rti.lam_a0[:] = 0.0, 0.0, 0.0
         plan, change, ok, _, bad = rti._iteration(x, scenario.omega_d, torque, 0.0, guess)
-        out = function(x, scenario.omega_d, torque, 0.0, guess, np.zeros(rti.n), np.zeros(rti.n), np.zeros(rows), math.inf)
+        out = function(x, scenario.omega_d, torque, 0.0, guess, np.zeros(rti.n), np.zeros(rti.n), np.zeros(rows),
+                       math.inf)
         z = np.asarray(out[0]).ravel()
         assert ok and bool(float(out[5])) and bad == int(float(out[6])) == 0
         assert np.max(np.abs(z - rti.z)) <= 1e-13 * max(1.0, np.max(np.abs(rti.z)))
@@ -68,7 +69,8 @@ def test_the_generated_iteration_softens_the_voltage_limit_where_the_kernels_do(
     rti.z0[:], rti.lam_x0[:], rti.lam_a0[:] = 0.0, 0.0, 0.0
     _, _, ok, status, _ = rti._iteration(x, 0.3 * w, u, 0.0, guess)
     assert ok and status.startswith("voltage limit softened")
-    out = iteration_function(rti)(x, 0.3 * w, u, 0.0, guess, np.zeros(rti.n), np.zeros(rti.n), np.zeros(len(rti.lam_a)), math.inf)
+    out = iteration_function(rti)(x, 0.3 * w, u, 0.0, guess, np.zeros(rti.n), np.zeros(rti.n),
+                                  np.zeros(len(rti.lam_a)), math.inf)
     assert bool(float(out[5]))
     assert np.max(np.abs(np.asarray(out[0]).ravel() - rti.z)) <= 1e-11 * max(1.0, np.max(np.abs(rti.z)))
     assert np.max(np.abs(np.asarray(out[2]).ravel() - rti.lam_a)) <= 1e-10
@@ -105,11 +107,11 @@ def test_the_compiled_controller_gives_the_python_torque_sequence(name, estimato
 def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(globalization, tmp_path, monkeypatch):
     """10 s of the 2-DOF predicting the 200-DOF in phase-2 stick–slip from the stuck bit. Its hard QP fails in
     two samples of the start-up (6 and 7: the voltage limit cannot be met, measured), so the QP with the voltage
-    limit softened is solved there, and with the trust region four steps of sample 7 are rejected (measured). The compiled library and the exported iteration in
-    CasADi's virtual machine give the Python backend's drive torque within 1e-11 relative (measured 8.0e-13; it
-    grows to ~1e-9 by 20 s, where this closed loop's stick–slip amplifies round-off), the same iterations, and
-    no failed sample — before the generated code was freed of CasADi's early return on a failed QP, the C
-    failed the samples the softened QP serves."""
+    limit softened is solved there, and with the trust region four steps of sample 7 are rejected (measured).
+    The compiled library and the exported iteration in CasADi's virtual machine give the Python backend's drive
+    torque within 1e-11 relative (measured 8.0e-13; it grows to ~1e-9 by 20 s, where this closed loop's
+    stick–slip amplifies round-off), the same iterations, and no failed sample. Before the generated code was
+    freed of CasADi's early return on a failed QP, the C failed the samples the softened QP serves."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     rejected = []
     restore = RealTimeIteration._restore
