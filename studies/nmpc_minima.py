@@ -1,0 +1,172 @@
+"""Where the real-time iteration and IPOPT reach different local minima of the NMPC's problem.
+
+    python studies/nmpc_minima.py --plant rom16 --scenario phase2-stick-slip --draws 0 3 7 [--tolerance 1e-12]
+        [--out reports/nmpc_minima]
+
+Runs the converged scheme (2-DOF prediction model, IPOPT at ``--tolerance``) on draws of
+``studies/nmpc_quality.py``'s ensembles (the WOB within ±1e-6 of the scenario's; draw ``k`` is that study's run
+``k``, computed as its runner computes it, on one BLAS thread) and, at every sample whose warm start is the
+previous sample's solution, runs the iteration (each globalisation) from that same warm start, estimate,
+set-point, last command and disturbance. The iteration and IPOPT then solve the same NLP from the same point.
+Where their first moves end more than :data:`APART` of T_n apart, they reached different stationary points; the
+table counts those samples and which of the two has the lower objective (the NLP's, :meth:`RealTimeIteration.merit`),
+and gives the run's stick fraction (the study's window) and its longest interval without a stick onset
+(stick–slip interrupted), with the samples where the two parted in the 2 s before it began.
+
+This explains item 2 of issue 14 in phase 2: the closed loops' statistics there depend on which of several local
+minima a solver takes at a few samples of a run, not on how far it converges.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from controllers import build_controller
+from controllers.rti import GLOBALIZATIONS, RealTimeIteration
+from workbench import study
+from workbench.analysis.metrics import stick_fraction
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import with_reference_speed
+from workbench.study.plan import plant_of, scenario_of
+from workbench.threads import one_blas_thread
+
+sys.path.insert(0, str(Path(__file__).parent))
+import nmpc_quality  # noqa: E402 - the quality study's draws, next to this script
+
+#: First moves further apart than this fraction of T_n are different stationary points. In seven phase-2 runs
+#: (2026-12-18) the others agreed within 1.4e-4 T_n with full steps, and the partings listed were 1.1e-3 to 1.23 T_n
+#: (up to 1.23: at opposite rate limits).
+APART = 1e-3
+#: How long before an interruption of stick–slip a parting is listed [s]: the prediction horizon.
+BEFORE = 2.0
+
+
+class Recorder:
+    """The converged NMPC in the loop (its interface, :class:`controllers.base.TorqueController`), keeping what
+    each solve started from: (x̂, r, last command [N·m], disturbance [N·m], warm-start plan or None, plan or None)."""
+
+    def __init__(self, nmpc):
+        self.nmpc, self.samples = nmpc, []
+        for name in ("name", "dt", "drive_dt", "commands_torque", "reads_truth", "torque_limit", "assumed_drive"):
+            setattr(self, name, getattr(nmpc, name))
+        self.previous: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.nmpc.reset()
+        self.samples, self.previous = [], None
+
+    def config(self) -> dict:
+        return self.nmpc.config()
+
+    def step(self, t: float, y: dict, r: float) -> tuple[float, dict]:
+        c = self.nmpc
+        u_last = c.applied
+        # the solve starts from the previous solution shifted one interval when that solve succeeded
+        start = None if self.previous is None else np.concatenate([self.previous[1:], self.previous[-1:]])
+        u, info = c.step(t, y, r)
+        solved = bool(info["success"]) and info["source"] == "nmpc"
+        plan = c.plan.copy() if solved else None
+        self.samples.append((c.estimator.x.copy(), r, u_last, float(c.estimator.disturbance), start, plan))
+        self.previous = plan
+        return u, info
+
+
+def case_of(plant: str, scenario: str, draw: int, tolerance: float, out: Path) -> dict:
+    """The recipe of the quality study's converged run ``draw`` of the 2-DOF-designed NMPC on ``plant`` (its
+    study file written into ``out``)."""
+    samples = nmpc_quality.ENSEMBLE_SAMPLES
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{scenario}-{samples}-{tolerance:g}.toml"
+    path.write_text(nmpc_quality.study_text("converged", scenario, samples, tolerance))
+    cases = [c for c in study.plan(study.load(path)) if c.design == "two-dof" and c.plant == plant
+             and dict(c.grid).get("sample") == draw]
+    if len(cases) != 1:
+        raise ValueError(f"--plant: {plant!r} is not a plant the 2-DOF-designed NMPC runs on in {path}")
+    return cases[0].recipe
+
+
+def census(recipe: dict, duration: float | None = None) -> dict:
+    """Run ``recipe`` (for ``duration`` [s], default the study's) and replay its samples with the iteration:
+    per globalisation the samples compared, the partings (sample, |ΔU_0|/T_n, iteration's and IPOPT's objective),
+    the largest |ΔU_0|/T_n at the other samples (``within``), and the run's stick fraction and longest gap between stick onsets [s] with its start [s]."""
+    scenario = scenario_of(recipe["scenario"], recipe["scenario_overrides"])
+    plant = plant_of(recipe["plant"], scenario.phase, recipe["plant_overrides"])
+    design = plant_of(recipe["design"], scenario.phase, recipe["plant_overrides"])
+    scenario = with_reference_speed(plant, scenario)
+    nmpc = build_controller(recipe["controller"], plant, scenario, recipe["settings"], design)
+    recorder = Recorder(nmpc)
+    with one_blas_thread():  # as the study's runner: the same numbers as its run
+        result = simulate(plant, scenario, recorder, duration=duration or recipe["duration"])
+    onsets = result.stick_onsets()
+    gaps = np.diff(np.concatenate([onsets, [result.t[-1]]])) if len(onsets) else np.array([result.t[-1]])
+    longest = int(np.argmax(gaps))
+    answer = {"stick_fraction": stick_fraction(result, recipe["window"]), "onsets": len(onsets),
+              "gap": float(gaps[longest]), "gap_start": float(onsets[longest]) if len(onsets) else 0.0, "dt": nmpc.dt}
+    tn = nmpc.torque_scale
+    for globalization in GLOBALIZATIONS:
+        rti = RealTimeIteration(nmpc.model, nmpc.n, {**nmpc.settings, "rti_globalization": globalization}, tn)
+        compared, partings, within = 0, [], 0.0
+        for k, (x, r, u_last, d, start, plan) in enumerate(recorder.samples):
+            if start is None or plan is None:
+                continue
+            rti.reset()
+            rti.plan = start
+            found = rti.step(x, r, u_last, d, {})
+            compared += 1
+            if found is None:
+                partings.append((k, np.inf, np.nan, rti.merit(x, r, u_last, d, plan)))
+            elif abs(found[0] - plan[0]) > APART * tn:
+                partings.append((k, abs(found[0] - plan[0]) / tn, rti.merit(x, r, u_last, d, found),
+                                 rti.merit(x, r, u_last, d, plan)))
+            else:
+                within = max(within, abs(found[0] - plan[0]) / tn)
+        answer[globalization] = {"compared": compared, "partings": partings, "within": within}
+    return answer
+
+
+def table(rows: dict) -> str:
+    """Markdown: one line per (draw, globalisation)."""
+    lines = ["| draw | stick fraction | longest gap between stick onsets [s] (from) | iteration | samples compared "
+             "| others within [T_n] | partings | iteration lower | IPOPT lower | partings in the 2 s before the gap (t [s], ΔU_0/T_n, "
+             "objective: iteration / IPOPT) |", "|---:|---:|---:|---|---:|---:|---:|---:|---:|---|"]
+    for draw, a in rows.items():
+        for g in GLOBALIZATIONS:
+            p = a[g]["partings"]
+            near = [f"{k * a['dt']:.2f}, {du:.3g}, {mi:.1f} / {mc:.1f}" for k, du, mi, mc in p
+                    if a["gap_start"] - BEFORE <= k * a["dt"] <= a["gap_start"]]
+            gap = f"{a['gap']:.1f} ({a['gap_start']:.1f})" if a["onsets"] else "no stick onset"
+            lines.append(f"| {draw} | {a['stick_fraction']:.4f} | {gap} | {g} | "
+                         f"{a[g]['compared']} | {a[g]['within']:.1e} | {len(p)} | {sum(mi < mc for _, _, mi, mc in p)} | "
+                         f"{sum(mi > mc for _, _, mi, mc in p)} | {'; '.join(near) or '–'} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="reports/nmpc_minima")
+    parser.add_argument("--plant", default="rom16")
+    parser.add_argument("--scenario", default="phase2-stick-slip")
+    parser.add_argument("--draws", type=int, nargs="+", default=[0], choices=range(nmpc_quality.ENSEMBLE_SAMPLES),
+                        metavar="K", help=f"runs of the quality study's ensembles (0 to {nmpc_quality.ENSEMBLE_SAMPLES - 1})")
+    parser.add_argument("--tolerance", type=float, default=1e-12, help="IPOPT's tolerance (controller.nlp_tolerance)")
+    args = parser.parse_args()
+    out = Path(args.out)
+    try:
+        recipes = {d: case_of(args.plant, args.scenario, d, args.tolerance, out) for d in args.draws}
+    except ValueError as error:
+        parser.error(str(error))
+    rows = {d: census(recipe) for d, recipe in recipes.items()}
+    text = (f"# Local minima: the iteration against IPOPT {args.tolerance:g} from the same warm start\n\n"
+            f"2-DOF prediction model on {args.plant}, {args.scenario}.\n\n" + table(rows))
+    path = out / f"{args.plant}-{args.scenario}.md"
+    path.write_text(text)
+    print(text, end="")
+    print(f"table in {path}")
+
+
+if __name__ == "__main__":
+    main()
