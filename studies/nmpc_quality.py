@@ -21,16 +21,19 @@ agree. The script finds those cases and judges them by ensembles:
    A case whose metrics, over those runs and the nominal one, spread over at least
    :data:`SENSITIVE` of a bound is *sensitive*.
 2. **Ensembles.** Each sensitive case is run :data:`ENSEMBLE_SAMPLES` times with each scheme on the same
-   WOB draws (the iteration's extending its screening in ``OUT/screen``; ``OUT/ensemble-converged``), and the two ensembles' means are compared
-   (:func:`judge`): within a bound is *shown* when the Welch 95 % confidence interval of the difference
-   (:func:`scipy.stats.ttest_ind`) lies inside it, *outside* when the interval lies beyond it, and *not
-   resolved* otherwise — the ensembles are then too small to tell. The verdicts compare the ensembles'
+   WOB draws (the iteration's extending its screening in ``OUT/screen``; ``OUT/ensemble-converged``), and the
+   two ensembles' means are compared (:func:`judge`): within a bound is *shown* when the 95 % confidence
+   interval of the mean difference lies inside it, *outside* when the interval lies beyond it, and *not
+   resolved* otherwise — the ensembles are then too small to tell. The two ensembles ran the same draws, so
+   the interval is that of the mean of the draw-by-draw differences (:func:`scipy.stats.ttest_rel`; common
+   random numbers: what the WOB's millionth does to both schemes alike cancels); ensembles of other draws
+   are compared by Welch's interval (:func:`scipy.stats.ttest_ind`). The verdicts compare the ensembles'
    mean ssi with 0.15.
-3. **The reference against itself.** Each sensitive case is run :data:`ENSEMBLE_SAMPLES` more times with the
-   converged scheme at IPOPT :data:`REFERENCE_TOLERANCE` (``controller.nlp_tolerance``; into
-   ``OUT/ensemble-converged-1e-10``) on the same draws, and judged against the default converged ensemble
-   by the same bounds: how precisely the reference itself defines these closed loops' statistics; and the
-   iteration's ensembles against those.
+3. **The reference converged further.** Each sensitive case is run :data:`ENSEMBLE_SAMPLES` more times with
+   the converged scheme at IPOPT :data:`REFERENCE_TOLERANCE` (``controller.nlp_tolerance``; into
+   ``OUT/ensemble-converged-1e-12``) on the same draws, and judged against the default converged ensemble
+   by the same bounds: how far the reference's own solver error moves these closed loops' statistics; and
+   the iteration's ensembles against those.
 
 Every run is a case of a study: interrupted, the script resumes where it stopped.
 """
@@ -69,8 +72,10 @@ SCREEN_SAMPLES = 8
 #: Runs of a sensitive case with each scheme (the screening's runs are the first half of the iteration's).
 ENSEMBLE_SAMPLES = 16
 #: IPOPT's tolerance for the reference's own ensembles on the sensitive cases (its default is 1e-8): how far the
-#: converged scheme's closed loop moves when its solves are made tighter, against the same bounds.
-REFERENCE_TOLERANCE = 1e-10
+#: converged scheme's closed loop moves when its solves are made tighter, against the same bounds. At 1e-10
+#: the 200-DOF's phase-1 runs were still up to 0.019 in ssi from themselves at 1e-12, where the iteration's
+#: agree with them within 2.6e-4 draw by draw (measured 2026-12-18, the NMPC guide).
+REFERENCE_TOLERANCE = 1e-12
 #: The fraction of a bound the screening's spread must reach for a case to be judged by ensembles.
 SENSITIVE = 0.5
 
@@ -170,14 +175,17 @@ def screen_table(rti: dict, screened: dict) -> tuple[str, list]:
     return "\n".join(lines) + "\n", sensitive
 
 
-def judge(x: np.ndarray, y: np.ndarray, bound: float) -> tuple[str, tuple[float, float]]:
-    """Whether ensemble ``y``'s mean is within ``bound`` of ``x``'s: "shown" if the Welch 95 % confidence
-    interval of the difference lies inside ±bound, "outside" if it lies beyond, else "not resolved"
-    (with where the mean difference is); and that interval."""
-    if np.ptp(x) == 0.0 and np.ptp(y) == 0.0:  # no spread (e.g. no stick at all): the difference is exact
-        low = high = float(y[0] - x[0])
+def judge(x: np.ndarray, y: np.ndarray, bound: float, paired: bool = False) -> tuple[str, tuple[float, float]]:
+    """Whether ensemble ``y``'s mean is within ``bound`` of ``x``'s: "shown" if the 95 % confidence interval of
+    the difference lies inside ±bound, "outside" if it lies beyond, else "not resolved" (with where the mean
+    difference is); and that interval. ``paired``: ``y[i]`` and ``x[i]`` ran the same draw, and the interval
+    is that of the mean of ``y - x``; else Welch's."""
+    spread = np.ptp(y - x) if paired else max(np.ptp(x), np.ptp(y))
+    if spread == 0.0:  # no spread (e.g. no stick at all): the difference is exact
+        low = high = float(y.mean() - x.mean())
     else:
-        ci = stats.ttest_ind(y, x, equal_var=False).confidence_interval(0.95)
+        test = stats.ttest_rel(y, x) if paired else stats.ttest_ind(y, x, equal_var=False)
+        ci = test.confidence_interval(0.95)
         low, high = float(ci.low), float(ci.high)
     if -bound <= low and high <= bound:
         return "shown", (low, high)
@@ -189,9 +197,9 @@ def judge(x: np.ndarray, y: np.ndarray, bound: float) -> tuple[str, tuple[float,
 
 def ensemble_table(converged: dict, rti: dict, names: tuple[str, str] = SCHEMES) -> str:
     """The ensembles' comparison (``rti`` against ``converged``, called ``names`` in the table): each metric's
-    means and ranges, the difference of the means with its Welch 95 % interval, and :func:`judge`'s answer;
-    a case is within the bounds if every metric is shown within, outside if one is outside, else not
-    resolved."""
+    means and ranges, the difference of the means with its 95 % interval (paired by draw where the two ran the
+    same WOB draws, :func:`same_draws`; else Welch's), and :func:`judge`'s answer; a case is within the bounds
+    if every metric is shown within, outside if one is outside, else not resolved."""
     first, second = names
     lines = [f"| designed on | run on | scenario | runs | metric | {first}: mean (range) | {second}: mean (range) "
              f"| {second} − {first} [95 % CI] | within bound |", "|---|---|---|---:|---|---:|---:|---:|:---|"]
@@ -199,6 +207,7 @@ def ensemble_table(converged: dict, rti: dict, names: tuple[str, str] = SCHEMES)
     same = 0
     for key in sorted(converged):
         a, b = converged[key], rti[key]
+        paired = same_draws(a, b)
         answers = []
         for k in METRICS:
             x, y = np.array([r[k] for r in a]), np.array([r[k] for r in b])
@@ -206,9 +215,9 @@ def ensemble_table(converged: dict, rti: dict, names: tuple[str, str] = SCHEMES)
             if k == "tracking_rms" and max(x.max(), y.max()) < TRACKING_FLOOR:
                 answer, (low, high) = "shown", (y.mean() - x.mean(),) * 2
             else:
-                answer, (low, high) = judge(x, y, bound)
+                answer, (low, high) = judge(x, y, bound, paired)
             answers.append(answer)
-            lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {len(x)} / {len(y)} | {k} | "
+            lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {len(x)} {'=' if paired else '/'} {len(y)} | {k} | "
                          f"{x.mean():.4f} ({x.min():.4f}–{x.max():.4f}) | {y.mean():.4f} ({y.min():.4f}–{y.max():.4f}) | "
                          f"{y.mean() - x.mean():+.4f} [{low:+.4f}, {high:+.4f}] | {answer} (±{bound:.4g}) |")
         verdicts = [np.mean([r["ssi"] for r in runs]) >= STICK_SLIP for runs in (a, b)]
@@ -216,8 +225,15 @@ def ensemble_table(converged: dict, rti: dict, names: tuple[str, str] = SCHEMES)
         counts["within the bounds" if all(x == "shown" for x in answers)
                else "outside" if "outside" in answers else "not resolved"] += 1
     lines.append(f"\nOf {len(converged)} sensitive cases: " + ", ".join(f"{v} {k}" for k, v in counts.items())
-                 + f"; {same} of {len(converged)} with the same verdict (ensemble mean ssi against {STICK_SLIP}).")
+                 + f"; {same} of {len(converged)} with the same verdict (ensemble mean ssi against {STICK_SLIP}). "
+                 "Runs n = n: the same draws, the interval paired by draw; n / n: Welch's.")
     return "\n".join(lines) + "\n"
+
+
+def same_draws(a: list[dict], b: list[dict]) -> bool:
+    """Whether runs ``a`` and ``b`` are the same WOB draws in the same order (``grid.wob_kN``, exactly)."""
+    wobs = [[r.get("grid.wob_kN") for r in runs] for runs in (a, b)]
+    return len(a) == len(b) > 1 and None not in wobs[0] and wobs[0] == wobs[1]
 
 
 def _ensembles(out: Path, scheme: str, keys: list, samples: int, jobs: int, tolerance: float | None = None,
@@ -279,7 +295,7 @@ def main() -> None:
             f"## Screening: {SCREEN_SAMPLES} more runs of the iteration, the WOB within ±{PERTURBATION:g}\n\n"
             f"{screening}\n## The sensitive cases by ensembles of {ENSEMBLE_SAMPLES} runs of each scheme\n\n"
             + (ensemble_table(ensembles["converged"], ensembles["rti"]) if sensitive else "None.\n")
-            + f"\n## The reference against itself: the converged scheme at IPOPT {REFERENCE_TOLERANCE:g} against its "
+            + f"\n## The reference converged further: the converged scheme at IPOPT {REFERENCE_TOLERANCE:g} against its "
             f"default, on the same draws\n\n"
             + (ensemble_table(ensembles["converged"], tight, ("converged", tight_name)) if sensitive else "None.\n")
             + f"\n## The iteration against the reference at IPOPT {REFERENCE_TOLERANCE:g}\n\n"

@@ -68,6 +68,32 @@ def test_ensembles_are_judged_by_the_confidence_interval_of_their_means():
     assert quality.judge(np.zeros(4), np.zeros(4), 0.01) == ("shown", (0.0, 0.0))
 
 
+def test_ensembles_of_the_same_draws_are_judged_by_their_draw_by_draw_differences():
+    """Two schemes on the same WOB draws: what the draw does to both cancels in their differences, so a
+    spread over the draws a hundred times the difference's noise does not hide that they agree."""
+    wide = 1.0 + 0.1 * np.array([0.0, 1.0, -1.0, 0.5, -0.5])
+    noise = 1e-4 * np.array([1.0, -1.0, 2.0, -2.0, 0.0])
+    answer, (low, high) = quality.judge(wide, wide + 0.005 + noise, 0.02, paired=True)
+    # the interval of the mean of five differences: 0.005 ± t(0.975, 4) · s_d / sqrt(5)
+    half = stats.t.ppf(0.975, 4) * np.std(noise, ddof=1) / np.sqrt(5)
+    assert answer == "shown" and (low, high) == pytest.approx((0.005 - half, 0.005 + half), rel=1e-9)
+    # unpaired, the same numbers are the spread of the draws: not resolved
+    assert quality.judge(wide, wide + 0.005 + noise, 0.02)[0] == "not resolved, mean inside"
+    # a difference with no spread at all is exact
+    assert quality.judge(wide, wide + 0.005, 0.002, paired=True) == ("outside", pytest.approx((0.005, 0.005)))
+
+
+def test_ensembles_are_paired_only_on_the_same_draws_in_the_same_order():
+    def runs(*wobs):
+        return [{"grid.wob_kN": w} for w in wobs]
+
+    assert quality.same_draws(runs(100.0, 100.00001), runs(100.0, 100.00001))
+    assert not quality.same_draws(runs(100.0, 100.00001), runs(100.00001, 100.0))
+    assert not quality.same_draws(runs(100.0, 100.00001), runs(100.0, 100.00002))
+    assert not quality.same_draws(runs(100.0), runs(100.0))  # one run: no interval to pair
+    assert not quality.same_draws([{}, {}], [{}, {}])  # draws not known
+
+
 def test_a_case_is_within_the_bounds_only_if_every_metric_is_shown_within():
     def ensemble(ssi, stick, tracking, scale):
         return [{"ssi": ssi + d, "stick_fraction": stick + d / 10, "tracking_rms": tracking * (1 + d)}
