@@ -73,8 +73,8 @@ SCREEN_SAMPLES = 8
 ENSEMBLE_SAMPLES = 16
 #: IPOPT's tolerance for the reference's own ensembles on the sensitive cases (its default is 1e-8): how far the
 #: converged scheme's closed loop moves when its solves are made tighter, against the same bounds. At 1e-10
-#: the 200-DOF's phase-1 runs were still up to 0.019 in ssi from themselves at 1e-12, where the iteration's
-#: agree with them within 2.6e-4 draw by draw (measured 2026-12-18, the NMPC guide).
+#: the 200-DOF's phase-1 runs were still up to 0.019 in ssi from themselves at 1e-12 (4 draws), where the
+#: iteration's agree with them within 3.0e-4 draw by draw (16 draws; measured 2026-12-18, the NMPC guide).
 REFERENCE_TOLERANCE = 1e-12
 #: The fraction of a bound the screening's spread must reach for a case to be judged by ensembles.
 SENSITIVE = 0.5
