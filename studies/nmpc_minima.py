@@ -75,18 +75,18 @@ class Recorder:
         return u, info
 
 
-def case_of(plant: str, scenario: str, draw: int, tolerance: float, out: Path) -> dict:
-    """The recipe of the quality study's converged run ``draw`` of the 2-DOF-designed NMPC on ``plant`` (its
-    study file written into ``out``)."""
+def cases_of(plant: str, scenario: str, draws: list[int], tolerance: float, out: Path) -> dict:
+    """{draw: recipe} of the quality study's converged runs ``draws`` of the 2-DOF-designed NMPC on ``plant``
+    (its study file written into ``out``)."""
     samples = nmpc_quality.ENSEMBLE_SAMPLES
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{scenario}-{samples}-{tolerance:g}.toml"
     path.write_text(nmpc_quality.study_text("converged", scenario, samples, tolerance))
-    cases = [c for c in study.plan(study.load(path)) if c.design == "two-dof" and c.plant == plant
-             and dict(c.grid).get("sample") == draw]
-    if len(cases) != 1:
+    runs = {dict(c.grid)["sample"]: c.recipe for c in study.plan(study.load(path))
+            if c.design == "two-dof" and c.plant == plant}
+    if not runs:
         raise ValueError(f"--plant: {plant!r} is not a plant the 2-DOF-designed NMPC runs on in {path}")
-    return cases[0].recipe
+    return {d: runs[d] for d in draws}
 
 
 def census(recipe: dict, duration: float | None = None) -> dict:
@@ -156,7 +156,7 @@ def main() -> None:
     args = parser.parse_args()
     out = Path(args.out)
     try:
-        recipes = {d: case_of(args.plant, args.scenario, d, args.tolerance, out) for d in args.draws}
+        recipes = cases_of(args.plant, args.scenario, args.draws, args.tolerance, out)
     except ValueError as error:
         parser.error(str(error))
     rows = {d: census(recipe) for d, recipe in recipes.items()}

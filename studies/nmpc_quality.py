@@ -180,8 +180,8 @@ def judge(x: np.ndarray, y: np.ndarray, bound: float, paired: bool = False) -> t
     the difference lies inside ±bound, "outside" if it lies beyond, else "not resolved" (with where the mean
     difference is); and that interval. ``paired``: ``y[i]`` and ``x[i]`` ran the same draw, and the interval
     is that of the mean of ``y - x``; else Welch's."""
-    spread = np.ptp(y - x) if paired else max(np.ptp(x), np.ptp(y))
-    if spread == 0.0:  # no spread (e.g. no stick at all): the difference is exact
+    width = np.ptp(y - x) if paired else max(np.ptp(x), np.ptp(y))
+    if width == 0.0:  # no spread (e.g. no stick at all): the difference is exact
         low = high = float(y.mean() - x.mean())
     else:
         test = stats.ttest_rel(y, x) if paired else stats.ttest_ind(y, x, equal_var=False)

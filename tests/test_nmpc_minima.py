@@ -19,12 +19,12 @@ _SPEC.loader.exec_module(minima)
 
 @pytest.mark.timeout(120)
 def test_on_its_own_model_the_iteration_reaches_ipopts_minimum_at_every_sample(tmp_path):
-    recipe = minima.case_of("two-dof", "phase2-stick-slip", 0, 1e-12, tmp_path)
+    recipe = minima.cases_of("two-dof", "phase2-stick-slip", [0], 1e-12, tmp_path)[0]
     found = minima.census(recipe, duration=10.0)
     assert found["onsets"] == 0  # the NMPC on its own model keeps the bit turning from the start
     for globalization in GLOBALIZATIONS:
         # 200 samples; the first has no warm start, and every solve succeeds
         assert found[globalization]["compared"] == 199
         assert found[globalization]["partings"] == []
-        # measured 2026-12-18 (100 s): within 6e-9 T_n at the median; bound 1e-6, the iteration's tolerance
-        assert found[globalization]["within"] <= 1e-6
+        # measured 2026-12-18: within 2.0e-8 T_n over these 10 s, either globalisation; bound 10x that
+        assert found[globalization]["within"] <= 2e-7
