@@ -11,7 +11,10 @@ set-point, last command and disturbance. The iteration and IPOPT then solve the 
 Where their first moves end more than :data:`APART` of T_n apart, they reached different stationary points; the
 table counts those samples and which of the two has the lower objective (the NLP's, :meth:`RealTimeIteration.merit`),
 and gives the run's stick fraction (the study's window) and its longest interval without a stick onset
-(stick–slip interrupted), with the samples where the two parted in the 2 s before it began.
+(stick–slip interrupted), with the samples where the two parted in the 2 s before it began. At every parting
+the iteration is also run from four other starts (:func:`other_starts`: every command held at the last one,
+the shifted plan reflected about it, ramps up and down at the rate limit); the table counts the partings where
+one of them reaches IPOPT's point and where the lowest objective of all five starts is still apart from it.
 
 This explains item 2 of issue 14 in phase 2: the closed loops' statistics there depend on which of several local
 minima a solver takes at a few samples of a run, not on how far it converges.
@@ -75,6 +78,16 @@ class Recorder:
         return u, info
 
 
+def other_starts(start: np.ndarray, u_last: float, limits: np.ndarray) -> dict:
+    """{name: plan [N·m]}: starts for the iteration other than the shifted previous plan ``start``, from the last
+    command ``u_last`` [N·m] and the iteration's ``limits`` (torque min and max [N·m], largest move per sample
+    [N·m]): ``hold`` (every command u_last), ``mirror`` (``start`` reflected about u_last), ``up`` and ``down``
+    (ramps at the largest move, held at the torque limit)."""
+    steps = limits[2] * np.arange(1, len(start) + 1)
+    return {"hold": np.full(len(start), u_last), "mirror": 2.0 * u_last - start,
+            "up": np.minimum(u_last + steps, limits[1]), "down": np.maximum(u_last - steps, limits[0])}
+
+
 def cases_of(plant: str, scenario: str, draws: list[int], tolerance: float, out: Path) -> dict:
     """{draw: recipe} of the quality study's converged runs ``draws`` of the 2-DOF-designed NMPC on ``plant``
     (its study file written into ``out``)."""
@@ -89,10 +102,9 @@ def cases_of(plant: str, scenario: str, draws: list[int], tolerance: float, out:
     return {d: runs[d] for d in draws}
 
 
-def census(recipe: dict, duration: float | None = None) -> dict:
-    """Run ``recipe`` (for ``duration`` [s], default the study's) and replay its samples with the iteration:
-    per globalisation the samples compared, the partings (sample, |ΔU_0|/T_n, iteration's and IPOPT's objective),
-    the largest |ΔU_0|/T_n at the other samples (``within``), and the run's stick fraction and longest gap between stick onsets [s] with its start [s]."""
+def record(recipe: dict, duration: float | None = None) -> tuple:
+    """Run ``recipe`` (for ``duration`` [s], default the study's) as the study's runner does: (its result, the
+    NMPC, the :class:`Recorder` with every sample's start)."""
     scenario = scenario_of(recipe["scenario"], recipe["scenario_overrides"])
     plant = plant_of(recipe["plant"], scenario.phase, recipe["plant_overrides"])
     design = plant_of(recipe["design"], scenario.phase, recipe["plant_overrides"])
@@ -101,6 +113,28 @@ def census(recipe: dict, duration: float | None = None) -> dict:
     recorder = Recorder(nmpc)
     with one_blas_thread():  # as the study's runner: the same numbers as its run
         result = simulate(plant, scenario, recorder, duration=duration or recipe["duration"])
+    return result, nmpc, recorder
+
+
+def from_starts(rti: RealTimeIteration, sample: tuple) -> dict:
+    """{start: plan [N·m] or None where a QP failed}: the iteration ``rti`` on a :class:`Recorder` ``sample``
+    from the shifted previous plan (``shifted``) and from each of :func:`other_starts`."""
+    x, r, u_last, d, start, _ = sample
+    ends = {}
+    for name, guess in {"shifted": start, **other_starts(start, u_last, rti.limits)}.items():
+        rti.reset()
+        rti.plan = guess
+        ends[name] = rti.step(x, r, u_last, d, {})
+    return ends
+
+
+def census(recipe: dict, duration: float | None = None) -> dict:
+    """Run ``recipe`` (:func:`record`) and replay its samples with the iteration:
+    per globalisation the samples compared, the partings (sample, |ΔU_0|/T_n, the iteration's and IPOPT's
+    objective, the :func:`other_starts` that reach IPOPT's point, whether the start of lowest objective is apart),
+    the largest |ΔU_0|/T_n at the other samples (``within``), and the run's stick fraction and longest gap between
+    stick onsets [s] with its start [s]."""
+    result, nmpc, recorder = record(recipe, duration)
     onsets = result.stick_onsets()
     gaps = np.diff(np.concatenate([onsets, [result.t[-1]]])) if len(onsets) else np.array([result.t[-1]])
     longest = int(np.argmax(gaps))
@@ -110,20 +144,25 @@ def census(recipe: dict, duration: float | None = None) -> dict:
     for globalization in GLOBALIZATIONS:
         rti = RealTimeIteration(nmpc.model, nmpc.n, {**nmpc.settings, "rti_globalization": globalization}, tn)
         compared, partings, within = 0, [], 0.0
-        for k, (x, r, u_last, d, start, plan) in enumerate(recorder.samples):
+        for k, sample in enumerate(recorder.samples):
+            x, r, u_last, d, start, plan = sample
             if start is None or plan is None:
                 continue
             rti.reset()
             rti.plan = start
             found = rti.step(x, r, u_last, d, {})
             compared += 1
-            if found is None:
-                partings.append((k, np.inf, np.nan, rti.merit(x, r, u_last, d, plan)))
-            elif abs(found[0] - plan[0]) > APART * tn:
-                partings.append((k, abs(found[0] - plan[0]) / tn, rti.merit(x, r, u_last, d, found),
-                                 rti.merit(x, r, u_last, d, plan)))
-            else:
+            if found is not None and abs(found[0] - plan[0]) <= APART * tn:
                 within = max(within, abs(found[0] - plan[0]) / tn)
+                continue
+            ends = from_starts(rti, sample)
+            merits = {name: rti.merit(x, r, u_last, d, U) for name, U in ends.items() if U is not None}
+            lowest = min(merits, key=merits.get) if merits else None
+            partings.append({"sample": k, "apart": np.inf if found is None else abs(found[0] - plan[0]) / tn,
+                             "iteration": merits.get("shifted", np.nan), "ipopt": rti.merit(x, r, u_last, d, plan),
+                             "reached": [name for name, U in ends.items() if name != "shifted" and U is not None
+                                         and abs(U[0] - plan[0]) <= APART * tn],
+                             "lowest_apart": lowest is None or abs(ends[lowest][0] - plan[0]) > APART * tn})
         answer[globalization] = {"compared": compared, "partings": partings, "within": within}
     return answer
 
@@ -131,17 +170,21 @@ def census(recipe: dict, duration: float | None = None) -> dict:
 def table(rows: dict) -> str:
     """Markdown: one line per (draw, globalisation)."""
     lines = ["| draw | stick fraction | longest gap between stick onsets [s] (from) | iteration | samples compared "
-             "| others within [T_n] | partings | iteration lower | IPOPT lower | partings in the 2 s before the gap (t [s], ΔU_0/T_n, "
-             "objective: iteration / IPOPT) |", "|---:|---:|---:|---|---:|---:|---:|---:|---:|---|"]
+             "| others within [T_n] | partings | iteration lower | IPOPT lower | another start reaches IPOPT's "
+             "| lowest of five starts apart | partings in the 2 s before the gap (t [s], ΔU_0/T_n, "
+             "objective: iteration / IPOPT, IPOPT's point reached from) |", "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     for draw, a in rows.items():
         for g in GLOBALIZATIONS:
             p = a[g]["partings"]
-            near = [f"{k * a['dt']:.2f}, {du:.3g}, {mi:.1f} / {mc:.1f}" for k, du, mi, mc in p
-                    if a["gap_start"] - BEFORE <= k * a["dt"] <= a["gap_start"]]
+            near = [f"{q['sample'] * a['dt']:.2f}, {q['apart']:.3g}, {q['iteration']:.1f} / {q['ipopt']:.1f}, "
+                    f"reached from {'/'.join(q['reached']) or 'no other start'}"
+                    for q in p if a["gap_start"] - BEFORE <= q["sample"] * a["dt"] <= a["gap_start"]]
             gap = f"{a['gap']:.1f} ({a['gap_start']:.1f})" if a["onsets"] else "no stick onset"
             lines.append(f"| {draw} | {a['stick_fraction']:.4f} | {gap} | {g} | "
-                         f"{a[g]['compared']} | {a[g]['within']:.1e} | {len(p)} | {sum(mi < mc for _, _, mi, mc in p)} | "
-                         f"{sum(mi > mc for _, _, mi, mc in p)} | {'; '.join(near) or '–'} |")
+                         f"{a[g]['compared']} | {a[g]['within']:.1e} | {len(p)} | "
+                         f"{sum(q['iteration'] < q['ipopt'] for q in p)} | {sum(q['iteration'] > q['ipopt'] for q in p)} | "
+                         f"{sum(bool(q['reached']) for q in p)} | {sum(q['lowest_apart'] for q in p)} | "
+                         f"{'; '.join(near) or '–'} |")
     return "\n".join(lines) + "\n"
 
 

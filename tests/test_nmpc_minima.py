@@ -7,9 +7,10 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from controllers.rti import GLOBALIZATIONS
+from controllers.rti import GLOBALIZATIONS, RealTimeIteration
 
 _SPEC = importlib.util.spec_from_file_location(
     "nmpc_minima", Path(__file__).resolve().parents[1] / "studies" / "nmpc_minima.py")
@@ -28,3 +29,32 @@ def test_on_its_own_model_the_iteration_reaches_ipopts_minimum_at_every_sample(t
         assert found[globalization]["partings"] == []
         # measured 2026-12-18: within 2.0e-8 T_n over these 10 s, either globalisation; bound 10x that
         assert found[globalization]["within"] <= 2e-7
+
+
+@pytest.mark.timeout(120)
+def test_on_its_own_model_every_other_start_reaches_ipopts_minimum(tmp_path):
+    # where the NLP has one minimum near the plan, the census's other starts reach it too: that none of them
+    # reaches IPOPT's point at a parting on a mismatched plant is the NLP's, not a start the iteration cannot use
+    recipe = minima.cases_of("two-dof", "phase2-stick-slip", [0], 1e-12, tmp_path)[0]
+    _, nmpc, recorder = minima.record(recipe, duration=5.0)
+    replayed = [s for s in recorder.samples if s[4] is not None and s[5] is not None]
+    assert len(replayed) == 99
+    for globalization in GLOBALIZATIONS:
+        rti = RealTimeIteration(nmpc.model, nmpc.n, {**nmpc.settings, "rti_globalization": globalization},
+                                nmpc.torque_scale)
+        for sample in replayed:
+            ends = minima.from_starts(rti, sample)
+            assert set(ends) == {"shifted", "hold", "mirror", "up", "down"}
+            for name, plan in ends.items():
+                # measured 2026-12-18 over 10 s: within 2.9e-8 T_n from every start; bound 10x that
+                assert abs(plan[0] - sample[5][0]) <= 3e-7 * nmpc.torque_scale, (name, globalization)
+
+
+def test_other_starts_are_the_held_command_the_mirror_and_the_ramps_at_the_rate_limit():
+    start = np.array([1.0, 3.0, 6.0, 9.0])
+    limits = np.array([-10.0, 10.0, 4.0])  # torque min, max, largest move per sample [N·m]
+    starts = minima.other_starts(start, 2.0, limits)
+    np.testing.assert_array_equal(starts["hold"], [2.0, 2.0, 2.0, 2.0])
+    np.testing.assert_array_equal(starts["mirror"], [3.0, 1.0, -2.0, -5.0])
+    np.testing.assert_array_equal(starts["up"], [6.0, 10.0, 10.0, 10.0])
+    np.testing.assert_array_equal(starts["down"], [-2.0, -6.0, -10.0, -10.0])
