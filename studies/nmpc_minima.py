@@ -12,7 +12,8 @@ Where their first moves end more than :data:`APART` of T_n apart, they reached d
 table counts those samples and which of the two has the lower objective (the NLP's, :meth:`RealTimeIteration.merit`),
 and gives the run's stick fraction (the study's window) and its longest interval without a stick onset
 (stick–slip interrupted), with the samples where the two parted in the 2 s before it began. At every parting
-the iteration is also run from four other starts (:func:`other_starts`: every command held at the last one,
+the iteration is also run from IPOPT's point (which it leaves where that is a stationary point of the same
+NLP; the table gives the largest move) and from four other starts (:func:`other_starts`: every command held at the last one,
 the shifted plan reflected about it, ramps up and down at the rate limit); the table counts the partings where
 one of them reaches IPOPT's point and where the lowest objective of all five starts is still apart from it.
 
@@ -156,13 +157,18 @@ def census(recipe: dict, duration: float | None = None) -> dict:
                 within = max(within, abs(found[0] - plan[0]) / tn)
                 continue
             ends = from_starts(rti, sample)
+            rti.reset()
+            rti.plan = plan
+            fixed = rti.step(x, r, u_last, d, {})  # from IPOPT's point: a stationary point of the same NLP stays
             merits = {name: rti.merit(x, r, u_last, d, U) for name, U in ends.items() if U is not None}
             lowest = min(merits, key=merits.get) if merits else None
             partings.append({"sample": k, "apart": np.inf if found is None else abs(found[0] - plan[0]) / tn,
                              "iteration": merits.get("shifted", np.nan), "ipopt": rti.merit(x, r, u_last, d, plan),
                              "reached": [name for name, U in ends.items() if name != "shifted" and U is not None
                                          and abs(U[0] - plan[0]) <= APART * tn],
-                             "lowest_apart": lowest is None or abs(ends[lowest][0] - plan[0]) > APART * tn})
+                             "lowest_apart": lowest is None or abs(ends[lowest][0] - plan[0]) > APART * tn,
+                             "moves": (np.nan if found is None else (found[0] - u_last) / tn, (plan[0] - u_last) / tn),
+                             "ipopt_moved": np.inf if fixed is None else float(np.max(np.abs(fixed - plan))) / tn})
         answer[globalization] = {"compared": compared, "partings": partings, "within": within}
     return answer
 
@@ -171,19 +177,22 @@ def table(rows: dict) -> str:
     """Markdown: one line per (draw, globalisation)."""
     lines = ["| draw | stick fraction | longest gap between stick onsets [s] (from) | iteration | samples compared "
              "| others within [T_n] | partings | iteration lower | IPOPT lower | another start reaches IPOPT's "
-             "| lowest of five starts apart | partings in the 2 s before the gap (t [s], ΔU_0/T_n, "
-             "objective: iteration / IPOPT, IPOPT's point reached from) |", "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "| lowest of five starts apart | IPOPT's points moved by the iteration, largest [T_n] "
+             "| partings in the 2 s before the gap (t [s], ΔU_0/T_n, first move (U_0 − last)/T_n: iteration / IPOPT, "
+             "objective: iteration / IPOPT, IPOPT's point reached from) |",
+             "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for draw, a in rows.items():
         for g in GLOBALIZATIONS:
             p = a[g]["partings"]
-            near = [f"{q['sample'] * a['dt']:.2f}, {q['apart']:.3g}, {q['iteration']:.1f} / {q['ipopt']:.1f}, "
-                    f"reached from {'/'.join(q['reached']) or 'no other start'}"
+            near = [f"{q['sample'] * a['dt']:.2f}, {q['apart']:.3g}, {q['moves'][0]:+.3f} / {q['moves'][1]:+.3f}, "
+                    f"{q['iteration']:.1f} / {q['ipopt']:.1f}, {'/'.join(q['reached']) or 'no other start'}"
                     for q in p if a["gap_start"] - BEFORE <= q["sample"] * a["dt"] <= a["gap_start"]]
             gap = f"{a['gap']:.1f} ({a['gap_start']:.1f})" if a["onsets"] else "no stick onset"
             lines.append(f"| {draw} | {a['stick_fraction']:.4f} | {gap} | {g} | "
                          f"{a[g]['compared']} | {a[g]['within']:.1e} | {len(p)} | "
                          f"{sum(q['iteration'] < q['ipopt'] for q in p)} | {sum(q['iteration'] > q['ipopt'] for q in p)} | "
                          f"{sum(bool(q['reached']) for q in p)} | {sum(q['lowest_apart'] for q in p)} | "
+                         f"{max((q['ipopt_moved'] for q in p), default=0.0):.1e} | "
                          f"{'; '.join(near) or '–'} |")
     return "\n".join(lines) + "\n"
 

@@ -1,6 +1,7 @@
 """The real-time iteration against the converged scheme on every NMPC case of ``studies/fidelity.toml``.
 
     python studies/nmpc_quality.py --out reports/nmpc_quality [--jobs 2] [--globalization trust-region]
+        [--ensemble 32]
 
 Writes two copies of the fidelity study's plants and scenarios with its NMPC controllers only, one with
 ``controller.scheme = converged`` and one with ``rti`` (each controller's other settings at their
@@ -20,7 +21,8 @@ agree. The script finds those cases and judges them by ensembles:
    (scrambled Sobol) within ±:data:`PERTURBATION` of its value (``[uncertainty]``, into ``OUT/screen``).
    A case whose metrics, over those runs and the nominal one, spread over at least
    :data:`SENSITIVE` of a bound is *sensitive*.
-2. **Ensembles.** Each sensitive case is run :data:`ENSEMBLE_SAMPLES` times with each scheme on the same
+2. **Ensembles.** Each sensitive case is run ``--ensemble`` (default :data:`ENSEMBLE_SAMPLES`) times with each
+   scheme on the same
    WOB draws (the iteration's extending its screening in ``OUT/screen``; ``OUT/ensemble-converged``), and the
    two ensembles' means are compared (:func:`judge`): within a bound is *shown* when the 95 % confidence
    interval of the mean difference lies inside it, *outside* when the interval lies beyond it, and *not
@@ -29,13 +31,15 @@ agree. The script finds those cases and judges them by ensembles:
    random numbers: what the WOB's millionth does to both schemes alike cancels); ensembles of other draws
    are compared by Welch's interval (:func:`scipy.stats.ttest_ind`). The verdicts compare the ensembles'
    mean ssi with 0.15.
-3. **The reference converged further.** Each sensitive case is run :data:`ENSEMBLE_SAMPLES` more times with
+3. **The reference converged further.** Each sensitive case is run ``--ensemble`` more times with
    the converged scheme at IPOPT :data:`REFERENCE_TOLERANCE` (``controller.nlp_tolerance``; into
    ``OUT/ensemble-converged-1e-12``) on the same draws, and judged against the default converged ensemble
    by the same bounds: how far the reference's own solver error moves these closed loops' statistics; and
    the iteration's ensembles against those.
 
-Every run is a case of a study: interrupted, the script resumes where it stopped.
+Every run is a case of a study: interrupted, the script resumes where it stopped. The Sobol draws of a larger
+ensemble begin with those of a smaller one, so ``--ensemble 32`` after a run at 16 reuses its runs (and the
+study's runner those whose code is unchanged) and adds 16 draws to each ensemble.
 """
 
 from __future__ import annotations
@@ -69,7 +73,8 @@ STICK_SLIP = 0.15
 PERTURBATION = 1e-6
 #: Runs of each case with the iteration to screen it (a power of 2, for the Sobol design).
 SCREEN_SAMPLES = 8
-#: Runs of a sensitive case with each scheme (the screening's runs are the first half of the iteration's).
+#: Runs of a sensitive case with each scheme by default (``--ensemble``; the screening's runs are the first of
+#: the iteration's).
 ENSEMBLE_SAMPLES = 16
 #: IPOPT's tolerance for the reference's own ensembles on the sensitive cases (its default is 1e-8): how far the
 #: converged scheme's closed loop moves when its solves are made tighter, against the same bounds. At 1e-10
@@ -262,14 +267,22 @@ def main() -> None:
     parser.add_argument("--globalization", choices=GLOBALIZATIONS, default=NMPC_DEFAULTS["rti_globalization"],
                         help="the iteration's controller.rti_globalization (its runs in OUT/rti-<it> and "
                              "OUT/screen-<it> unless it is the default)")
+    parser.add_argument("--ensemble", type=int, default=ENSEMBLE_SAMPLES, metavar="N",
+                        help=f"runs of each sensitive case with each scheme: a power of 2 of at least "
+                             f"{2 * SCREEN_SAMPLES} (default {ENSEMBLE_SAMPLES})")
     args = parser.parse_args()
+    if args.ensemble < 2 * SCREEN_SAMPLES or args.ensemble & (args.ensemble - 1):
+        parser.error(f"--ensemble {args.ensemble}: expected a power of 2 of at least {2 * SCREEN_SAMPLES} "
+                     f"(the Sobol design, extending the {SCREEN_SAMPLES} screening runs)")
+    samples = args.ensemble
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     # the iteration's runs and the table apart from the default's, with a globalisation other than the default
     glob = None if args.globalization == NMPC_DEFAULTS["rti_globalization"] else args.globalization
     tag = "" if glob is None else f"-{glob}"
     folder = {"converged": out / "converged", "rti": out / f"rti{tag}"}
-    command = f"python studies/nmpc_quality.py --out {args.out}" + ("" if glob is None else f" --globalization {glob}")
+    command = (f"python studies/nmpc_quality.py --out {args.out}" + ("" if glob is None else f" --globalization {glob}")
+               + ("" if samples == ENSEMBLE_SAMPLES else f" --ensemble {samples}"))
     results = {}
     for scheme in SCHEMES:
         path = folder[scheme].with_suffix(".toml")
@@ -283,17 +296,16 @@ def main() -> None:
     screened = _ensembles(screen, "rti", keys, SCREEN_SAMPLES, args.jobs, globalization=glob)
     screening, sensitive = screen_table(results["rti"], screened)
     # the iteration's ensembles extend its screening runs (the same first draws), in the same folder
-    ensembles = {"converged": _ensembles(out / "ensemble-converged", "converged", sensitive, ENSEMBLE_SAMPLES,
-                                         args.jobs),
-                 "rti": _ensembles(screen, "rti", sensitive, ENSEMBLE_SAMPLES, args.jobs, globalization=glob)}
-    tight = _ensembles(out / f"ensemble-converged-{REFERENCE_TOLERANCE:g}", "converged", sensitive, ENSEMBLE_SAMPLES,
+    ensembles = {"converged": _ensembles(out / "ensemble-converged", "converged", sensitive, samples, args.jobs),
+                 "rti": _ensembles(screen, "rti", sensitive, samples, args.jobs, globalization=glob)}
+    tight = _ensembles(out / f"ensemble-converged-{REFERENCE_TOLERANCE:g}", "converged", sensitive, samples,
                        args.jobs, REFERENCE_TOLERANCE)
     tight_name = f"converged at {REFERENCE_TOLERANCE:g}"
     text = (f"# The real-time iteration against the converged scheme\n\nEvery NMPC case of {FIDELITY.name} "
             f"(`{command}`).\n\n## One run of each scheme "
             f"(converged / rti in each cell)\n\n{table(results['converged'], results['rti'])}\n"
             f"## Screening: {SCREEN_SAMPLES} more runs of the iteration, the WOB within ±{PERTURBATION:g}\n\n"
-            f"{screening}\n## The sensitive cases by ensembles of {ENSEMBLE_SAMPLES} runs of each scheme\n\n"
+            f"{screening}\n## The sensitive cases by ensembles of {samples} runs of each scheme\n\n"
             + (ensemble_table(ensembles["converged"], ensembles["rti"]) if sensitive else "None.\n")
             + f"\n## The reference converged further: the converged scheme at IPOPT {REFERENCE_TOLERANCE:g} against its "
             f"default, on the same draws\n\n"

@@ -4,6 +4,8 @@ but the weight on bit, by a millionth at most, and its screening and comparison 
 from __future__ import annotations
 
 import importlib.util
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -40,8 +42,23 @@ def test_the_ensembles_perturb_only_the_weight_on_bit_by_a_millionth(tmp_path):
         assert case.config["controller"]["settings"] == {"scheme": "converged"}
         wobs.add(wob)
     assert len(wobs) == 8
-    # the screening's runs are the first half of a 16-run ensemble: the script reuses them
-    assert {c.id for c in cases} <= {c.id for c in _plan(tmp_path, "converged", "phase2-stick-slip", 16)}
+    # the screening's runs are the first half of a 16-run ensemble, and those the first half of a 32-run one
+    # (--ensemble 32): the script reuses them
+    sixteen = {c.id for c in _plan(tmp_path, "converged", "phase2-stick-slip", 16)}
+    assert {c.id for c in cases} <= sixteen
+    assert sixteen <= {c.id for c in _plan(tmp_path, "converged", "phase2-stick-slip", 32)}
+
+
+@pytest.mark.parametrize("size", ["24", "8", "0"])
+def test_an_ensemble_size_the_sobol_design_cannot_extend_is_refused_with_exit_2(tmp_path, size):
+    script = Path(__file__).resolve().parents[1] / "studies" / "nmpc_quality.py"
+    done = subprocess.run([sys.executable, str(script), "--out", str(tmp_path / "out"), "--ensemble", size],
+                          capture_output=True, text=True, timeout=50)
+    assert done.returncode == 2
+    last = done.stderr.strip().splitlines()[-1]
+    assert f"--ensemble {size}: expected a power of 2 of at least 16" in last
+    assert "Traceback" not in done.stderr
+    assert not (tmp_path / "out").exists()  # refused before anything is written
 
 
 def test_the_spread_is_a_fraction_of_each_bound():
