@@ -22,8 +22,8 @@ agree. The script finds those cases and judges them by ensembles:
    A case whose metrics, over those runs and the nominal one, spread over at least
    :data:`SENSITIVE` of a bound is *sensitive*.
 2. **Ensembles.** Each sensitive case is run ``--ensemble`` (default :data:`ENSEMBLE_SAMPLES`) times with each
-   scheme on the same
-   WOB draws (the iteration's extending its screening in ``OUT/screen``; ``OUT/ensemble-converged``), and the
+   scheme on the same WOB draws (the iteration's extending its screening in ``OUT/screen``;
+   ``OUT/ensemble-converged``), and the
    two ensembles' means are compared (:func:`judge`): within a bound is *shown* when the 95 % confidence
    interval of the mean difference lies inside it, *outside* when the interval lies beyond it, and *not
    resolved* otherwise — the ensembles are then too small to tell. The two ensembles ran the same draws, so
