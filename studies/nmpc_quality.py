@@ -1,7 +1,7 @@
 """The real-time iteration against the converged scheme on every NMPC case of ``studies/fidelity.toml``.
 
     python studies/nmpc_quality.py --out reports/nmpc_quality [--jobs 2] [--globalization trust-region]
-        [--ensemble 32]
+        [--ensemble 32] [--case DESIGN/PLANT/SCENARIO ...]
 
 Writes two copies of the fidelity study's plants and scenarios with its NMPC controllers only, one with
 ``controller.scheme = converged`` and one with ``rti`` (each controller's other settings at their
@@ -37,6 +37,11 @@ agree. The script finds those cases and judges them by ensembles:
    by the same bounds: how far the reference's own solver error moves these closed loops' statistics; and
    the iteration's ensembles against those.
 
+``--case DESIGN/PLANT/SCENARIO`` (repeatable; e.g. ``two-dof/rom16/phase2-stick-slip``) runs the third stage's
+last comparison alone for those cases: their ensembles with the iteration and with the reference at
+:data:`REFERENCE_TOLERANCE`, in the same folders as a full run's (either reuses the other's runs), without the
+single runs, the screening or the default reference; its table goes to ``OUT/nmpc_quality-cases.md``.
+
 Every run is a case of a study: interrupted, the script resumes where it stopped. The Sobol draws of a larger
 ensemble begin with those of a smaller one, so ``--ensemble 32`` after a run at 16 reuses its runs (and the
 study's runner those whose code is unchanged) and adds 16 draws to each ensemble.
@@ -47,6 +52,7 @@ from __future__ import annotations
 import argparse
 import math
 import re
+import tempfile
 import tomllib
 from pathlib import Path
 
@@ -260,6 +266,28 @@ def _ensembles(out: Path, scheme: str, keys: list, samples: int, jobs: int, tole
     return {k: groups[k][:samples] for k in keys}
 
 
+def case_keys(values: list[str], known: list[tuple]) -> list[tuple]:
+    """The cases named by ``--case`` values ``DESIGN/PLANT/SCENARIO``, checked against ``known`` (the study's
+    (design, plant, scenario) keys); a :class:`ValueError` naming the first that is not one of them."""
+    keys = []
+    for value in values:
+        key = tuple(value.split("/"))
+        if key not in known:
+            parts = ("; ".join(f"{name} one of {', '.join(sorted({k[i] for k in known}))}"
+                               for i, name in enumerate(("DESIGN", "PLANT", "SCENARIO"))))
+            raise ValueError(f"--case {value!r}: expected a case of the study, DESIGN/PLANT/SCENARIO with {parts}")
+        keys += [key] if key not in keys else []
+    return keys
+
+
+def _known_cases() -> list[tuple]:
+    """The (design, plant, scenario) keys of the study's NMPC cases."""
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "rti.toml"
+        path.write_text(study_text("rti"))
+        return [(c.design, c.plant, c.scenario) for c in study.plan(study.load(path))]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="reports/nmpc_quality")
@@ -270,10 +298,17 @@ def main() -> None:
     parser.add_argument("--ensemble", type=int, default=ENSEMBLE_SAMPLES, metavar="N",
                         help=f"runs of each sensitive case with each scheme: a power of 2 of at least "
                              f"{2 * SCREEN_SAMPLES} (default {ENSEMBLE_SAMPLES})")
+    parser.add_argument("--case", action="append", default=[], metavar="DESIGN/PLANT/SCENARIO",
+                        help="only this case (repeatable): its ensembles with the iteration and with the "
+                             f"reference at IPOPT {REFERENCE_TOLERANCE:g}, compared")
     args = parser.parse_args()
     if args.ensemble < 2 * SCREEN_SAMPLES or args.ensemble & (args.ensemble - 1):
         parser.error(f"--ensemble {args.ensemble}: expected a power of 2 of at least {2 * SCREEN_SAMPLES} "
                      f"(the Sobol design, extending the {SCREEN_SAMPLES} screening runs)")
+    try:
+        chosen = case_keys(args.case, _known_cases())
+    except ValueError as error:
+        parser.error(str(error))
     samples = args.ensemble
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -282,7 +317,21 @@ def main() -> None:
     tag = "" if glob is None else f"-{glob}"
     folder = {"converged": out / "converged", "rti": out / f"rti{tag}"}
     command = (f"python studies/nmpc_quality.py --out {args.out}" + ("" if glob is None else f" --globalization {glob}")
-               + ("" if samples == ENSEMBLE_SAMPLES else f" --ensemble {samples}"))
+               + ("" if samples == ENSEMBLE_SAMPLES else f" --ensemble {samples}")
+               + "".join(f" --case {'/'.join(k)}" for k in chosen))
+    screen = out / f"screen{tag}"
+    reference = out / f"ensemble-converged-{REFERENCE_TOLERANCE:g}"
+    tight_name = f"converged at {REFERENCE_TOLERANCE:g}"
+    if chosen:
+        tight = _ensembles(reference, "converged", chosen, samples, args.jobs, REFERENCE_TOLERANCE)
+        mine = _ensembles(screen, "rti", chosen, samples, args.jobs, globalization=glob)
+        text = (f"# The real-time iteration against the reference at IPOPT {REFERENCE_TOLERANCE:g}\n\n"
+                f"`{command}`: ensembles of {samples} runs of each scheme, the WOB within ±{PERTURBATION:g}.\n\n"
+                + ensemble_table(tight, mine, (tight_name, "rti")))
+        (out / f"nmpc_quality-cases{tag}.md").write_text(text)
+        print(text, end="")
+        print(f"table in {out / f'nmpc_quality-cases{tag}.md'}")
+        return
     results = {}
     for scheme in SCHEMES:
         path = folder[scheme].with_suffix(".toml")
@@ -292,15 +341,12 @@ def main() -> None:
     if any(math.isnan(r["ssi"]) for rows in results.values() for r in rows.values()):
         raise SystemExit(f"a case failed: see {out}/*/report.md")
     keys = sorted(results["rti"])
-    screen = out / f"screen{tag}"
     screened = _ensembles(screen, "rti", keys, SCREEN_SAMPLES, args.jobs, globalization=glob)
     screening, sensitive = screen_table(results["rti"], screened)
     # the iteration's ensembles extend its screening runs (the same first draws), in the same folder
     ensembles = {"converged": _ensembles(out / "ensemble-converged", "converged", sensitive, samples, args.jobs),
                  "rti": _ensembles(screen, "rti", sensitive, samples, args.jobs, globalization=glob)}
-    tight = _ensembles(out / f"ensemble-converged-{REFERENCE_TOLERANCE:g}", "converged", sensitive, samples,
-                       args.jobs, REFERENCE_TOLERANCE)
-    tight_name = f"converged at {REFERENCE_TOLERANCE:g}"
+    tight = _ensembles(reference, "converged", sensitive, samples, args.jobs, REFERENCE_TOLERANCE)
     text = (f"# The real-time iteration against the converged scheme\n\nEvery NMPC case of {FIDELITY.name} "
             f"(`{command}`).\n\n## One run of each scheme "
             f"(converged / rti in each cell)\n\n{table(results['converged'], results['rti'])}\n"

@@ -136,3 +136,25 @@ def test_the_iterations_globalisation_reaches_its_cases_and_keeps_them_apart(tmp
     assert {c.config["controller"]["settings"]["rti_globalization"] for c in cases["trust"]} == {"trust-region"}
     assert all("rti_globalization" not in c.config["controller"]["settings"] for c in cases["plain"])
     assert not {c.id for c in cases["plain"]} & {c.id for c in cases["trust"]}
+
+
+def test_a_case_is_named_by_design_plant_and_scenario_of_the_study():
+    known = quality._known_cases()
+    assert len(known) == 2 * 3 * 4  # the NMPC controllers' designs x the plants x the scenarios
+    keys = quality.case_keys(["two-dof/rom16/phase2-stick-slip", "two-dof/multi-dof/phase2-stick-slip",
+                              "two-dof/rom16/phase2-stick-slip"], known)
+    assert keys == [("two-dof", "rom16", "phase2-stick-slip"), ("two-dof", "multi-dof", "phase2-stick-slip")]
+    for bad in ("two-dof/rom16", "two-dof/rom16/phase3", "rom32/rom16/phase2-stick-slip"):
+        with pytest.raises(ValueError, match=f"--case '{bad}': expected a case of the study"):
+            quality.case_keys([bad], known)
+
+
+def test_an_unknown_case_is_refused_with_exit_2_before_anything_is_written(tmp_path):
+    script = Path(__file__).resolve().parents[1] / "studies" / "nmpc_quality.py"
+    done = subprocess.run([sys.executable, str(script), "--out", str(tmp_path / "out"),
+                           "--case", "two-dof/rom16/phase3"], capture_output=True, text=True, timeout=50)
+    assert done.returncode == 2
+    last = done.stderr.strip().splitlines()[-1]
+    assert "--case 'two-dof/rom16/phase3'" in last and "SCENARIO one of phase1-smooth" in last
+    assert "Traceback" not in done.stderr
+    assert not (tmp_path / "out").exists()
