@@ -306,7 +306,7 @@ def main() -> None:
         parser.error(f"--ensemble {args.ensemble}: expected a power of 2 of at least {2 * SCREEN_SAMPLES} "
                      f"(the Sobol design, extending the {SCREEN_SAMPLES} screening runs)")
     try:
-        chosen = case_keys(args.case, _known_cases())
+        chosen = case_keys(args.case, _known_cases()) if args.case else []  # planning takes seconds
     except ValueError as error:
         parser.error(str(error))
     samples = args.ensemble

@@ -46,7 +46,7 @@ def test_on_its_own_model_every_other_start_reaches_ipopts_minimum(tmp_path):
             ends = minima.from_starts(rti, sample)
             assert set(ends) == {"shifted", "hold", "mirror", "up", "down"}
             for name, plan in ends.items():
-                # measured 2026-12-18 over 10 s: within 2.9e-8 T_n from every start; bound 10x that
+                # measured 2026-12-18 over these 5 s: within 2.9e-8 T_n from every start; bound 10x that
                 assert abs(plan[0] - sample[5][0]) <= 3e-7 * nmpc.torque_scale, (name, globalization)
 
 

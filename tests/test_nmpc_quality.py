@@ -49,16 +49,22 @@ def test_the_ensembles_perturb_only_the_weight_on_bit_by_a_millionth(tmp_path):
     assert sixteen <= {c.id for c in _plan(tmp_path, "converged", "phase2-stick-slip", 32)}
 
 
-@pytest.mark.parametrize("size", ["24", "8", "0"])
-def test_an_ensemble_size_the_sobol_design_cannot_extend_is_refused_with_exit_2(tmp_path, size):
+def _refusal(tmp_path, *options) -> str:
+    """The script run with ``options``: it exits 2 without a traceback and before writing anything; the last
+    line of what it says."""
     script = Path(__file__).resolve().parents[1] / "studies" / "nmpc_quality.py"
-    done = subprocess.run([sys.executable, str(script), "--out", str(tmp_path / "out"), "--ensemble", size],
+    done = subprocess.run([sys.executable, str(script), "--out", str(tmp_path / "out"), *options],
                           capture_output=True, text=True, timeout=50)
     assert done.returncode == 2
-    last = done.stderr.strip().splitlines()[-1]
-    assert f"--ensemble {size}: expected a power of 2 of at least 16" in last
     assert "Traceback" not in done.stderr
     assert not (tmp_path / "out").exists()  # refused before anything is written
+    return done.stderr.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("size", ["24", "8", "0"])
+def test_an_ensemble_size_the_sobol_design_cannot_extend_is_refused_with_exit_2(tmp_path, size):
+    last = _refusal(tmp_path, "--ensemble", size)
+    assert f"--ensemble {size}: expected a power of 2 of at least 16" in last
 
 
 def test_the_spread_is_a_fraction_of_each_bound():
@@ -150,11 +156,5 @@ def test_a_case_is_named_by_design_plant_and_scenario_of_the_study():
 
 
 def test_an_unknown_case_is_refused_with_exit_2_before_anything_is_written(tmp_path):
-    script = Path(__file__).resolve().parents[1] / "studies" / "nmpc_quality.py"
-    done = subprocess.run([sys.executable, str(script), "--out", str(tmp_path / "out"),
-                           "--case", "two-dof/rom16/phase3"], capture_output=True, text=True, timeout=50)
-    assert done.returncode == 2
-    last = done.stderr.strip().splitlines()[-1]
+    last = _refusal(tmp_path, "--case", "two-dof/rom16/phase3")
     assert "--case 'two-dof/rom16/phase3'" in last and "SCENARIO one of phase1-smooth" in last
-    assert "Traceback" not in done.stderr
-    assert not (tmp_path / "out").exists()
