@@ -58,7 +58,7 @@ SCHEMES = ("converged", "rti")
 #: the four such cases moved by at most 0.016 (docs/guide/nmpc.md).
 SOLVERS = {
     "ipopt": ("ipopt", {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                        "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3, "ipopt.tol": 1e-8,
+                        "ipopt.warm_start_init_point": "yes", "ipopt.tol": 1e-8,
                         "ipopt.acceptable_tol": 1e-8}),
     "sqp": ("sqpmethod", {"print_time": False, "print_header": False, "print_iteration": False,
                           "print_status": False, "qpsol": "qrqp", "tol_pr": 1e-6, "tol_du": 1e-6,
@@ -80,7 +80,7 @@ NMPC_DEFAULTS = {
     "torque_rate_limit": DriveLimits.torque_rate_limit, "voltage_limit": DriveLimits.voltage_limit,
     "current_time_constant": DriveLimits.current_time_constant, "scheme": "rti", "qp_solver": "daqp",
     "rti_iterations": 20, "rti_tolerance": 1e-6, "rti_globalization": "none", "backend": "python",
-    "solver": "ipopt", "max_iter": 300, "nlp_tolerance": None, "deadline": None,
+    "solver": "ipopt", "max_iter": 300, "nlp_tolerance": None, "ipopt_mu_init": 1e-3, "deadline": None,
     "estimator": "true", "fallback": "soft-speed",
     "ekf_sigma_speed": 0.1, "ekf_sigma_torque": 1000.0, "ekf_sigma_current": 50.0, "ekf_sigma_mwd": 0.2,
     "ekf_sigma_bit": 2000.0, "ekf_sigma_td": 500.0, "ekf_sigma_disturbance": 500.0,
@@ -188,12 +188,21 @@ class Nmpc:
         self.lbw, self.ubw = np.array(lbw), np.array(ubw)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         nlp = {"x": ca.vertcat(*w), "f": cost, "g": ca.vertcat(*g), "p": ca.vertcat(x0, r, u_last, dist)}
+        self._nlp = nlp
+        self.solver = self.nlp_solver()
+
+    def nlp_solver(self, **changes) -> ca.Function:
+        """The converged scheme's solver of the NLP (:meth:`_build_nlp`) with the settings ``solver``, ``max_iter``,
+        ``nlp_tolerance`` and ``ipopt_mu_init``, those named in ``changes`` changed (``studies/nmpc_minima.py``
+        solves the same NLP from the same start with another first barrier parameter)."""
+        s = {**self.settings, **changes}
         plugin, options = SOLVERS[s["solver"]]
         options = {**options, "expand": True, _ITERATIONS[s["solver"]]: int(s["max_iter"])}
         if s["nlp_tolerance"] is not None:
             options.update(dict.fromkeys(_TOLERANCES[s["solver"]], s["nlp_tolerance"]))
-        self.solver = ca.nlpsol("nmpc", plugin, nlp, options)
-        self._nlp = nlp
+        if s["solver"] == "ipopt":
+            options["ipopt.mu_init"] = float(s["ipopt_mu_init"])
+        return ca.nlpsol("nmpc", plugin, self._nlp, options)
 
     def _unpack(self, wv: np.ndarray):
         nx, n = self.layout

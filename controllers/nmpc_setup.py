@@ -32,7 +32,8 @@ Settings (``--set controller.KEY=VALUE``; SI units):
   QP's plan taken whole) or ``trust-region`` (each step judged by the NLP's objective, :mod:`controllers.rti`;
   on every backend)) or ``converged`` (the NLP solved each sample by ``solver``,
   ipopt | sqp, up to ``max_iter`` (>= 0) iterations, to ``nlp_tolerance`` (> 0; default the solver's:
-  IPOPT 1e-8, sqp 1e-6)). A solver or QP solver whose plug-in the installed
+  IPOPT 1e-8, sqp 1e-6) and with IPOPT from the first barrier parameter ``ipopt_mu_init`` (> 0; default 1e-3,
+  for a warm start; IPOPT's own default is 0.1)). A solver or QP solver whose plug-in the installed
   CasADi lacks is refused. ``deadline`` [s] or none: a slower sample counts as failed (real-time
   emulation, not deterministic).
 - ``estimator`` (true | ekf) and the EKF's ``ekf_sigma_*`` (speed [rad/s],
@@ -121,8 +122,8 @@ def expected_solve_time(n_states: int) -> tuple[float, float]:
 
 #: The ``controller.*`` keys of the NMPC (the keys of :data:`controllers.nmpc.NMPC_DEFAULTS`).
 NMPC_KEYS = tuple(NMPC_DEFAULTS)
-_POSITIVE = ("dt", "horizon", "drive_dt", "weight_bit", "weight_rate", "friction_smoothing", "torque_limit",
-             "torque_rate_limit", "voltage_limit", "current_time_constant", "ekf_sigma_speed",
+_POSITIVE = ("dt", "horizon", "drive_dt", "ipopt_mu_init", "weight_bit", "weight_rate", "friction_smoothing",
+             "torque_limit", "torque_rate_limit", "voltage_limit", "current_time_constant", "ekf_sigma_speed",
              "ekf_sigma_torque", "ekf_sigma_current", "ekf_sigma_mwd")
 _NONNEGATIVE = ("rti_tolerance", "weight_td", "weight_floor", "speed_floor", "ekf_sigma_bit", "ekf_sigma_td", "ekf_sigma_disturbance")
 

@@ -1,7 +1,7 @@
 """Where the real-time iteration and IPOPT reach different local minima of the NMPC's problem.
 
     python studies/nmpc_minima.py --plant rom16 --scenario phase2-stick-slip --draws 0 3 7 [--tolerance 1e-12]
-        [--out reports/nmpc_minima]
+        [--mu-init 0.1] [--out reports/nmpc_minima]
 
 Runs the converged scheme (2-DOF prediction model, IPOPT at ``--tolerance``) on draws of
 ``studies/nmpc_quality.py``'s ensembles (the WOB within ±1e-6 of the scenario's; draw ``k`` is that study's run
@@ -16,6 +16,9 @@ the iteration is also run from IPOPT's point (which it leaves where that is a st
 NLP; the table gives the largest move) and from four other starts (:func:`other_starts`: every command held at the last one,
 the shifted plan reflected about it, ramps up and down at the rate limit); the table counts the partings where
 one of them reaches IPOPT's point and where the lowest objective of all five starts is still apart from it.
+At every parting IPOPT itself is also run again from its own warm start with another first barrier parameter
+(``--mu-init``, ``controller.ipopt_mu_init``; default IPOPT's own 0.1 against the scheme's 1e-3); the table
+counts the partings where it reaches the same point: which minimum IPOPT takes there depends on that start too.
 
 This explains item 2 of issue 14 in phase 2: the closed loops' statistics there depend on which of several local
 minima a solver takes at a few samples of a run, not on how far it converges.
@@ -47,21 +50,25 @@ import nmpc_quality  # noqa: E402 - the quality study's draws, next to this scri
 APART = 1e-3
 #: How long before an interruption of stick–slip a parting is listed [s]: the prediction horizon.
 BEFORE = 2.0
+#: IPOPT's first barrier parameter for the replay at the partings: IPOPT's own default (the scheme's is 1e-3).
+MU_INIT = 0.1
 
 
 class Recorder:
     """The converged NMPC in the loop (its interface, :class:`controllers.base.TorqueController`), keeping what
-    each solve started from: (x̂, r, last command [N·m], disturbance [N·m], warm-start plan or None, plan or None)."""
+    each solve started from: (x̂, r, last command [N·m], disturbance [N·m], warm-start plan or None, plan or None),
+    and in ``warm_starts`` IPOPT's (variables, multipliers of the bounds, of the constraints) or None."""
 
     def __init__(self, nmpc):
         self.nmpc, self.samples = nmpc, []
         for name in ("name", "dt", "drive_dt", "commands_torque", "reads_truth", "torque_limit", "assumed_drive"):
             setattr(self, name, getattr(nmpc, name))
         self.previous: np.ndarray | None = None
+        self.warm_starts: list = []
 
     def reset(self) -> None:
         self.nmpc.reset()
-        self.samples, self.previous = [], None
+        self.samples, self.previous, self.warm_starts = [], None, []
 
     def config(self) -> dict:
         return self.nmpc.config()
@@ -71,6 +78,7 @@ class Recorder:
         u_last = c.applied
         # the solve starts from the previous solution shifted one interval when that solve succeeded
         start = None if self.previous is None else np.concatenate([self.previous[1:], self.previous[-1:]])
+        self.warm_starts.append((c.w0.copy(), c.lam_x0.copy(), c.lam_g0.copy()) if c.warm else None)
         u, info = c.step(t, y, r)
         solved = bool(info["success"]) and info["source"] == "nmpc"
         plan = c.plan.copy() if solved else None
@@ -129,10 +137,23 @@ def from_starts(rti: RealTimeIteration, sample: tuple) -> dict:
     return ends
 
 
-def census(recipe: dict, duration: float | None = None) -> dict:
+def ipopt_from(nmpc, solver, sample: tuple, warm: tuple) -> np.ndarray | None:
+    """The plan [N·m] of ``solver`` (:meth:`controllers.nmpc.Nmpc.nlp_solver`) on the NLP of a :class:`Recorder`
+    ``sample`` from its IPOPT warm start ``warm``, as :meth:`controllers.nmpc.Nmpc._solve` starts it; None where
+    it does not succeed."""
+    x, r, u_last, d, _, _ = sample
+    w0 = warm[0].copy()
+    w0[:len(x)] = x
+    sol = solver(x0=w0, p=np.concatenate([x, [r, u_last, d]]), lbx=nmpc.lbw, ubx=nmpc.ubw, lbg=nmpc.lbg,
+                 ubg=nmpc.ubg, lam_x0=warm[1], lam_g0=warm[2])
+    return nmpc._unpack(np.array(sol["x"]).ravel())[1] if solver.stats().get("success", False) else None
+
+
+def census(recipe: dict, duration: float | None = None, mu_init: float = MU_INIT) -> dict:
     """Run ``recipe`` (:func:`record`) and replay its samples with the iteration:
     per globalisation the samples compared, the partings (sample, |ΔU_0|/T_n, the iteration's and IPOPT's
-    objective, the :func:`other_starts` that reach IPOPT's point, whether the start of lowest objective is apart),
+    objective, the :func:`other_starts` that reach IPOPT's point, whether the start of lowest objective is apart,
+    whether IPOPT from its own warm start at first barrier parameter ``mu_init`` reaches its point),
     the largest |ΔU_0|/T_n at the other samples (``within``), and the run's stick fraction and longest gap between
     stick onsets [s] with its start [s]."""
     result, nmpc, recorder = record(recipe, duration)
@@ -142,6 +163,7 @@ def census(recipe: dict, duration: float | None = None) -> dict:
     answer = {"stick_fraction": stick_fraction(result, recipe["window"]), "onsets": len(onsets),
               "gap": float(gaps[longest]), "gap_start": float(onsets[longest]) if len(onsets) else 0.0, "dt": nmpc.dt}
     tn = nmpc.torque_scale
+    barrier = nmpc.nlp_solver(ipopt_mu_init=mu_init)
     for globalization in GLOBALIZATIONS:
         rti = RealTimeIteration(nmpc.model, nmpc.n, {**nmpc.settings, "rti_globalization": globalization}, tn)
         compared, partings, within = 0, [], 0.0
@@ -160,6 +182,7 @@ def census(recipe: dict, duration: float | None = None) -> dict:
             rti.reset()
             rti.plan = plan
             fixed = rti.step(x, r, u_last, d, {})  # from IPOPT's point: a stationary point of the same NLP stays
+            again = ipopt_from(nmpc, barrier, sample, recorder.warm_starts[k])
             merits = {name: rti.merit(x, r, u_last, d, U) for name, U in ends.items() if U is not None}
             lowest = min(merits, key=merits.get) if merits else None
             partings.append({"sample": k, "apart": np.inf if found is None else abs(found[0] - plan[0]) / tn,
@@ -167,20 +190,22 @@ def census(recipe: dict, duration: float | None = None) -> dict:
                              "reached": [name for name, U in ends.items() if name != "shifted" and U is not None
                                          and abs(U[0] - plan[0]) <= APART * tn],
                              "lowest_apart": lowest is None or abs(ends[lowest][0] - plan[0]) > APART * tn,
+                             "barrier_reached": again is not None and abs(again[0] - plan[0]) <= APART * tn,
                              "moves": (np.nan if found is None else (found[0] - u_last) / tn, (plan[0] - u_last) / tn),
                              "ipopt_moved": np.inf if fixed is None else float(np.max(np.abs(fixed - plan))) / tn})
         answer[globalization] = {"compared": compared, "partings": partings, "within": within}
     return answer
 
 
-def table(rows: dict) -> str:
-    """Markdown: one line per (draw, globalisation)."""
+def table(rows: dict, mu_init: float = MU_INIT) -> str:
+    """Markdown: one line per (draw, globalisation); ``mu_init`` the first barrier parameter of the census's replay."""
     lines = ["| draw | stick fraction | longest gap between stick onsets [s] (from) | iteration | samples compared "
              "| others within [T_n] | partings | iteration lower | IPOPT lower | another start reaches IPOPT's "
              "| lowest of five starts apart | IPOPT's points moved by the iteration, largest [T_n] "
+             f"| IPOPT at first barrier parameter {mu_init:g} reaches its point "
              "| partings in the 2 s before the gap (t [s], ΔU_0/T_n, first move (U_0 − last)/T_n: iteration / IPOPT, "
              "objective: iteration / IPOPT, IPOPT's point reached from) |",
-             "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for draw, a in rows.items():
         for g in GLOBALIZATIONS:
             p = a[g]["partings"]
@@ -193,6 +218,7 @@ def table(rows: dict) -> str:
                          f"{sum(q['iteration'] < q['ipopt'] for q in p)} | {sum(q['iteration'] > q['ipopt'] for q in p)} | "
                          f"{sum(bool(q['reached']) for q in p)} | {sum(q['lowest_apart'] for q in p)} | "
                          f"{max((q['ipopt_moved'] for q in p), default=0.0):.1e} | "
+                         f"{sum(q['barrier_reached'] for q in p)} | "
                          f"{'; '.join(near) or '–'} |")
     return "\n".join(lines) + "\n"
 
@@ -205,15 +231,19 @@ def main() -> None:
     parser.add_argument("--draws", type=int, nargs="+", default=[0], choices=range(nmpc_quality.ENSEMBLE_SAMPLES),
                         metavar="K", help=f"runs of the quality study's ensembles (0 to {nmpc_quality.ENSEMBLE_SAMPLES - 1})")
     parser.add_argument("--tolerance", type=float, default=1e-12, help="IPOPT's tolerance (controller.nlp_tolerance)")
+    parser.add_argument("--mu-init", type=float, default=MU_INIT, metavar="MU",
+                        help=f"IPOPT's first barrier parameter for the replay at the partings (default {MU_INIT:g})")
     args = parser.parse_args()
+    if not args.mu_init > 0:
+        parser.error(f"--mu-init {args.mu_init:g}: expected > 0")
     out = Path(args.out)
     try:
         recipes = cases_of(args.plant, args.scenario, args.draws, args.tolerance, out)
     except ValueError as error:
         parser.error(str(error))
-    rows = {d: census(recipe) for d, recipe in recipes.items()}
+    rows = {d: census(recipe, mu_init=args.mu_init) for d, recipe in recipes.items()}
     text = (f"# Local minima: the iteration against IPOPT {args.tolerance:g} from the same warm start\n\n"
-            f"2-DOF prediction model on {args.plant}, {args.scenario}.\n\n" + table(rows))
+            f"2-DOF prediction model on {args.plant}, {args.scenario}.\n\n" + table(rows, args.mu_init))
     path = out / f"{args.plant}-{args.scenario}.md"
     path.write_text(text)
     print(text, end="")

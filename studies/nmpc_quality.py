@@ -1,7 +1,7 @@
 """The real-time iteration against the converged scheme on every NMPC case of ``studies/fidelity.toml``.
 
     python studies/nmpc_quality.py --out reports/nmpc_quality [--jobs 2] [--globalization trust-region]
-        [--ensemble 32] [--case DESIGN/PLANT/SCENARIO ...]
+        [--ensemble 32] [--case DESIGN/PLANT/SCENARIO ... [--mu-init MU]]
 
 Writes two copies of the fidelity study's plants and scenarios with its NMPC controllers only, one with
 ``controller.scheme = converged`` and one with ``rti`` (each controller's other settings at their
@@ -41,6 +41,10 @@ agree. The script finds those cases and judges them by ensembles:
 last comparison alone for those cases: their ensembles with the iteration and with the reference at
 :data:`REFERENCE_TOLERANCE`, in the same folders as a full run's (either reuses the other's runs), without the
 single runs, the screening or the default reference; its table goes to ``OUT/nmpc_quality-cases.md``.
+With ``--mu-init MU`` it also runs those cases' reference with IPOPT's first barrier parameter
+``controller.ipopt_mu_init = MU`` (default 1e-3; IPOPT's own is 0.1) into ``OUT/ensemble-converged-1e-12-muMU``
+and compares it with the reference and with the iteration: where the NLP has several local minima, which one
+IPOPT reaches at a sample can depend on that start, and this measures how far that moves the reference itself.
 
 Every run is a case of a study: interrupted, the script resumes where it stopped. The Sobol draws of a larger
 ensemble begin with those of a smaller one, so ``--ensemble 32`` after a run at 16 reuses its runs (and the
@@ -92,17 +96,19 @@ SENSITIVE = 0.5
 
 
 def study_text(scheme: str, scenario: str | None = None, samples: int = 0, tolerance: float | None = None,
-               globalization: str | None = None) -> str:
+               globalization: str | None = None, mu_init: float | None = None) -> str:
     """The fidelity study's plants and scenarios with its NMPC controllers, all at ``scheme`` (and, if given,
-    ``controller.nlp_tolerance`` and ``controller.rti_globalization``); with ``scenario`` and ``samples``, that
+    ``controller.nlp_tolerance``, ``controller.rti_globalization`` and ``controller.ipopt_mu_init``); with
+    ``scenario`` and ``samples``, that
     scenario alone, its WOB drawn ``samples`` times within ±:data:`PERTURBATION`."""
     text = FIDELITY.read_text()
     name = (f"nmpc-quality-{scheme}" + ("" if tolerance is None else f"-{tolerance:g}")
-            + ("" if globalization is None else f"-{globalization}"))
+            + ("" if globalization is None else f"-{globalization}") + ("" if mu_init is None else f"-mu{mu_init:g}"))
     head = text.split("[[controllers]]")[0].replace('name = "fidelity"', f'name = "{name}"', 1)
     designs = [c.get("design") for c in tomllib.loads(text)["controllers"] if c["name"] == "nmpc"]
     extra = ("" if tolerance is None else f', "nlp_tolerance" = {tolerance!r}') + (
-        "" if globalization is None else f', "rti_globalization" = "{globalization}"')
+        "" if globalization is None else f', "rti_globalization" = "{globalization}"') + (
+        "" if mu_init is None else f', "ipopt_mu_init" = {mu_init!r}')
     tables = [f'[[controllers]]\nname = "nmpc"\n' + (f'design = "{d}"\n' if d else "")
               + f'set = {{ "scheme" = "{scheme}"{extra} }}\n' for d in designs]
     if scenario is None:
@@ -248,13 +254,14 @@ def same_draws(a: list[dict], b: list[dict]) -> bool:
 
 
 def _ensembles(out: Path, scheme: str, keys: list, samples: int, jobs: int, tolerance: float | None = None,
-               globalization: str | None = None) -> dict:
+               globalization: str | None = None, mu_init: float | None = None) -> dict:
     """Run ``samples`` perturbed runs of each case in ``keys`` with ``scheme`` (at ``nlp_tolerance`` =
-    ``tolerance`` and ``rti_globalization`` = ``globalization`` if given) into ``out``; their metrics."""
+    ``tolerance``, ``rti_globalization`` = ``globalization`` and ``ipopt_mu_init`` = ``mu_init`` if given) into
+    ``out``; their metrics."""
     out.mkdir(parents=True, exist_ok=True)
     for scenario in sorted({k[2] for k in keys}):
         path = out / f"{scenario}-{samples}.toml"
-        path.write_text(study_text(scheme, scenario, samples, tolerance, globalization))
+        path.write_text(study_text(scheme, scenario, samples, tolerance, globalization, mu_init))
         spec = study.load(path)
         cases = [c for c in study.plan(spec) if (c.design, c.plant, c.scenario) in keys]
         run_cases(spec, out, jobs=jobs, cases=cases)
@@ -301,7 +308,15 @@ def main() -> None:
     parser.add_argument("--case", action="append", default=[], metavar="DESIGN/PLANT/SCENARIO",
                         help="only this case (repeatable): its ensembles with the iteration and with the "
                              f"reference at IPOPT {REFERENCE_TOLERANCE:g}, compared")
+    parser.add_argument("--mu-init", type=float, default=None, metavar="MU",
+                        help="with --case: also the reference with IPOPT's first barrier parameter "
+                             f"controller.ipopt_mu_init = MU (> 0; its default {NMPC_DEFAULTS['ipopt_mu_init']:g}), "
+                             "against the reference and the iteration")
     args = parser.parse_args()
+    if args.mu_init is not None and not (args.case and args.mu_init > 0
+                                         and args.mu_init != NMPC_DEFAULTS["ipopt_mu_init"]):
+        parser.error(f"--mu-init {args.mu_init:g}: expected with --case a value > 0 other than the reference's "
+                     f"{NMPC_DEFAULTS['ipopt_mu_init']:g}")
     if args.ensemble < 2 * SCREEN_SAMPLES or args.ensemble & (args.ensemble - 1):
         parser.error(f"--ensemble {args.ensemble}: expected a power of 2 of at least {2 * SCREEN_SAMPLES} "
                      f"(the Sobol design, extending the {SCREEN_SAMPLES} screening runs)")
@@ -318,7 +333,8 @@ def main() -> None:
     folder = {"converged": out / "converged", "rti": out / f"rti{tag}"}
     command = (f"python studies/nmpc_quality.py --out {args.out}" + ("" if glob is None else f" --globalization {glob}")
                + ("" if samples == ENSEMBLE_SAMPLES else f" --ensemble {samples}")
-               + "".join(f" --case {'/'.join(k)}" for k in chosen))
+               + "".join(f" --case {'/'.join(k)}" for k in chosen)
+               + ("" if args.mu_init is None else f" --mu-init {args.mu_init:g}"))
     screen = out / f"screen{tag}"
     reference = out / f"ensemble-converged-{REFERENCE_TOLERANCE:g}"
     tight_name = f"converged at {REFERENCE_TOLERANCE:g}"
@@ -328,6 +344,14 @@ def main() -> None:
         text = (f"# The real-time iteration against the reference at IPOPT {REFERENCE_TOLERANCE:g}\n\n"
                 f"`{command}`: ensembles of {samples} runs of each scheme, the WOB within ±{PERTURBATION:g}.\n\n"
                 + ensemble_table(tight, mine, (tight_name, "rti")))
+        if args.mu_init is not None:
+            mu_name = f"{tight_name}, mu_init {args.mu_init:g}"
+            other = _ensembles(out / f"{reference.name}-mu{args.mu_init:g}", "converged", chosen, samples, args.jobs,
+                               REFERENCE_TOLERANCE, mu_init=args.mu_init)
+            text += (f"\n## The reference with IPOPT's first barrier parameter {args.mu_init:g} (its default "
+                     f"{NMPC_DEFAULTS['ipopt_mu_init']:g})\n\n" + ensemble_table(tight, other, (tight_name, mu_name))
+                     + f"\n## The real-time iteration against the reference at mu_init {args.mu_init:g}\n\n"
+                     + ensemble_table(other, mine, (mu_name, "rti")))
         (out / f"nmpc_quality-cases{tag}.md").write_text(text)
         print(text, end="")
         print(f"table in {out / f'nmpc_quality-cases{tag}.md'}")

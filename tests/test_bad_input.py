@@ -60,6 +60,8 @@ CASES = [
     (["--controller", "nmpc", "--set", "controller.rti_iterations=0"], ["controller.rti_iterations", "0", "integer >= 1"]),
     (["--controller", "nmpc", "--set", "controller.scheme=converged", "--set", "controller.nlp_tolerance=0"],
      ["controller.nlp_tolerance", "0", "> 0"]),
+    (["--controller", "nmpc", "--set", "controller.scheme=converged", "--set", "controller.ipopt_mu_init=-0.1"],
+     ["controller.ipopt_mu_init", "-0.1", "> 0"]),
     (["--controller", "nmpc", "--set", "controller.rti_globalization=line-search"],
      ["controller.rti_globalization", "line-search", "none, trust-region"]),
     (["--controller", "nmpc", "--set", "controller.rti_tolerance=-1"], ["controller.rti_tolerance", "-1"]),

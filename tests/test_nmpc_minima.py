@@ -50,6 +50,21 @@ def test_on_its_own_model_every_other_start_reaches_ipopts_minimum(tmp_path):
                 assert abs(plan[0] - sample[5][0]) <= 3e-7 * nmpc.torque_scale, (name, globalization)
 
 
+@pytest.mark.timeout(120)
+def test_replayed_ipopt_gives_its_own_plan_and_on_its_own_model_another_barrier_start_the_same_point(tmp_path):
+    # the census's replay of IPOPT from its recorded warm start is the loop's solve (bit for bit), so where another
+    # first barrier parameter reaches another point on a mismatched plant that is IPOPT's path, not the replay
+    recipe = minima.cases_of("two-dof", "phase2-stick-slip", [0], 1e-12, tmp_path)[0]
+    _, nmpc, recorder = minima.record(recipe, duration=5.0)
+    barrier = nmpc.nlp_solver(ipopt_mu_init=minima.MU_INIT)
+    replayed = [(s, w) for s, w in zip(recorder.samples, recorder.warm_starts) if w is not None and s[5] is not None]
+    assert len(replayed) == 99
+    for sample, warm in replayed:
+        assert np.array_equal(minima.ipopt_from(nmpc, nmpc.solver, sample, warm), sample[5])
+        # measured 2026-12-18 over these 5 s: within 1.5e-9 T_n; bound 2e-8 (13x that)
+        assert abs(minima.ipopt_from(nmpc, barrier, sample, warm)[0] - sample[5][0]) <= 2e-8 * nmpc.torque_scale
+
+
 def test_other_starts_are_the_held_command_the_mirror_and_the_ramps_at_the_rate_limit():
     start = np.array([1.0, 3.0, 6.0, 9.0])
     limits = np.array([-10.0, 10.0, 4.0])  # torque min, max, largest move per sample [N·m]

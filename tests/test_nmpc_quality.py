@@ -158,3 +158,11 @@ def test_a_case_is_named_by_design_plant_and_scenario_of_the_study():
 def test_an_unknown_case_is_refused_with_exit_2_before_anything_is_written(tmp_path):
     last = _refusal(tmp_path, "--case", "two-dof/rom16/phase3")
     assert "--case 'two-dof/rom16/phase3'" in last and "SCENARIO one of phase1-smooth" in last
+
+
+@pytest.mark.parametrize("options", [["--mu-init", "0.1"],
+                                     ["--mu-init", "0", "--case", "two-dof/rom16/phase2-stick-slip"],
+                                     ["--mu-init", "0.001", "--case", "two-dof/rom16/phase2-stick-slip"]])
+def test_a_barrier_start_without_a_case_or_not_another_than_the_references_is_refused_with_exit_2(tmp_path, options):
+    last = _refusal(tmp_path, *options)
+    assert f"--mu-init {float(options[1]):g}: expected with --case a value > 0 other than the reference's 0.001" in last

@@ -271,6 +271,29 @@ def test_nlp_tolerance_sets_the_converged_schemes_precision():
     assert errors[None] == errors[1e-8] and iterations[None] == iterations[1e-8]
 
 
+def test_ipopt_mu_init_sets_the_converged_schemes_first_barrier_parameter():
+    """``controller.ipopt_mu_init`` reaches IPOPT: from the sliding state of the test above, at 1e-12, unset it is
+    1e-3, the same solve bit for bit; at IPOPT's own default 0.1 IPOPT takes another path (23 iterations against
+    20, measured) to the same stationary point, the RTI's fixed point within 5.1e-9 of the largest command
+    (bound 5e-8, as above)."""
+    nmpc = _controller("two-dof")
+    x, u = nmpc.model.steady_state(0.6 * SCENARIO.omega_d)
+    fixed_point, _, _ = _iterated(nmpc, x, u, SCENARIO.omega_d)
+    plant = plants.build_plant("two-dof", SCENARIO.phase)
+    plans, iterations = {}, {}
+    for mu in (None, 1e-3, 0.1):
+        settings = {"scheme": "converged", "nlp_tolerance": 1e-12} | ({} if mu is None else {"ipopt_mu_init": mu})
+        converged = build_controller("nmpc", plant, SCENARIO, settings)
+        converged.applied = u
+        info = {}
+        _, ok = converged._solve(x, SCENARIO.omega_d, info)
+        assert ok, info["status"]
+        plans[mu], iterations[mu] = converged.plan, info["iterations"]
+    assert np.array_equal(plans[None], plans[1e-3]) and iterations[None] == iterations[1e-3]
+    assert iterations[0.1] != iterations[1e-3]
+    assert np.max(np.abs(plans[0.1] - fixed_point)) < 5e-8 * np.max(np.abs(fixed_point))
+
+
 #: A sample where full steps cycle: the 2-DOF's state [x̂] and last command [N·m] at t = 88.6 s of phase-2 stick–slip
 #: on the 200-DOF (the bit about to stick), and the plan of the sample before, shifted, that the iteration starts
 #: from [N·m] (recorded 2026-12-18 from a closed loop of the 2-DOF predicting the 200-DOF).
