@@ -16,9 +16,10 @@ the iteration is also run from IPOPT's point (which it leaves where that is a st
 NLP; the table gives the largest move) and from four other starts (:func:`other_starts`: every command held at the last one,
 the shifted plan reflected about it, ramps up and down at the rate limit); the table counts the partings where
 one of them reaches IPOPT's point and where the lowest objective of all five starts is still apart from it.
-At every parting IPOPT itself is also run again from its own warm start with another first barrier parameter
+At every sample IPOPT itself is also run again from its own warm start with another first barrier parameter
 (``--mu-init``, ``controller.ipopt_mu_init``; default IPOPT's own 0.1 against the scheme's 1e-3); the table
-counts the partings where it reaches the same point: which minimum IPOPT takes there depends on that start too.
+counts the samples where it parts from IPOPT's point, and the iteration's partings where it reaches that point:
+which minimum IPOPT takes at a sample depends on that start too.
 
 This explains item 2 of issue 14 in phase 2: the closed loops' statistics there depend on which of several local
 minima a solver takes at a few samples of a run, not on how far it converges.
@@ -154,8 +155,9 @@ def census(recipe: dict, duration: float | None = None, mu_init: float = MU_INIT
     per globalisation the samples compared, the partings (sample, |ΔU_0|/T_n, the iteration's and IPOPT's
     objective, the :func:`other_starts` that reach IPOPT's point, whether the start of lowest objective is apart,
     whether IPOPT from its own warm start at first barrier parameter ``mu_init`` reaches its point),
-    the largest |ΔU_0|/T_n at the other samples (``within``), and the run's stick fraction and longest gap between
-    stick onsets [s] with its start [s]."""
+    the largest |ΔU_0|/T_n at the other samples (``within``); under ``barrier`` the samples where IPOPT itself at
+    ``mu_init`` parts from its point and under ``barrier_failed`` those where it fails, of the same samples; and
+    the run's stick fraction and longest gap between stick onsets [s] with its start [s]."""
     result, nmpc, recorder = record(recipe, duration)
     onsets = result.stick_onsets()
     gaps = np.diff(np.concatenate([onsets, [result.t[-1]]])) if len(onsets) else np.array([result.t[-1]])
@@ -164,6 +166,11 @@ def census(recipe: dict, duration: float | None = None, mu_init: float = MU_INIT
               "gap": float(gaps[longest]), "gap_start": float(onsets[longest]) if len(onsets) else 0.0, "dt": nmpc.dt}
     tn = nmpc.torque_scale
     barrier = nmpc.nlp_solver(ipopt_mu_init=mu_init)
+    replayed = {k: ipopt_from(nmpc, barrier, sample, recorder.warm_starts[k])
+                for k, sample in enumerate(recorder.samples) if sample[4] is not None and sample[5] is not None}
+    answer["barrier"] = [k for k, U in replayed.items()
+                         if U is not None and abs(U[0] - recorder.samples[k][5][0]) > APART * tn]
+    answer["barrier_failed"] = [k for k, U in replayed.items() if U is None]
     for globalization in GLOBALIZATIONS:
         rti = RealTimeIteration(nmpc.model, nmpc.n, {**nmpc.settings, "rti_globalization": globalization}, tn)
         compared, partings, within = 0, [], 0.0
@@ -182,7 +189,7 @@ def census(recipe: dict, duration: float | None = None, mu_init: float = MU_INIT
             rti.reset()
             rti.plan = plan
             fixed = rti.step(x, r, u_last, d, {})  # from IPOPT's point: a stationary point of the same NLP stays
-            again = ipopt_from(nmpc, barrier, sample, recorder.warm_starts[k])
+            again = replayed[k]
             merits = {name: rti.merit(x, r, u_last, d, U) for name, U in ends.items() if U is not None}
             lowest = min(merits, key=merits.get) if merits else None
             partings.append({"sample": k, "apart": np.inf if found is None else abs(found[0] - plan[0]) / tn,
@@ -202,10 +209,11 @@ def table(rows: dict, mu_init: float = MU_INIT) -> str:
     lines = ["| draw | stick fraction | longest gap between stick onsets [s] (from) | iteration | samples compared "
              "| others within [T_n] | partings | iteration lower | IPOPT lower | another start reaches IPOPT's "
              "| lowest of five starts apart | IPOPT's points moved by the iteration, largest [T_n] "
-             f"| IPOPT at first barrier parameter {mu_init:g} reaches its point "
+             f"| IPOPT at first barrier parameter {mu_init:g}: samples where it parts from IPOPT (fails) "
+             "| …at the iteration's partings, reaches IPOPT's point "
              "| partings in the 2 s before the gap (t [s], ΔU_0/T_n, first move (U_0 − last)/T_n: iteration / IPOPT, "
              "objective: iteration / IPOPT, IPOPT's point reached from) |",
-             "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for draw, a in rows.items():
         for g in GLOBALIZATIONS:
             p = a[g]["partings"]
@@ -218,7 +226,7 @@ def table(rows: dict, mu_init: float = MU_INIT) -> str:
                          f"{sum(q['iteration'] < q['ipopt'] for q in p)} | {sum(q['iteration'] > q['ipopt'] for q in p)} | "
                          f"{sum(bool(q['reached']) for q in p)} | {sum(q['lowest_apart'] for q in p)} | "
                          f"{max((q['ipopt_moved'] for q in p), default=0.0):.1e} | "
-                         f"{sum(q['barrier_reached'] for q in p)} | "
+                         f"{len(a['barrier'])} ({len(a['barrier_failed'])}) | {sum(q['barrier_reached'] for q in p)} | "
                          f"{'; '.join(near) or '–'} |")
     return "\n".join(lines) + "\n"
 

@@ -23,6 +23,8 @@ def test_on_its_own_model_the_iteration_reaches_ipopts_minimum_at_every_sample(t
     recipe = minima.cases_of("two-dof", "phase2-stick-slip", [0], 1e-12, tmp_path)[0]
     found = minima.census(recipe, duration=10.0)
     assert found["onsets"] == 0  # the NMPC on its own model keeps the bit turning from the start
+    # nor does IPOPT from another first barrier parameter part from itself, or fail
+    assert found["barrier"] == [] and found["barrier_failed"] == []
     for globalization in GLOBALIZATIONS:
         # 200 samples; the first has no warm start, and every solve succeeds
         assert found[globalization]["compared"] == 199
