@@ -192,7 +192,7 @@ class Nmpc:
         self.solver = self.nlp_solver()
 
     def nlp_solver(self, **changes) -> ca.Function:
-        """The converged scheme's solver of the NLP (:meth:`_build_nlp`) with the settings ``solver``, ``max_iter``,
+        """The converged scheme's solver of the NLP (``_build_nlp``) with the settings ``solver``, ``max_iter``,
         ``nlp_tolerance`` and ``ipopt_mu_init``, those named in ``changes`` changed (``studies/nmpc_minima.py``
         solves the same NLP from the same start with another first barrier parameter)."""
         s = {**self.settings, **changes}
