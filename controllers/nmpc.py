@@ -292,15 +292,22 @@ class Nmpc:
         self.applied = command
         return command, info
 
+    def solve_from(self, solver: ca.Function, x_hat: np.ndarray, r: float, u_last: float, disturbance: float,
+                   w0: np.ndarray, lam_x0: np.ndarray, lam_g0: np.ndarray) -> dict:
+        """``solver`` (:attr:`solver` or one of :meth:`nlp_solver`) on the NLP at estimate x̂, set-point r [rad/s],
+        last command [N·m] and disturbance [N·m], from the variables ``w0`` (their x_0 replaced by x̂) and
+        multipliers: CasADi's result (``studies/nmpc_minima.py`` replays recorded solves by it)."""
+        w0 = w0.copy()
+        w0[:self.layout[0]] = x_hat
+        return solver(x0=w0, p=np.concatenate([x_hat, [r, u_last, disturbance]]), lbx=self.lbw, ubx=self.ubw,
+                      lbg=self.lbg, ubg=self.ubg, lam_x0=lam_x0, lam_g0=lam_g0)
+
     def _solve(self, x_hat, r, info) -> tuple[float | None, bool]:
-        p = np.concatenate([x_hat, [r, self.applied, self.estimator.disturbance]])
-        w0 = self.w0.copy() if self.warm else self._rollout(x_hat)
-        nx = self.layout[0]
-        w0[:nx] = x_hat
+        w0 = self.w0 if self.warm else self._rollout(x_hat)
         start = time.perf_counter()
         try:
-            sol = self.solver(x0=w0, p=p, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg,
-                              lam_x0=self.lam_x0, lam_g0=self.lam_g0)
+            sol = self.solve_from(self.solver, x_hat, r, self.applied, self.estimator.disturbance, w0,
+                                  self.lam_x0, self.lam_g0)
             stats = self.solver.stats()
         except RuntimeError as error:  # CasADi raises on evaluation errors; the loop must go on
             info.update(status=f"error: {error}".splitlines()[0][:120], solve_time=time.perf_counter() - start)

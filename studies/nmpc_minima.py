@@ -140,13 +140,10 @@ def from_starts(rti: RealTimeIteration, sample: tuple) -> dict:
 
 def ipopt_from(nmpc, solver, sample: tuple, warm: tuple) -> np.ndarray | None:
     """The plan [N·m] of ``solver`` (:meth:`controllers.nmpc.Nmpc.nlp_solver`) on the NLP of a :class:`Recorder`
-    ``sample`` from its IPOPT warm start ``warm``, as :meth:`controllers.nmpc.Nmpc._solve` starts it; None where
-    it does not succeed."""
+    ``sample`` from its IPOPT warm start ``warm`` (:meth:`controllers.nmpc.Nmpc.solve_from`, as the loop's solve
+    starts); None where it does not succeed."""
     x, r, u_last, d, _, _ = sample
-    w0 = warm[0].copy()
-    w0[:len(x)] = x
-    sol = solver(x0=w0, p=np.concatenate([x, [r, u_last, d]]), lbx=nmpc.lbw, ubx=nmpc.ubw, lbg=nmpc.lbg,
-                 ubg=nmpc.ubg, lam_x0=warm[1], lam_g0=warm[2])
+    sol = nmpc.solve_from(solver, x, r, u_last, d, *warm)
     return nmpc._unpack(np.array(sol["x"]).ravel())[1] if solver.stats().get("success", False) else None
 
 
