@@ -294,7 +294,7 @@ class Nmpc:
 
     def solve_from(self, solver: ca.Function, x_hat: np.ndarray, r: float, u_last: float, disturbance: float,
                    w0: np.ndarray, lam_x0: np.ndarray, lam_g0: np.ndarray) -> dict:
-        """``solver`` (:attr:`solver` or one of :meth:`nlp_solver`) on the NLP at estimate x̂, set-point r [rad/s],
+        """``solver`` (the scheme's own or one of :meth:`nlp_solver`) on the NLP at estimate x̂, set-point r [rad/s],
         last command [N·m] and disturbance [N·m], from the variables ``w0`` (their x_0 replaced by x̂) and
         multipliers: CasADi's result (``studies/nmpc_minima.py`` replays recorded solves by it)."""
         w0 = w0.copy()
