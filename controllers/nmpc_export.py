@@ -11,7 +11,8 @@ loop (``controller.backend = c``).
   state: the model state solved from the outputs, or the model driven by the measured bit friction), up to
   ``rti_iterations`` iterations with the tolerance test (and, with ``rti_globalization = trust-region``, each
   step judged by the NLP's objective, :func:`controllers.rti_codegen.merit_function`, as
-  :meth:`controllers.rti.RealTimeIteration.step` judges it), the shift and warm start of the plan, the recovery of
+  :meth:`controllers.rti.RealTimeIteration.step` judges it), the shift and warm start of the plan (or, with
+  ``rti_start = held``, every sample's start from the last command held), the recovery of
   a failed sample (the next move of the last good plan, else the host's fallback command, else hold) and the
   torque and rate limits — the logic of :class:`controllers.nmpc.Nmpc` with the RTI scheme;
 - ``include/daqp/`` and ``lib/libdaqpstat.a``: DAQP's headers and static library (MIT licence), copied from
@@ -142,6 +143,7 @@ int nmpc_step(nmpc_t* s, const double* y, double r, int finite, double fallback,
 #define N NMPC_N
 #define ROWS NMPC_ROWS
 #define TRUST_REGION {int(rti.trust_region)}  /* rti_globalization = trust-region: steps judged by nmpc_rti_merit */
+#define HELD_START {int(rti.held_start)}  /* rti_start = held: every sample from the last command held, no warm start */
 static const double TRUST_ACCEPT = {TRUST_ACCEPT!r}, TRUST_WIDEN = {TRUST_WIDEN!r}, TRUST_SHRINK = {TRUST_SHRINK!r},
   TRUST_FLOOR = {TRUST_FLOOR!r};
 static const int ITERATIONS = {int(s['rti_iterations'])};
@@ -321,6 +323,10 @@ int nmpc_step(nmpc_t* s, const double* y, double r, int finite, double fallback,
   for (i = 0; i < NX; ++i) if (!isfinite(s->x[i])) finite = 0;
   if (finite) {{
     double radius = INFINITY, merit, trial;
+    if (HELD_START) {{
+      s->has_rti_plan = 0;
+      memset(s->z0, 0, sizeof(s->z0)); memset(s->lam_x0, 0, sizeof(s->lam_x0)); memset(s->lam_a0, 0, sizeof(s->lam_a0));
+    }}
     for (i = 0; i < N; ++i) guess[i] = s->has_rti_plan ? s->rti_plan[i] : s->applied;
     merit = TRUST_REGION ? objective(s, r, guess) : 0.0;
     while (taken < ITERATIONS) {{

@@ -30,7 +30,9 @@ Settings (``--set controller.KEY=VALUE``; SI units):
   :data:`controllers.rti.QP_SOLVERS`; another follows while one moves the plan by more than
   ``rti_tolerance``·T_s, up to ``rti_iterations`` a sample; ``rti_globalization``: ``none`` (default, every
   QP's plan taken whole) or ``trust-region`` (each step judged by the NLP's objective, :mod:`controllers.rti`;
-  on every backend)) or ``converged`` (the NLP solved each sample by ``solver``,
+  on every backend); ``rti_start``: ``shifted`` (default, each sample from the previous plan shifted, warm)
+  or ``held`` (each sample from the last command held, cold; on every backend)) or ``converged`` (the NLP
+  solved each sample by ``solver``,
   ipopt | sqp, up to ``max_iter`` (>= 0) iterations, to ``nlp_tolerance`` (> 0; default the solver's:
   IPOPT 1e-8, sqp 1e-6) and with IPOPT from the first barrier parameter ``ipopt_mu_init`` (> 0; default 1e-3,
   for a warm start; IPOPT's own default is 0.1)). A solver or QP solver whose plug-in the installed
@@ -61,7 +63,7 @@ from controllers.industrial import INDUSTRIAL, build_industrial
 from controllers.nmpc import NMPC_DEFAULTS, SCHEMES, SOLVERS, Nmpc
 from controllers.prediction import PredictionModel
 from controllers.nmpc_export import BACKENDS, exportable, require_tools
-from controllers.rti import GLOBALIZATIONS, QP_SOLVERS, missing_qp_plugin
+from controllers.rti import GLOBALIZATIONS, QP_SOLVERS, STARTS, missing_qp_plugin
 from plants.catalog import PLANTS
 from plants.friction import FrictionLaw
 from plants.rom import RomPlant, balanced_channels, reduce_plant
@@ -162,6 +164,8 @@ def _validated(settings: dict) -> dict:
     if s["rti_globalization"] not in GLOBALIZATIONS:
         raise ConfigError(f"controller.rti_globalization = {s['rti_globalization']!r}: unknown; expected one of "
                           f"{', '.join(GLOBALIZATIONS)}")
+    if s["rti_start"] not in STARTS:
+        raise ConfigError(f"controller.rti_start = {s['rti_start']!r}: unknown; expected one of {', '.join(STARTS)}")
     _require_solver(s, "solver", SOLVERS, _missing_plugins, s["scheme"] == "converged")
     if s["backend"] not in BACKENDS:
         raise ConfigError(f"controller.backend = {s['backend']!r}: unknown; expected one of {', '.join(BACKENDS)}")

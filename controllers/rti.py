@@ -28,6 +28,13 @@ friction back. Each sample:
 While an iteration moves the plan by more than ``rti_tolerance``·T_n, another follows, linearised along the
 new plan, up to ``rti_iterations``.
 
+**Start** (``rti_start``). With ``shifted`` (default) each sample's first iteration is linearised along the
+previous sample's plan shifted one interval and its QP warm-started from that plan's shifted solution and
+multipliers: where the NLP has several local minima the iteration follows the one it is on. With ``held``
+every sample starts as the first does: every command held at the last one, no warm start (the centre of the
+moves' bounds). Where the minimum is unique the two end at the same plan, ``held`` after more iterations; near
+a stick they can take different minima (docs/guide/nmpc.md, "The iteration's own start").
+
 **Globalisation** (``rti_globalization``). With ``none`` every QP's plan is taken whole. Where the bit is about
 to stick or break away the friction's slope along the prediction reaches ~10⁵ N·m·s/rad, valid over a few
 hundredths of a rad/s, and full steps can cycle: with the 2-DOF predicting the 200-DOF in phase-2 stick–slip,
@@ -62,11 +69,14 @@ from numba import njit
 from controllers.prediction import PredictionModel
 from plants.validation import ConfigError
 
-__all__ = ["QP_SOLVERS", "VOLTAGE_SLACK_COST", "GLOBALIZATIONS", "TRUST_ACCEPT", "TRUST_WIDEN", "TRUST_SHRINK",
+__all__ = ["QP_SOLVERS", "VOLTAGE_SLACK_COST", "GLOBALIZATIONS", "STARTS", "TRUST_ACCEPT", "TRUST_WIDEN", "TRUST_SHRINK",
            "TRUST_FLOOR", "Condensed", "RealTimeIteration", "missing_qp_plugin"]
 
 #: ``rti_globalization``: ``none`` takes every QP's plan whole, ``trust-region`` judges each by the NLP's objective.
 GLOBALIZATIONS = ("none", "trust-region")
+#: ``rti_start``: ``shifted`` starts each sample from the previous plan shifted one interval (warm), ``held`` from
+#: the last command held (cold).
+STARTS = ("shifted", "held")
 #: The trust region accepts a step whose objective decrease is at least this fraction of the QP's prediction.
 TRUST_ACCEPT = 0.1
 #: The trust region widens (×2) after a step whose decrease exceeds this fraction of the prediction and that
@@ -389,6 +399,7 @@ class RealTimeIteration:
         self.model, self.n, self.tn = model, n, torque_scale
         self.iterations, self.tolerance = s["rti_iterations"], s["rti_tolerance"] * torque_scale
         self.trust_region = s["rti_globalization"] == "trust-region"
+        self.held_start = s["rti_start"] == "held"
         self.c = Condensed.of(model, n)
         self.weights = np.array([s["weight_bit"], s["weight_td"], s["weight_rate"], s["weight_floor"],
                                  s["speed_floor"]])
@@ -515,7 +526,8 @@ class RealTimeIteration:
 
     def step(self, x_hat: np.ndarray, r: float, u_last: float, disturbance: float, info: dict) -> np.ndarray | None:
         """The plan U [N·m] of this sample, or None when a QP fails. The first iteration is linearised along the
-        shifted previous plan; while an iteration moves the plan by more than ``rti_tolerance``·T_n, another
+        shifted previous plan (with ``rti_start = held``, and after a failed sample, along the last command held);
+        while an iteration moves the plan by more than ``rti_tolerance``·T_n, another
         follows, linearised along its plan, up to ``rti_iterations`` in all. ``info`` gets the QP's status,
         the iterations taken, the time [s] (rollouts, condensing and QPs) and ``friction_unconverged``, the
         rollout nodes whose friction solve hit its iteration limit (their last iterate is used). With the trust
@@ -523,6 +535,8 @@ class RealTimeIteration:
         plan (a rejected step counts as an iteration; the module's docstring)."""
         n = self.n
         start = time.perf_counter()
+        if self.held_start:
+            self.reset()
         guess = self.plan if self.plan is not None else np.full(n, u_last)
         unconverged, taken, ok, status = 0, 0, False, ""
         radius = math.inf

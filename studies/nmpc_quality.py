@@ -1,7 +1,7 @@
 """The real-time iteration against the converged scheme on every NMPC case of ``studies/fidelity.toml``.
 
     python studies/nmpc_quality.py --out reports/nmpc_quality [--jobs 2] [--globalization trust-region]
-        [--ensemble 32] [--case DESIGN/PLANT/SCENARIO ... [--mu-init MU]]
+        [--ensemble 32] [--case DESIGN/PLANT/SCENARIO ... [--mu-init MU] [--rti-start held]]
 
 Writes two copies of the fidelity study's plants and scenarios with its NMPC controllers only, one with
 ``controller.scheme = converged`` and one with ``rti`` (each controller's other settings at their
@@ -45,6 +45,9 @@ With ``--mu-init MU`` it also runs those cases' reference with IPOPT's first bar
 ``controller.ipopt_mu_init = MU`` (default 1e-3; IPOPT's own is 0.1) into ``OUT/ensemble-converged-1e-12-muMU``
 and compares it with the reference and with the iteration: where the NLP has several local minima, which one
 IPOPT reaches at a sample can depend on that start, and this measures how far that moves the reference itself.
+With ``--rti-start held`` it also runs those cases with the iteration started every sample from the last command
+held (``controller.rti_start = held``, no warm start) into ``OUT/screen-start-held`` and compares it with the
+iteration and with the reference: how far the iteration's own start moves its closed loop.
 
 Every run is a case of a study: interrupted, the script resumes where it stopped. The Sobol draws of a larger
 ensemble begin with those of a smaller one, so ``--ensemble 32`` after a run at 16 reuses its runs (and the
@@ -64,7 +67,7 @@ import numpy as np
 from scipy import stats
 
 from controllers.nmpc import NMPC_DEFAULTS
-from controllers.rti import GLOBALIZATIONS
+from controllers.rti import GLOBALIZATIONS, STARTS
 from workbench import study
 from workbench.sim.scenarios import get_scenario
 from workbench.study.runner import run as run_cases
@@ -96,19 +99,22 @@ SENSITIVE = 0.5
 
 
 def study_text(scheme: str, scenario: str | None = None, samples: int = 0, tolerance: float | None = None,
-               globalization: str | None = None, mu_init: float | None = None) -> str:
+               globalization: str | None = None, mu_init: float | None = None, rti_start: str | None = None) -> str:
     """The fidelity study's plants and scenarios with its NMPC controllers, all at ``scheme`` (and, if given,
-    ``controller.nlp_tolerance``, ``controller.rti_globalization`` and ``controller.ipopt_mu_init``); with
+    ``controller.nlp_tolerance``, ``controller.rti_globalization``, ``controller.ipopt_mu_init`` and
+    ``controller.rti_start``); with
     ``scenario`` and ``samples``, that
     scenario alone, its WOB drawn ``samples`` times within ±:data:`PERTURBATION`."""
     text = FIDELITY.read_text()
     name = (f"nmpc-quality-{scheme}" + ("" if tolerance is None else f"-{tolerance:g}")
-            + ("" if globalization is None else f"-{globalization}") + ("" if mu_init is None else f"-mu{mu_init:g}"))
+            + ("" if globalization is None else f"-{globalization}") + ("" if mu_init is None else f"-mu{mu_init:g}")
+            + ("" if rti_start is None else f"-start-{rti_start}"))
     head = text.split("[[controllers]]")[0].replace('name = "fidelity"', f'name = "{name}"', 1)
     designs = [c.get("design") for c in tomllib.loads(text)["controllers"] if c["name"] == "nmpc"]
     extra = ("" if tolerance is None else f', "nlp_tolerance" = {tolerance!r}') + (
         "" if globalization is None else f', "rti_globalization" = "{globalization}"') + (
-        "" if mu_init is None else f', "ipopt_mu_init" = {mu_init!r}')
+        "" if mu_init is None else f', "ipopt_mu_init" = {mu_init!r}') + (
+        "" if rti_start is None else f', "rti_start" = "{rti_start}"')
     tables = [f'[[controllers]]\nname = "nmpc"\n' + (f'design = "{d}"\n' if d else "")
               + f'set = {{ "scheme" = "{scheme}"{extra} }}\n' for d in designs]
     if scenario is None:
@@ -254,14 +260,14 @@ def same_draws(a: list[dict], b: list[dict]) -> bool:
 
 
 def _ensembles(out: Path, scheme: str, keys: list, samples: int, jobs: int, tolerance: float | None = None,
-               globalization: str | None = None, mu_init: float | None = None) -> dict:
+               globalization: str | None = None, mu_init: float | None = None, rti_start: str | None = None) -> dict:
     """Run ``samples`` perturbed runs of each case in ``keys`` with ``scheme`` (at ``nlp_tolerance`` =
-    ``tolerance``, ``rti_globalization`` = ``globalization`` and ``ipopt_mu_init`` = ``mu_init`` if given) into
-    ``out``; their metrics."""
+    ``tolerance``, ``rti_globalization`` = ``globalization``, ``ipopt_mu_init`` = ``mu_init`` and ``rti_start``
+    if given) into ``out``; their metrics."""
     out.mkdir(parents=True, exist_ok=True)
     for scenario in sorted({k[2] for k in keys}):
         path = out / f"{scenario}-{samples}.toml"
-        path.write_text(study_text(scheme, scenario, samples, tolerance, globalization, mu_init))
+        path.write_text(study_text(scheme, scenario, samples, tolerance, globalization, mu_init, rti_start))
         spec = study.load(path)
         cases = [c for c in study.plan(spec) if (c.design, c.plant, c.scenario) in keys]
         run_cases(spec, out, jobs=jobs, cases=cases)
@@ -312,7 +318,12 @@ def main() -> None:
                         help="with --case: also the reference with IPOPT's first barrier parameter "
                              f"controller.ipopt_mu_init = MU (> 0; its default {NMPC_DEFAULTS['ipopt_mu_init']:g}), "
                              "against the reference and the iteration")
+    parser.add_argument("--rti-start", choices=[s for s in STARTS if s != NMPC_DEFAULTS["rti_start"]], default=None,
+                        help="with --case: also the iteration with controller.rti_start = START (its runs in "
+                             "OUT/screen-start-START), against the iteration and the reference")
     args = parser.parse_args()
+    if args.rti_start is not None and not args.case:
+        parser.error(f"--rti-start {args.rti_start}: expected with --case")
     if args.mu_init is not None and not (args.case and args.mu_init > 0
                                          and args.mu_init != NMPC_DEFAULTS["ipopt_mu_init"]):
         parser.error(f"--mu-init {args.mu_init:g}: expected with --case a value > 0 other than the reference's "
@@ -334,7 +345,8 @@ def main() -> None:
     command = (f"python studies/nmpc_quality.py --out {args.out}" + ("" if glob is None else f" --globalization {glob}")
                + ("" if samples == ENSEMBLE_SAMPLES else f" --ensemble {samples}")
                + "".join(f" --case {'/'.join(k)}" for k in chosen)
-               + ("" if args.mu_init is None else f" --mu-init {args.mu_init:g}"))
+               + ("" if args.mu_init is None else f" --mu-init {args.mu_init:g}")
+               + ("" if args.rti_start is None else f" --rti-start {args.rti_start}"))
     screen = out / f"screen{tag}"
     reference = out / f"ensemble-converged-{REFERENCE_TOLERANCE:g}"
     tight_name = f"converged at {REFERENCE_TOLERANCE:g}"
@@ -352,6 +364,14 @@ def main() -> None:
                      f"{NMPC_DEFAULTS['ipopt_mu_init']:g})\n\n" + ensemble_table(tight, other, (tight_name, mu_name))
                      + f"\n## The real-time iteration against the reference at mu_init {args.mu_init:g}\n\n"
                      + ensemble_table(other, mine, (mu_name, "rti")))
+        if args.rti_start is not None:
+            start_name = f"rti, start {args.rti_start}"
+            started = _ensembles(out / f"{screen.name}-start-{args.rti_start}", "rti", chosen, samples, args.jobs,
+                                 globalization=glob, rti_start=args.rti_start)
+            text += (f"\n## The iteration started from the {args.rti_start} command (controller.rti_start; its "
+                     f"default {NMPC_DEFAULTS['rti_start']})\n\n" + ensemble_table(mine, started, ("rti", start_name))
+                     + f"\n## The iteration started from the {args.rti_start} command against the reference\n\n"
+                     + ensemble_table(tight, started, (tight_name, start_name)))
         (out / f"nmpc_quality-cases{tag}.md").write_text(text)
         print(text, end="")
         print(f"table in {out / f'nmpc_quality-cases{tag}.md'}")

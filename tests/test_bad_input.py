@@ -64,6 +64,7 @@ CASES = [
      ["controller.ipopt_mu_init", "-0.1", "> 0"]),
     (["--controller", "nmpc", "--set", "controller.rti_globalization=line-search"],
      ["controller.rti_globalization", "line-search", "none, trust-region"]),
+    (["--controller", "nmpc", "--set", "controller.rti_start=cold"], ["controller.rti_start", "cold", "shifted, held"]),
     (["--controller", "nmpc", "--set", "controller.rti_tolerance=-1"], ["controller.rti_tolerance", "-1"]),
     (["--controller", "nmpc", "--set", "controller.estimator=ukf"], ["controller.estimator", "ukf", "ekf"]),
     (["--controller", "nmpc", "--set", "controller.fallback=open-loop"], ["controller.fallback", "open-loop"]),

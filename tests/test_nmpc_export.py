@@ -103,15 +103,18 @@ def test_the_compiled_controller_gives_the_python_torque_sequence(name, estimato
 
 
 @pytest.mark.timeout(300)
-@pytest.mark.parametrize("globalization", ["none", "trust-region"])
-def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(globalization, tmp_path, monkeypatch):
+@pytest.mark.parametrize("globalization, start", [("none", "shifted"), ("trust-region", "shifted"), ("none", "held")])
+def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(globalization, start, tmp_path,
+                                                                            monkeypatch):
     """10 s of the 2-DOF predicting the 200-DOF in phase-2 stick–slip from the stuck bit. Its hard QP fails in
     two samples of the start-up (6 and 7: the voltage limit cannot be met, measured), so the QP with the voltage
     limit softened is solved there, and with the trust region four steps of sample 7 are rejected (measured).
     The compiled library and the exported iteration in CasADi's virtual machine give the Python backend's drive
-    torque within 1e-11 relative (measured 8.0e-13; it grows to ~1e-9 by 20 s, where this closed loop's
-    stick–slip amplifies round-off), the same iterations, and no failed sample. Before the generated code was
-    freed of CasADi's early return on a failed QP, the C failed the samples the softened QP serves."""
+    torque within 1e-11 relative (measured 8.0e-13 on the first machine; on an AMD EPYC 8.2e-12 in the VM and
+    1.1e-12 in C, and with ``rti_start = held`` 2.0e-12 and 4.9e-13 after 997 iterations against 698; it grows
+    to ~1e-9 by 20 s, where this closed loop's stick–slip amplifies round-off), the same iterations, and no
+    failed sample. Before the generated code was freed of CasADi's early return on a failed QP, the C failed the
+    samples the softened QP serves."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     rejected = []
     restore = RealTimeIteration._restore
@@ -119,7 +122,7 @@ def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(glob
     scenario = get_scenario("phase2-stick-slip")
     plant = plants.build_plant("multi-dof", scenario.phase)
     scenario = with_reference_speed(plant, scenario)
-    settings = {"model": "two-dof", "scheme": "rti", "rti_globalization": globalization}
+    settings = {"model": "two-dof", "scheme": "rti", "rti_globalization": globalization, "rti_start": start}
     runs = {}
     for backend in ("python", "casadi", "c"):
         runs[backend] = simulate(plant, scenario, build_nmpc(plant, scenario, dict(settings, backend=backend)),

@@ -131,17 +131,25 @@ def test_a_case_is_within_the_bounds_only_if_every_metric_is_shown_within():
     assert "0 within the bounds, 0 not resolved, 1 outside" in far and "1 of 1 with the same verdict" in far
 
 
-def test_the_iterations_globalisation_reaches_its_cases_and_keeps_them_apart(tmp_path):
-    """``--globalization trust-region`` sets the iteration's cases' ``rti_globalization`` (and only theirs), so
-    their ids differ from the default's: the two sets of runs cannot be taken for each other."""
+@pytest.mark.parametrize("argument, setting, value", [("globalization", "rti_globalization", "trust-region"),
+                                                     ("rti_start", "rti_start", "held")])
+def test_the_iterations_globalisation_and_start_reach_its_cases_and_keep_them_apart(tmp_path, argument, setting,
+                                                                                   value):
+    """``--globalization trust-region`` and ``--rti-start held`` set the iteration's cases' ``rti_globalization``
+    and ``rti_start`` (and only theirs), so their ids differ from the default's: the two sets of runs cannot be
+    taken for each other."""
     plain = quality.study_text("rti", "phase2-stick-slip", 8)
-    trust = quality.study_text("rti", "phase2-stick-slip", 8, globalization="trust-region")
+    other = quality.study_text("rti", "phase2-stick-slip", 8, **{argument: value})
     (tmp_path / "plain.toml").write_text(plain)
-    (tmp_path / "trust.toml").write_text(trust)
-    cases = {name: study.plan(study.load(tmp_path / f"{name}.toml")) for name in ("plain", "trust")}
-    assert {c.config["controller"]["settings"]["rti_globalization"] for c in cases["trust"]} == {"trust-region"}
-    assert all("rti_globalization" not in c.config["controller"]["settings"] for c in cases["plain"])
-    assert not {c.id for c in cases["plain"]} & {c.id for c in cases["trust"]}
+    (tmp_path / "other.toml").write_text(other)
+    cases = {name: study.plan(study.load(tmp_path / f"{name}.toml")) for name in ("plain", "other")}
+    assert {c.config["controller"]["settings"][setting] for c in cases["other"]} == {value}
+    assert all(setting not in c.config["controller"]["settings"] for c in cases["plain"])
+    assert not {c.id for c in cases["plain"]} & {c.id for c in cases["other"]}
+
+
+def test_an_iteration_start_without_a_case_is_refused_with_exit_2(tmp_path):
+    assert "--rti-start held: expected with --case" in _refusal(tmp_path, "--rti-start", "held")
 
 
 def test_a_case_is_named_by_design_plant_and_scenario_of_the_study():

@@ -352,6 +352,26 @@ def test_the_trust_region_reaches_the_nlps_optimum_where_full_steps_cycle():
     assert found["trust"][1] < 0.1 and found["trust"][2] < 3e-4
 
 
+@pytest.mark.timeout(180)
+def test_the_held_start_reaches_the_converged_schemes_plans_where_the_minimum_is_unique():
+    """On the 2-DOF predicting itself through 20 s of phase-2 stick–slip from the stuck bit (no stick after the
+    start-up: the NLP's minimum is the one the warm start is on), starting every sample from the last command
+    held ends at the converged scheme's plans: the drive torque equals IPOPT's at 1e-12 (the multiple-shooting
+    NLP, another formulation) within 2.3e-8 of its largest value, as the shifted start's within 1.8e-8
+    (measured; bound 1e-7), after more iterations than the shifted start (1073 against 794, measured; asserted
+    more than 1.2×: a start that is not cold would not need them)."""
+    plant = plants.build_plant("two-dof", SCENARIO.phase)
+    runs = {name: simulate(plant, SCENARIO, build_controller("nmpc", plant, SCENARIO, settings), duration=20.0)
+            for name, settings in (("shifted", {"scheme": "rti"}), ("held", {"scheme": "rti", "rti_start": "held"}),
+                                   ("ipopt", {"scheme": "converged", "nlp_tolerance": 1e-12}))}
+    for run in runs.values():
+        assert np.all(np.asarray(run.log["success"], dtype=bool))
+    scale = np.max(np.abs(runs["ipopt"]["torque_td"]))
+    for name in ("shifted", "held"):
+        assert np.max(np.abs(runs[name]["torque_td"] - runs["ipopt"]["torque_td"])) < 1e-7 * scale
+    assert np.sum(runs["held"].log["iterations"]) > 1.2 * np.sum(runs["shifted"].log["iterations"])
+
+
 def test_the_trust_region_takes_the_full_steps_where_they_decrease_the_objective():
     """On the 2-DOF predicting itself through phase-2 stick–slip, start-up from the stuck bit included, every full
     step decreases the NLP's objective enough: the closed loop is the same, bit for bit, with either globalisation
