@@ -3,7 +3,7 @@
 Prints a Markdown table: for each prediction model (``two-dof``; ``rom`` of
 order 16, balanced with the drive closed) and scheme (the converged NLP with each
 NLP solver, the real-time iteration with each QP solver this CasADi has and with daqp and the trust region
-(``controller.rti_globalization``), and the exported iteration — the
+(``controller.rti_globalization``) or the held start (``controller.rti_start``), and the exported iteration — the
 CasADi Function the C is generated from — in CasADi's virtual machine and as the compiled C library,
 ``controller.backend`` casadi and c, the latter also with the trust region), a closed loop of
 phase2-stick-slip at the default horizon (2 s, 40 intervals of 50 ms) with the
@@ -94,6 +94,7 @@ def _schemes():
     rows += [(f"rti {qp}", {"scheme": "rti", "qp_solver": qp}) for qp in QP_SOLVERS if not missing_qp_plugin(qp)]
     exported = {"scheme": "rti", "qp_solver": "daqp"}
     rows.append(("rti daqp, trust region", {**exported, "rti_globalization": "trust-region"}))
+    rows.append(("rti daqp, held start", {**exported, "rti_start": "held"}))
     return rows + [("rti daqp, exported iteration in CasADi's VM", {**exported, "backend": "casadi"}),
                    ("rti daqp, exported C library", {**exported, "backend": "c"}),
                    ("rti daqp, trust region, exported C library",
