@@ -57,6 +57,7 @@ study's runner those whose code is unchanged) and adds 16 draws to each ensemble
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import re
 import tempfile
@@ -98,23 +99,25 @@ REFERENCE_TOLERANCE = 1e-12
 SENSITIVE = 0.5
 
 
+#: The optional settings :func:`study_text` can set: its argument, the ``controller.`` setting and how a value
+#: marks the study's name (which names the folders earlier runs are stored under).
+OPTIONS = (("tolerance", "nlp_tolerance", "-{:g}"), ("globalization", "rti_globalization", "-{}"),
+           ("mu_init", "ipopt_mu_init", "-mu{:g}"), ("rti_start", "rti_start", "-start-{}"))
+
+
 def study_text(scheme: str, scenario: str | None = None, samples: int = 0, tolerance: float | None = None,
                globalization: str | None = None, mu_init: float | None = None, rti_start: str | None = None) -> str:
     """The fidelity study's plants and scenarios with its NMPC controllers, all at ``scheme`` (and, if given,
     ``controller.nlp_tolerance``, ``controller.rti_globalization``, ``controller.ipopt_mu_init`` and
-    ``controller.rti_start``); with
-    ``scenario`` and ``samples``, that
-    scenario alone, its WOB drawn ``samples`` times within ±:data:`PERTURBATION`."""
+    ``controller.rti_start``: :data:`OPTIONS`); with ``scenario`` and ``samples``, that scenario alone, its WOB
+    drawn ``samples`` times within ±:data:`PERTURBATION`."""
+    values = {"tolerance": tolerance, "globalization": globalization, "mu_init": mu_init, "rti_start": rti_start}
+    given = [(setting, mark, values[argument]) for argument, setting, mark in OPTIONS if values[argument] is not None]
     text = FIDELITY.read_text()
-    name = (f"nmpc-quality-{scheme}" + ("" if tolerance is None else f"-{tolerance:g}")
-            + ("" if globalization is None else f"-{globalization}") + ("" if mu_init is None else f"-mu{mu_init:g}")
-            + ("" if rti_start is None else f"-start-{rti_start}"))
+    name = f"nmpc-quality-{scheme}" + "".join(mark.format(value) for _, mark, value in given)
     head = text.split("[[controllers]]")[0].replace('name = "fidelity"', f'name = "{name}"', 1)
     designs = [c.get("design") for c in tomllib.loads(text)["controllers"] if c["name"] == "nmpc"]
-    extra = ("" if tolerance is None else f', "nlp_tolerance" = {tolerance!r}') + (
-        "" if globalization is None else f', "rti_globalization" = "{globalization}"') + (
-        "" if mu_init is None else f', "ipopt_mu_init" = {mu_init!r}') + (
-        "" if rti_start is None else f', "rti_start" = "{rti_start}"')
+    extra = "".join(f', "{setting}" = {json.dumps(value)}' for setting, _, value in given)
     tables = [f'[[controllers]]\nname = "nmpc"\n' + (f'design = "{d}"\n' if d else "")
               + f'set = {{ "scheme" = "{scheme}"{extra} }}\n' for d in designs]
     if scenario is None:
@@ -259,15 +262,13 @@ def same_draws(a: list[dict], b: list[dict]) -> bool:
     return len(a) == len(b) > 1 and None not in wobs[0] and wobs[0] == wobs[1]
 
 
-def _ensembles(out: Path, scheme: str, keys: list, samples: int, jobs: int, tolerance: float | None = None,
-               globalization: str | None = None, mu_init: float | None = None, rti_start: str | None = None) -> dict:
-    """Run ``samples`` perturbed runs of each case in ``keys`` with ``scheme`` (at ``nlp_tolerance`` =
-    ``tolerance``, ``rti_globalization`` = ``globalization``, ``ipopt_mu_init`` = ``mu_init`` and ``rti_start``
-    if given) into ``out``; their metrics."""
+def _ensembles(out: Path, scheme: str, keys: list, samples: int, jobs: int, **options) -> dict:
+    """Run ``samples`` perturbed runs of each case in ``keys`` with ``scheme`` (and the :data:`OPTIONS` given, as
+    :func:`study_text` takes them) into ``out``; their metrics."""
     out.mkdir(parents=True, exist_ok=True)
     for scenario in sorted({k[2] for k in keys}):
         path = out / f"{scenario}-{samples}.toml"
-        path.write_text(study_text(scheme, scenario, samples, tolerance, globalization, mu_init, rti_start))
+        path.write_text(study_text(scheme, scenario, samples, **options))
         spec = study.load(path)
         cases = [c for c in study.plan(spec) if (c.design, c.plant, c.scenario) in keys]
         run_cases(spec, out, jobs=jobs, cases=cases)
@@ -351,7 +352,7 @@ def main() -> None:
     reference = out / f"ensemble-converged-{REFERENCE_TOLERANCE:g}"
     tight_name = f"converged at {REFERENCE_TOLERANCE:g}"
     if chosen:
-        tight = _ensembles(reference, "converged", chosen, samples, args.jobs, REFERENCE_TOLERANCE)
+        tight = _ensembles(reference, "converged", chosen, samples, args.jobs, tolerance=REFERENCE_TOLERANCE)
         mine = _ensembles(screen, "rti", chosen, samples, args.jobs, globalization=glob)
         text = (f"# The real-time iteration against the reference at IPOPT {REFERENCE_TOLERANCE:g}\n\n"
                 f"`{command}`: ensembles of {samples} runs of each scheme, the WOB within ±{PERTURBATION:g}.\n\n"
@@ -359,7 +360,7 @@ def main() -> None:
         if args.mu_init is not None:
             mu_name = f"{tight_name}, mu_init {args.mu_init:g}"
             other = _ensembles(out / f"{reference.name}-mu{args.mu_init:g}", "converged", chosen, samples, args.jobs,
-                               REFERENCE_TOLERANCE, mu_init=args.mu_init)
+                               tolerance=REFERENCE_TOLERANCE, mu_init=args.mu_init)
             text += (f"\n## The reference with IPOPT's first barrier parameter {args.mu_init:g} (its default "
                      f"{NMPC_DEFAULTS['ipopt_mu_init']:g})\n\n" + ensemble_table(tight, other, (tight_name, mu_name))
                      + f"\n## The real-time iteration against the reference at mu_init {args.mu_init:g}\n\n"
@@ -390,7 +391,7 @@ def main() -> None:
     # the iteration's ensembles extend its screening runs (the same first draws), in the same folder
     ensembles = {"converged": _ensembles(out / "ensemble-converged", "converged", sensitive, samples, args.jobs),
                  "rti": _ensembles(screen, "rti", sensitive, samples, args.jobs, globalization=glob)}
-    tight = _ensembles(reference, "converged", sensitive, samples, args.jobs, REFERENCE_TOLERANCE)
+    tight = _ensembles(reference, "converged", sensitive, samples, args.jobs, tolerance=REFERENCE_TOLERANCE)
     text = (f"# The real-time iteration against the converged scheme\n\nEvery NMPC case of {FIDELITY.name} "
             f"(`{command}`).\n\n## One run of each scheme "
             f"(converged / rti in each cell)\n\n{table(results['converged'], results['rti'])}\n"
