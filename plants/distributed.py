@@ -211,14 +211,13 @@ class DistributedPlant:
 @dataclass(frozen=True)
 class WaveGrid:
     """The characteristic grid of a plant for the cell step ``dt`` [s]: nodes 0 (top drive) … n (bit), n
-    segments (cells) between them. Per segment: impedance [N·m·s/rad], length [m]; per node: measured
+    segments (cells) between them. Per segment: impedance [N·m·s/rad]; per node: measured
     depth [m], static friction torque [N·m] (the integral of f_s over the node's share of the string),
     kinetic torque [N·m] and viscous coefficient [N·m·s/rad]. ``travel_error``: the largest relative
     difference between a section's wave travel time and its whole number of steps."""
 
     dt: float
     impedance: np.ndarray
-    seg_length: np.ndarray
     depth: np.ndarray
     static: np.ndarray
     kinetic: np.ndarray
@@ -256,11 +255,10 @@ def wave_grid(plant: DistributedPlant, dt_cell: float) -> WaveGrid:
         raise ConfigError(f"cells: a step of {dt_cell:.3g} s gives {total} cells; expected at most {MAX_CELLS} "
                           "(fewer cells or a longer step)")
     require_memory(f"a distributed string of {total} cells", BYTES_PER_CELL * total)
-    imp, seg_len, sec_of = [], [], []
+    imp, sec_of = [], []
     depth = [0.0]
     for i, (s, n) in enumerate(zip(plant.sections, counts)):
         imp += [s.impedance] * n
-        seg_len += [s.length / n] * n
         sec_of += [i] * n
         depth += list(depth[-1] + s.length * np.arange(1, n + 1) / n)
     depth = np.array(depth)
@@ -286,6 +284,6 @@ def wave_grid(plant: DistributedPlant, dt_cell: float) -> WaveGrid:
         static[0] = static[n] = viscous[0] = viscous[n] = 0.0
     kinetic = static * plant.string_friction.kinetic_ratio
     error = max(abs(c * dt_cell - s.travel_time) / s.travel_time for s, c in zip(plant.sections, counts))
-    return WaveGrid(dt_cell, np.array(imp), np.array(seg_len), depth, static, kinetic, viscous,
+    return WaveGrid(dt_cell, np.array(imp), depth, static, kinetic, viscous,
                     np.array(sec_of, dtype=np.int64), error)
 

@@ -68,9 +68,9 @@ class Survey:
         """Inclination [rad] at measured depths ``md`` [m], linear between stations."""
         return np.radians(np.interp(md, self.measured_depth, self.inclination))
 
-    def buoyancy(self, pipe_density: float) -> float:
-        """The buoyancy factor 1 − ρ_mud/ρ_pipe (dimensionless)."""
-        return 1.0 - self.mud_density / pipe_density
+    def buoyancy(self, pipe_density) -> np.ndarray:
+        """The buoyancy factor 1 − ρ_mud/ρ_pipe (dimensionless) for pipe densities [kg/m³] (a scalar or an array)."""
+        return 1.0 - self.mud_density / np.asarray(pipe_density)
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,7 @@ class StringFriction:
 def static_torque_per_metre(survey: Survey, friction: StringFriction, md, area, outer_radius, density) -> np.ndarray:
     """f_s = μ·g·ρ·A·(1 − ρ_mud/ρ)·sin(inclination)·r_o [N·m/m] at measured depths ``md`` [m] (area [m²],
     outer radius [m], pipe density [kg/m³], each a scalar or one per depth)."""
-    weight = GRAVITY * np.asarray(density) * np.asarray(area) * (1.0 - survey.mud_density / np.asarray(density))
+    weight = GRAVITY * np.asarray(density) * np.asarray(area) * survey.buoyancy(density)
     return friction.mu_static * weight * np.abs(np.sin(survey.inclination_at(md))) * np.asarray(outer_radius)
 
 

@@ -4,6 +4,7 @@ code (its numbers, run outside the project), the analytic bounds of off-bottom f
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -17,6 +18,7 @@ from plants.drive import DriveLimits
 from plants.plant import Bit
 from plants.topdrive import TopDrive
 from workbench.analysis import metrics
+from workbench.runs import simulate_and_write
 from workbench.sim.loop import simulate
 from workbench.sim.scenarios import apply_scenario_overrides, get_scenario
 from workbench.sim.wave_engine import DistributedEngine
@@ -255,3 +257,27 @@ def test_steady_rotation_feels_the_cells_kinetic_law(decay):
                 + section.density * section.polar_moment * 2.0 * 2000.0 * omega + 40.0 * omega)
     assert np.ptp(surface) < 1e-5 * expected  # steady
     assert surface.mean() == pytest.approx(expected, rel=1e-3)
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("dt", [1e-3, 5e-4])
+def test_the_run_reports_the_grid_it_rounded_to(tmp_path, dt):
+    """Every section's cell count is its travel time L·√(ρ/G) over the cell step, rounded (docs/model.md); the
+    run's configuration and its ``metrics.json`` carry the cells, the step and the largest relative rounding as
+    computed here from the geometry (Well B at 1 ms: 893 cells, 0.35 % in the BHA), and a lumped run reports
+    nothing (its engine is exact)."""
+    plant = build_plant("aarsnes-shor-well-b", None)
+    travel = [s.length * math.sqrt(s.density / s.shear_modulus) for s in plant.sections]
+    substeps = max(1, round(dt * plant.cells / sum(travel)))
+    step = dt / substeps
+    counts = [max(1, round(t / step)) for t in travel]
+    rounding = max(abs(n * step - t) / t for n, t in zip(counts, travel))
+    runs = simulate_and_write(["aarsnes-shor-well-b", "two-dof"], "phase2-smooth", {}, tmp_path,
+                              controller="pi", dt=dt, duration=0.2, plots=False)
+    numerics = runs["aarsnes-shor-well-b"][0].config["simulation"]["numerics"]
+    assert numerics["cells"] == sum(counts) and numerics["substeps"] == substeps
+    assert numerics["cell_step"] == pytest.approx(step, rel=1e-12)
+    assert numerics["travel_time_rounding"] == pytest.approx(rounding, rel=1e-9) and rounding > 1e-4
+    written = json.loads((tmp_path / "aarsnes-shor-well-b" / "metrics.json").read_text())
+    assert written["config"]["simulation"]["numerics"] == pytest.approx(numerics, rel=1e-12)
+    assert runs["two-dof"][0].config["simulation"]["numerics"] == {}

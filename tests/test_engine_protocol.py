@@ -31,6 +31,7 @@ class ToyRK4Engine:
         sys = plant.linear_part()
         self.A, self.B, self.C, self.D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
         self.output_names, self.n_states, self.dt = tuple(sys.output_labels), self.A.shape[0], dt
+        self.numerics = {"rk4_step": dt}
         self.cb = self.C[self.output_names.index("omega_bit")]
         fr, radius, wob = plant.friction, plant.bit_radius, scenario.wob
         self.t_static, self.dv = fr.static_torque(radius, wob), fr.velocity_threshold

@@ -37,6 +37,9 @@ class Engine(Protocol):
     n_states: int
     dt: float
     stations: "Stations | None"
+    #: What the engine's discretisation chose, the run's ``config["simulation"]["numerics"]`` (the distributed
+    #: engine's cells, cell step [s], substeps and travel-time rounding; empty for the modal-exact engine).
+    numerics: dict[str, float]
     #: Whether :meth:`run_compiled` runs a linear controller's closed loop inside the engine's compiled step
     #: (else the loop runs the controller in Python, calling :meth:`advance` once per sample).
     compiles_loops: bool

@@ -69,7 +69,8 @@ def simulate(
     engine's compiled step when the engine can (:mod:`workbench.sim.compiled_loop`; the same results as the
     Python loop), any other controller in the Python loop; ``compiled`` insists on the former, ``python``
     on the latter. The loop that ran is ``result.config["simulation"]["loop"]`` (``compiled``, ``python``, or
-    ``constant`` for a constant command).
+    ``constant`` for a constant command); what the engine's discretisation chose is
+    ``result.config["simulation"]["numerics"]`` (:attr:`workbench.sim.engine.Engine.numerics`).
     """
     if loop not in LOOPS:
         raise ConfigError(f"loop = {loop!r}: expected one of {', '.join(LOOPS)}")
@@ -249,7 +250,8 @@ def _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_reco
         "plant": plant.config(),
         "scenario": scenario.config(),
         "controller": controller.config(),
-        "simulation": {"dt": dt, "record_interval": rec_every * dt, "duration": n_steps * dt, "loop": kind},
+        "simulation": {"dt": dt, "record_interval": rec_every * dt, "duration": n_steps * dt, "loop": kind,
+                       "numerics": dict(engine.numerics)},
     }
     if rig is not None:
         config["drive"] = asdict(rig[0].limits)

@@ -128,6 +128,7 @@ class ModalEngine:
                          fr.stribeck_decay / STRIBECK_SPEED, fr.velocity_threshold)
         self._sliding = lambda w: float(fr.sliding_torque(w, plant.bit_radius, wob))
         self.stations = lumped_stations(plant)
+        self.numerics = {}  # the linear part stepped exactly, the bit's transitions located inside the step
 
     def start(self, n_records: int, rec_every: int, record_states: bool,
               initial_state: np.ndarray | None) -> dict[str, float]:

@@ -21,6 +21,7 @@ from plants.validation import ConfigError, require_memory
 from workbench.errors import SimulationError
 from workbench.sim import wave_kernel
 from workbench.sim.result import EngineRecord
+from workbench.sim.scenarios import Scenario
 
 __all__ = ["DistributedEngine", "MAX_EVENTS", "grid_for"]
 
@@ -45,15 +46,20 @@ class DistributedEngine:
     bottom), loop step ``dt`` [s] (:class:`workbench.sim.engine.Engine`). ``profile_times`` [s]: keep the
     node speeds and torques along the string at those times (each rounded to the nearest cell step).
     ``keep_energy``: sum the energy the friction along the string and its viscous damping dissipate
-    (:attr:`energy`; it costs about 40 % of the interior step)."""
+    (:attr:`energy`; it costs about 40 % of the interior step). Its grid (cells, cell step [s], substeps per loop
+    step, and the largest relative difference between a section's wave travel time and its whole number of cell
+    steps) is the run's ``config["simulation"]["numerics"]`` (:attr:`workbench.sim.engine.Engine.numerics`)."""
 
     compiles_loops = True
 
-    def __init__(self, plant: DistributedPlant, scenario, dt: float, profile_times=(), keep_energy: bool = False):
+    def __init__(self, plant: DistributedPlant, scenario: Scenario, dt: float, profile_times=(),
+                 keep_energy: bool = False):
         self.plant, self.dt = plant, float(dt)
         self.substeps, self.grid = grid_for(plant, self.dt)
         self.h = self.dt / self.substeps
-        self.on_bottom = bool(getattr(scenario, "on_bottom", True))
+        self.on_bottom = scenario.on_bottom
+        self.numerics = {"cells": self.grid.n_cells, "cell_step": self.h, "substeps": self.substeps,
+                         "travel_time_rounding": self.grid.travel_error}
         td = plant.top_drive
         self.kind = _KINDS[td.kind]
         names = ["omega_td", "omega_bit", "torque_td", "torque_surface", "torque_bit", "twist"]

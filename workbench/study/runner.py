@@ -91,6 +91,7 @@ def _run_case(recipe: dict) -> dict:
         fatigue = None if rates is None else {k: np.asarray(v).tolist() for k, v in rates.items()}
         return {"status": "ok", "metrics": metrics, "fatigue": fatigue, "diagnostics": result.diagnostics,
                 "loop": result.config["simulation"]["loop"], "dt": result.config["simulation"]["dt"],
+                "numerics": result.config["simulation"]["numerics"],
                 "omega_d": scenario.omega_d,
                 "omega_d_source": scenario.omega_d_source, "series": series,
                 "wall_time": time.perf_counter() - start}
