@@ -25,7 +25,7 @@ from workbench.sim.scenarios import get_scenario
 from workbench.sim.wave_engine import grid_for
 
 DURATION = 100.0
-#: The loop step: a 10 ms controller period over 11, which puts the grid at 982 cells (1000 would need a cell step
+#: The loop step: a 10 ms controller period over 11, which puts the grid at 983 cells (1000 would need a cell step
 #: of 0.893 ms, not a divisor of the controller period).
 DT = 0.01 / 11
 NUMPY_DURATION = 5.0
