@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -192,3 +193,32 @@ def test_good_run_writes_the_files(tmp_path, capsys):
     assert json.loads((tmp_path / "multi-dof" / "metrics.json").read_text())["config"]["plant"]["n_disks"] == 20
     for png in ("torque_bit.png", "torque_friction.png", "speeds.png", "bit_speed_vs_twist.png"):
         assert (tmp_path / png).stat().st_size > 10_000
+
+
+OUT_COMMANDS = {
+    "simulate": ["simulate", "--plant", "two-dof", "--scenario", "phase2-smooth"],
+    "study run": ["study", "run", "studies/fidelity.toml"],
+    "export-nmpc": ["export-nmpc", "--plant", "two-dof", "--scenario", "phase2-smooth"],
+    "tune": ["tune", "studies/robust_soft_speed.toml"],
+    "reduce": ["reduce", "--plant", "multi-dof", "--order", "8"],
+}
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("command", list(OUT_COMMANDS))
+@pytest.mark.parametrize("where", ["a file", "under a file", "unwritable"])
+def test_an_output_folder_that_cannot_be_written_is_refused_before_anything_runs(command, where, tmp_path, capsys):
+    """``--out`` a file, a path under a file, or in /proc (where no one creates files): one line naming --out,
+    the path and what is wrong, status 2, at parsing (before a simulation whose results could not be kept)."""
+    blocker = tmp_path / "results.csv"
+    blocker.write_text("kept\n")
+    out, words = {"a file": (blocker, [str(blocker), "is a file", "expected a folder"]),
+                  "under a file": (blocker / "run", [str(blocker / "run"), f"{blocker} is a file"]),
+                  "unwritable": (Path("/proc/workbench-out"), ["/proc/workbench-out", "cannot create a file in /proc"]),
+                  }[where]
+    status = main(OUT_COMMANDS[command] + ["--out", str(out)])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(lines) == 1, lines
+    for word in ["--out", *words]:
+        assert word in lines[0], (word, lines[0])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.csv"] and blocker.read_text() == "kept\n"
