@@ -48,6 +48,11 @@ CASES = [
     (["--controller", "pi", "--set", "drive.voltage_limit=-5"], ["drive.voltage_limit", "-5", "> 0"]),
     (["--controller", "pi", "--set", "drive.slew=5"], ["drive.slew", "drive.torque_rate_limit"]),
     (["--duration", "-1"], ["duration", "-1", "> 0"]),
+    # The bit turns forward: the metrics (ssi, peak ratio, settling band) are relative to a positive ω_D.
+    (["--set", "omega_rpm=-60"], ["omega_rpm", "-60", "> 0"]),
+    (["--set", "omega_d=0"], ["omega_d", "0", "> 0"]),
+    (["--plant", "navarro-lopez-2dof", "--scenario", "navarro-lopez-smooth", "--set", "torque_kNm=-6"],
+     ["torque_kNm", "-6", "> 0"]),
     # The NMPC's settings (issue 5): horizon, positivity of weights, infeasible bounds, unknown names.
     (["--controller", "nmpc", "--set", "controller.horizon=0.01"], ["controller.horizon", "0.01", "shorter than the sample period"]),
     (["--controller", "nmpc", "--set", "controller.weight_bit=0"], ["controller.weight_bit", "0", "> 0"]),

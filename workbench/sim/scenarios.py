@@ -29,10 +29,11 @@ MAX_TORQUE = 1e8  # N·m
 @dataclass(frozen=True)
 class Scenario:
     """An operating point. phase: 1 or 2 (the paper's plants depend on it) or None;
-    omega_d [rad/s]: the desired speed (for a torque-driven open loop, the
+    omega_d [rad/s]: the desired speed, > 0 (the bit turning forward, as the metrics assume: ssi, the peak
+    ratio and the settling band are relative to it; for a torque-driven open loop, the
     reference speed the metrics use; None with a ``torque``: derived per plant as the stable
     steady sliding speed, :func:`with_reference_speed`); wob [N]; duration [s];
-    torque [N·m] or None; omega_d_source: "given", or how omega_d was derived; on_bottom: the bit on
+    torque [N·m] (> 0) or None; omega_d_source: "given", or how omega_d was derived; on_bottom: the bit on
     bottom (False: no bit torque, and wob must be 0); setpoint_filter [s]: the time constant of a
     first-order filter from 0 to ω_D, or setpoint_ramp [s]: the time of a linear ramp to it (0: a step)."""
 
@@ -55,7 +56,7 @@ class Scenario:
             if self.torque is None:
                 raise ConfigError("omega_d: missing; expected omega_d (or omega_rpm), or a torque from which it is derived")
         else:
-            _bounded("omega_d", require_finite("omega_d", self.omega_d), MAX_SPEED, "rad/s")
+            _bounded("omega_d", require_positive("omega_d", self.omega_d), MAX_SPEED, "rad/s")
         if not isinstance(self.on_bottom, bool):
             raise ConfigError(f"on_bottom = {self.on_bottom!r}: expected true or false")
         if self.on_bottom:
@@ -69,7 +70,7 @@ class Scenario:
             raise ConfigError(f"setpoint_filter = {self.setpoint_filter!r} and setpoint_ramp = {self.setpoint_ramp!r}: "
                               "expected one of them, not both")
         if self.torque is not None:
-            _bounded("torque", require_finite("torque", self.torque), MAX_TORQUE, "N·m")
+            _bounded("torque", require_positive("torque", self.torque), MAX_TORQUE, "N·m")
 
     def config(self) -> dict:
         """Every field of the scenario (SI: ω_D [rad/s], WOB [N], torque [N·m], duration [s]), as ``metrics.json`` holds it."""
@@ -147,7 +148,8 @@ def apply_scenario_overrides(scenario: Scenario, overrides: dict) -> Scenario:
             continue
         on_bottom = overrides.get("on_bottom", scenario.on_bottom)
         check = {"wob": require_positive if on_bottom is not False else require_nonnegative,
-                 "duration": require_positive, "setpoint_filter": require_nonnegative,
+                 "duration": require_positive, "omega_d": require_positive, "torque": require_positive,
+                 "setpoint_filter": require_nonnegative,
                  "setpoint_ramp": require_nonnegative}.get(field, require_finite)
         changes[field] = check(key, value) * scale
         if field in _LIMITS:  # named as typed, in the unit typed
@@ -199,7 +201,7 @@ def load_scenario_file(path) -> Scenario:
             raise ConfigError(f"{path}: missing {pair[0]} (or {pair[1]}); allowed: {', '.join(_FILE_KEYS)}")
     try:
         base = Scenario(str(table.get("name", path.stem)), table.get("phase"), None if has_torque else 1.0, 1.0,
-                        torque=0.0 if has_torque else None, description=str(table.get("description", "")))
+                        torque=1.0 if has_torque else None, description=str(table.get("description", "")))
         return apply_scenario_overrides(base, {k: v for k, v in table.items() if k in SCENARIO_KEYS})
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
