@@ -197,7 +197,8 @@ def plant_defaults(name: str, phase: int | None) -> dict:
     family = _family(name)
     if name in PHASED and phase not in PHASES:
         raise ConfigError(
-            f"plant {name!r} needs the drilling phase (1 or 2) from the scenario; got phase = {phase!r}"
+            f"plant {name!r} needs the drilling phase (1 or 2) from the scenario; got phase = {phase!r} "
+            "(give a scenario of that phase, e.g. --scenario phase2-smooth)"
         )
     return family.defaults(phase)
 

@@ -75,7 +75,8 @@ def test_linear_json_keys(capsys):
 
 def test_linear_needs_a_phase_for_the_paper_plants(capsys):
     assert main(["linear", "--plant", "two-dof"]) == 2
-    assert "needs the drilling phase" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "needs the drilling phase" in err and "--scenario phase2-smooth" in err and len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("edit, words", [
