@@ -110,10 +110,11 @@ def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(glob
     two samples of the start-up (6 and 7: the voltage limit cannot be met, measured), so the QP with the voltage
     limit softened is solved there, and with the trust region four steps of sample 7 are rejected (measured).
     The compiled library and the exported iteration in CasADi's virtual machine give the Python backend's drive
-    torque within 1e-11 relative (measured 8.0e-13 on the first machine; on an AMD EPYC 8.2e-12 in the VM and
-    1.1e-12 in C, and with ``rti_start = held`` 2.0e-12 and 4.9e-13 after 997 iterations against 698; it grows
-    to ~1e-9 by 20 s, where this closed loop's stick–slip amplifies round-off), the same iterations, and no
-    failed sample. Before the generated code was freed of CasADi's early return on a failed QP, the C failed the
+    torque within 1e-10 relative (measured 8.0e-13 on the first machine; on two AMD EPYCs, to every digit, 8.2e-12
+    in the VM and 1.1e-12 in C, 8.1e-12 and 9.4e-13 with the trust region, and with ``rti_start = held`` 2.0e-12
+    and 4.9e-13 after 997 iterations against 698; it grows to ~1e-9 by 20 s, where this closed loop's stick–slip
+    amplifies round-off, so the bound is 12× the largest measured, and a wrong start in the C gave 4.8e-2), the
+    same iterations, and no failed sample. Before the generated code was freed of CasADi's early return on a failed QP, the C failed the
     samples the softened QP serves."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     rejected = []
@@ -133,7 +134,7 @@ def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(glob
     assert sum("voltage limit softened" in str(s) for s in python.log["status"]) >= 2
     scale = np.max(np.abs(python["torque_td"]))
     for backend in ("casadi", "c"):
-        assert np.max(np.abs(runs[backend]["torque_td"] - python["torque_td"])) <= 1e-11 * scale
+        assert np.max(np.abs(runs[backend]["torque_td"] - python["torque_td"])) <= 1e-10 * scale
         assert np.all(np.asarray(runs[backend].log["success"], dtype=bool))
         assert np.array_equal(runs[backend].log["iterations"], python.log["iterations"])
 
