@@ -227,6 +227,9 @@ BAD = [
      '[verdict]\nssi = -0.2\n', ["verdict.ssi", "-0.2", "> 0"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof", dt = 0}]\ncontrollers = [{name = "pi"}]\n',
      ["plants[0].dt", "0", "> 0"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
+     '[grid]\nwob_kN = [50, 60, 50]\n', ["same configuration", "plant two-dof, controller pi, scenario phase2-smooth, "
+                                         "wob_kN = 50;", "grid value once"]),
 ]
 
 

@@ -39,6 +39,13 @@ class Case:
     config: dict
 
 
+def _described(case: Case) -> str:
+    """A case in words, for a message: its plant, controller (and design plant), scenario and grid point."""
+    words = [f"plant {case.plant}", f"controller {case.controller}" + (f"@{case.design}" if case.design else ""),
+             f"scenario {case.scenario}"]
+    return ", ".join(words + [f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in case.grid])
+
+
 def scenario_of(name: str, overrides: dict):
     """The scenario ``name`` (catalog or .toml file) with scenario-key ``overrides``."""
     base = load_scenario_file(name) if name.endswith(".toml") else get_scenario(name)
@@ -139,7 +146,10 @@ def _plan(spec: StudySpec) -> list[Case]:
         }
         cases.append(Case(_digest(config), plant.label, controller.label, controller.design or "",
                           scenario.name, grid, recipe, config))
-    ids = [c.id for c in cases]
-    if len(set(ids)) != len(ids):
-        raise ConfigError(f"{spec.path}: two cases resolve to the same configuration (a repeated plant or controller)")
+    seen = {}
+    for case in cases:
+        if case.id in seen:
+            raise ConfigError(f"{spec.path}: two cases resolve to the same configuration ({_described(seen[case.id])}; "
+                              f"{_described(case)}); expected each plant, controller, scenario and grid value once")
+        seen[case.id] = case
     return cases
