@@ -101,6 +101,38 @@ def test_jobs_and_dask_give_the_same_cases_csv(reference, tmp_path):
     assert (tmp_path / "dask" / "cases.csv").read_text() == serial
 
 
+@pytest.mark.timeout(120)
+def test_a_dask_cluster_runs_as_many_cases_at_once_as_its_workers_have_threads():
+    """The batches follow the cluster (3 threads here), not this machine's processes."""
+    from distributed import LocalCluster
+
+    from workbench.study.runner import Workers
+
+    with LocalCluster(n_workers=1, threads_per_worker=3, processes=False, dashboard_address=None) as cluster:
+        with Workers(1, cluster.scheduler_address) as workers:
+            assert workers.jobs == 3
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("args, words", [
+    (["--scheduler", "tcp://127.0.0.1:1"], ["scheduler = 'tcp://127.0.0.1:1'", "Timed out", "running Dask scheduler"]),
+    (["--scheduler", "nonsense"], ["scheduler = 'nonsense'", "port", "tcp://HOST:8786"]),
+    (["--jobs", "2", "--scheduler", "tcp://127.0.0.1:1"], ["--jobs 2 and --scheduler", "expected one of them"]),
+])
+def test_a_scheduler_that_does_not_answer_is_one_line_before_any_case_runs(args, words, tmp_path, capsys,
+                                                                          monkeypatch):
+    """(Nothing listens on port 1: the client retries until its timeout, here 2 s instead of 30.)"""
+    from workbench.study import runner
+
+    monkeypatch.setattr(runner, "SCHEDULER_TIMEOUT", 2.0)
+    status = main(["study", "run", str(_write(tmp_path)), "--out", str(tmp_path / "out"), *args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1, err
+    for word in words:
+        assert word in err[0], (word, err[0])
+    assert not (tmp_path / "out" / "cases").exists()
+
+
 def test_killed_run_resumes_with_only_the_missing_cases(tmp_path):
     path = _write(tmp_path, duration=60.0, n_dof=200)  # ~0.3 s per case: time to kill it mid-way
     out = tmp_path / "killed"

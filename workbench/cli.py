@@ -240,11 +240,20 @@ def _plant_arguments(parser, many: bool) -> None:
                              "may be repeated (an unknown key lists the valid ones)")
 
 
+def _check_jobs(args) -> None:
+    """``--jobs`` (local processes, >= 1) or ``--scheduler`` (a Dask cluster, which runs as many cases at once as
+    its workers have threads), not both."""
+    if args.jobs is not None and args.jobs < 1:
+        raise ConfigError(f"--jobs {args.jobs}: expected a number of processes >= 1")
+    if args.jobs is not None and args.scheduler:
+        raise ConfigError(f"--jobs {args.jobs} and --scheduler {args.scheduler}: expected one of them (a Dask cluster "
+                          "runs as many cases at once as its workers have threads)")
+
+
 def _cmd_study_run(args) -> int:
     from workbench import study
 
-    if args.jobs is not None and args.jobs < 1:
-        raise ConfigError(f"--jobs {args.jobs}: expected a number of processes >= 1")
+    _check_jobs(args)
     spec = study.load(args.file)
     counts = study.run(spec, args.out, jobs=args.jobs, scheduler=args.scheduler, force=args.force,
                        command="workbench study run " + " ".join(args.raw))
@@ -282,8 +291,7 @@ def _cmd_export_nmpc(args) -> int:
 def _cmd_tune(args) -> int:
     from workbench import tune
 
-    if args.jobs is not None and args.jobs < 1:
-        raise ConfigError(f"--jobs {args.jobs}: expected a number of processes >= 1")
+    _check_jobs(args)
     spec = tune.load(args.file)
     if args.trials is not None:
         if args.trials < 1:

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from plants.validation import ConfigError
 from workbench.study.plan import Case, plan, plant_of, scenario_of
 from workbench.study.spec import StudySpec
 
@@ -32,6 +33,8 @@ SERIES_INTERVAL = 0.1
 _SERIES = ("omega_bit", "omega_td", "torque_surface")
 #: Most light cases per worker call (a batch in flight when a run is interrupted is recomputed).
 MAX_BATCH = 16
+#: How long [s] to wait for a Dask scheduler to answer before calling its address wrong.
+SCHEDULER_TIMEOUT = 30.0
 
 
 def case_path(out: Path, case_id: str) -> Path:
@@ -137,15 +140,21 @@ class Workers:
         if scheduler:
             from distributed import Client, as_completed
 
-            client = Client(scheduler)
+            try:
+                client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+            except (OSError, ValueError, TypeError) as exc:  # no scheduler answers there; not an address
+                raise ConfigError(f"scheduler = {scheduler!r}: {exc}; expected the address of a running Dask "
+                                  "scheduler, e.g. tcp://HOST:8786 (as `dask scheduler` prints it)") from None
             self.submit = lambda fn, arg: client.submit(fn, arg, pure=False)
             self.as_completed, self.close = as_completed, client.close
+            jobs = max(1, sum(client.nthreads().values()))  # the cluster's, for the batches
         else:
             from concurrent.futures import ProcessPoolExecutor, as_completed
 
             pool = ProcessPoolExecutor(jobs)
             self.submit, self.as_completed = pool.submit, as_completed
             self.close = lambda: pool.shutdown(cancel_futures=True)
+        #: How many cases run at once: the local processes, or the cluster's worker threads when it connected.
         self.jobs = jobs
 
     def __enter__(self) -> "Workers":
@@ -173,6 +182,9 @@ def run(spec: StudySpec, out, *, jobs: int | None = None, scheduler: str | None 
     todo = [c for c in cases if force or by[c.id] != current]
     counts = {"planned": len(cases), "skipped": len(cases) - len(todo), "stale": len(stale), "ok": 0, "failed": 0}
     jobs = workers.jobs if workers is not None else jobs or os.cpu_count() or 1
+    own = workers is None and bool(todo) and (jobs > 1 or bool(scheduler))
+    if own:  # before the progress bar: a scheduler that does not answer is an error of the command's input
+        workers = Workers(jobs, scheduler)
     bar = tqdm(total=len(todo), desc=spec.name, unit="case", disable=not progress)
     bar.set_postfix(failed=0, skipped=counts["skipped"])
 
@@ -183,20 +195,17 @@ def run(spec: StudySpec, out, *, jobs: int | None = None, scheduler: str | None 
         bar.update()
 
     try:
-        if workers is None and jobs == 1 and not scheduler:
+        if workers is None:
             for case in todo:
                 finished(case, run_case(case.recipe))
         elif todo:
-            own = workers is None
-            workers = Workers(jobs, scheduler) if own else workers
-            try:
-                futures = {workers.submit(run_cases, [c.recipe for c in batch]): batch for batch in batches(todo, jobs)}
-                for future in workers.as_completed(list(futures)):
-                    for case, record in zip(futures[future], future.result()):
-                        finished(case, record)
-            finally:
-                if own:
-                    workers.close()
+            futures = {workers.submit(run_cases, [c.recipe for c in batch]): batch
+                       for batch in batches(todo, workers.jobs)}
+            for future in workers.as_completed(list(futures)):
+                for case, record in zip(futures[future], future.result()):
+                    finished(case, record)
     finally:
         bar.close()
+        if own:
+            workers.close()
     return counts
