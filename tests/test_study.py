@@ -260,6 +260,12 @@ BAD = [
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof", dt = 0}]\ncontrollers = [{name = "pi"}]\n',
      ["plants[0].dt", "0", "> 0"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
+     '[uncertainty]\nsamples = 8\nseed = 1\n[uncertainty.parameters]\n'
+     '"friction.mu_static" = { distribution = "uniform", low = 0.5, high = 0.9 }\n'
+     '"friction.mu_coulomb" = { distribution = "uniform", low = 0.4, high = 0.8 }\n',
+     ["plants (two-dof) at uncertainty sample", "friction.mu_coulomb", "expected <= friction.mu_static",
+      "every draw of [uncertainty.parameters]"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
      '[grid]\nwob_kN = [50, 60, 50]\n', ["same configuration", "plant two-dof, controller pi, scenario phase2-smooth, "
                                          "wob_kN = 50;", "grid value once"]),
 ]

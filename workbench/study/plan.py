@@ -39,11 +39,17 @@ class Case:
     config: dict
 
 
+def _values(grid: tuple) -> list[str]:
+    """A grid point's values in words (an uncertainty sample by its number), for a message."""
+    return [f"uncertainty sample {v}" if k == SAMPLE_KEY else f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
+            for k, v in grid]
+
+
 def _described(case: Case) -> str:
     """A case in words, for a message: its plant, controller (and design plant), scenario and grid point."""
     words = [f"plant {case.plant}", f"controller {case.controller}" + (f"@{case.design}" if case.design else ""),
              f"scenario {case.scenario}"]
-    return ", ".join(words + [f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in case.grid])
+    return ", ".join(words + _values(case.grid))
 
 
 def scenario_of(name: str, overrides: dict):
@@ -111,10 +117,11 @@ def _plan(spec: StudySpec) -> list[Case]:
         grid = tuple(zip(keys, point)) + tuple(sample)
         scenario_over = {k: v for k, v in grid if k in SCENARIO_KEYS}
         plant_over = {k: v for k, v in grid if k not in SCENARIO_KEYS and k != SAMPLE_KEY}
+        at = f" at {', '.join(_values(grid))}" if grid else ""
         try:
             scenario = scenario_of(scenario_name, scenario_over)
         except ConfigError as exc:
-            raise ConfigError(f"{spec.path}: scenarios: {exc}") from None
+            raise ConfigError(f"{spec.path}: scenarios{at}: {exc}") from None
         entry = _entry(plant)
         design = by_label[controller.design] if controller.design else None
         for key in plant_over:
@@ -127,7 +134,9 @@ def _plan(spec: StudySpec) -> list[Case]:
             built = plant_of(entry, scenario.phase, plant_over)
             design_built = plant_of(_entry(design), scenario.phase, plant_over) if design else None
         except ConfigError as exc:
-            raise ConfigError(f"{spec.path}: plants ({plant.label}): {exc}") from None
+            hint = ("; expected every draw of [uncertainty.parameters] to make a valid plant (narrow the ranges)"
+                    if any(k == SAMPLE_KEY for k, _ in grid) else "")
+            raise ConfigError(f"{spec.path}: plants ({plant.label}){at}: {exc}{hint}") from None
         config = {
             "plant": built.config(),
             "design_plant": design_built.config() if design_built is not None else None,
