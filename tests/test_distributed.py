@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -21,7 +22,7 @@ from workbench.analysis import metrics
 from workbench.runs import simulate_and_write
 from workbench.sim.loop import simulate
 from workbench.sim.scenarios import apply_scenario_overrides, get_scenario
-from workbench.sim.wave_engine import DistributedEngine
+from workbench.sim.wave_engine import CoarseGridWarning, DistributedEngine
 from workbench.sim.wave_kernel import ENERGY_TERMS
 
 PAPER = {"polar_moment": 1.884e-5, "shear_modulus": 79.6e9, "density": 7850.0}
@@ -281,3 +282,22 @@ def test_the_run_reports_the_grid_it_rounded_to(tmp_path, dt):
     written = json.loads((tmp_path / "aarsnes-shor-well-b" / "metrics.json").read_text())
     assert written["config"]["simulation"]["numerics"] == pytest.approx(numerics, rel=1e-12)
     assert runs["two-dof"][0].config["simulation"]["numerics"] == {}
+
+
+@pytest.mark.timeout(60)
+def test_a_section_shorter_than_the_cell_step_is_warned_about():
+    """A 3 m sub under 1000 m of pipe at 200 cells and a 10 ms loop step: the cell step is the loop step over
+    round(10 ms · 200 / (1003 m / c)) = 6 (1.67 ms, c = √(G/ρ) = 3184 m/s), the sub's travel time 0.94 ms is one
+    cell, +77 % in its compliance and inertia. The pipe alone is not warned about (0.2 % at 200 cells)."""
+    c = math.sqrt(PAPER["shear_modulus"] / PAPER["density"])
+    step = 0.01 / round(0.01 * 200 / (1003.0 / c))
+    error = step / (3.0 / c) - 1.0
+    pipe, sub = _paper_pipe(1000.0), _paper_pipe(3.0)
+    top, bit = TopDrive("torque", 25.0, 0.0), Bit(312.0, 0.0, 0.2)
+    scenario = apply_scenario_overrides(get_scenario("phase2-smooth"), {"on_bottom": False})
+    expected = rf"section 2 of 2 \(3 m\).* 1 cell step\(s\) of {step * 1e3:.3g} ms \({100 * error:+.3g} %"
+    with pytest.warns(CoarseGridWarning, match=expected.replace("+", r"\+")):
+        DistributedEngine(DistributedPlant("with-sub", top, (pipe, sub), bit, cells=200), scenario, 0.01)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CoarseGridWarning)
+        DistributedEngine(DistributedPlant("pipe", top, (pipe,), bit, cells=200), scenario, 0.01)

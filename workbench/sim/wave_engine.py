@@ -11,6 +11,8 @@ plant's stations (:func:`plants.stations.distributed_stations`) with the outputs
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import scipy.linalg
 
@@ -23,11 +25,34 @@ from workbench.sim import wave_kernel
 from workbench.sim.result import EngineRecord
 from workbench.sim.scenarios import Scenario
 
-__all__ = ["DistributedEngine", "MAX_EVENTS", "grid_for"]
+__all__ = ["DistributedEngine", "CoarseGridWarning", "MAX_EVENTS", "TRAVEL_ROUNDING_WARNING", "grid_for"]
 
 #: Stick/slip events of the bit a run may log.
 MAX_EVENTS = 200_000
 _KINDS = {"torque": 0, "dc-motor": 1, "speed": 2}
+
+
+#: A section whose wave travel time the grid rounds by more than this (relative) is warned about: its compliance
+#: L/(G·J) = T/Z and its inertia ρ·J·L = Z·T both scale with the travel time T the grid gives it.
+TRAVEL_ROUNDING_WARNING = 0.05
+
+
+class CoarseGridWarning(UserWarning):
+    """A section of the string is too short for the grid's cell step: its travel time is rounded by more than
+    :data:`TRAVEL_ROUNDING_WARNING`."""
+
+
+def _warn_coarse_sections(plant: DistributedPlant, grid: WaveGrid) -> None:
+    counts = np.bincount(grid.section_of_segment, minlength=len(plant.sections))
+    for i, (section, n) in enumerate(zip(plant.sections, counts)):
+        error = n * grid.dt / section.travel_time - 1.0
+        if abs(error) > TRAVEL_ROUNDING_WARNING:
+            warnings.warn(f"plant {plant.name!r}: section {i + 1} of {len(plant.sections)} ({section.length:g} m) "
+                          f"has a wave travel time of {section.travel_time * 1e3:.3g} ms, which the grid makes "
+                          f"{n} cell step(s) of {grid.dt * 1e3:.3g} ms ({100 * error:+.3g} % in its compliance and "
+                          f"inertia); expected it within {100 * TRAVEL_ROUNDING_WARNING:g} %: merge it into a neighbour, or more cells "
+                          "or a shorter dt",
+                          CoarseGridWarning, stacklevel=3)
 
 
 def grid_for(plant: DistributedPlant, dt: float) -> tuple[int, WaveGrid]:
@@ -57,6 +82,7 @@ class DistributedEngine:
         self.plant, self.dt = plant, float(dt)
         self.substeps, self.grid = grid_for(plant, self.dt)
         self.h = self.dt / self.substeps
+        _warn_coarse_sections(plant, self.grid)
         self.on_bottom = scenario.on_bottom
         self.numerics = {"cells": self.grid.n_cells, "cell_step": self.h, "substeps": self.substeps,
                          "travel_time_rounding": self.grid.travel_error}
