@@ -64,7 +64,7 @@ def test_help_does_not_import_the_numerical_stack():
 def test_a_closed_output_pipe_is_not_an_internal_error(tmp_path):
     """`workbench simulate … | head -0`: the reader has gone; exit 141 (as SIGPIPE) and nothing on stderr."""
     argv = [sys.executable, "-m", "workbench", "simulate", "--plant", "two-dof", "--scenario", "phase2-smooth",
-            "--duration", "2", "--out", str(tmp_path), "--no-plots"]
+            "--duration", "40", "--out", str(tmp_path), "--no-plots"]
     run = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     run.stdout.close()
     err = run.stderr.read().decode()

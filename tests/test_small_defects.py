@@ -131,3 +131,20 @@ def test_hankel_singular_values_that_are_not_numbers_are_refused(monkeypatch):
     report = linear_report(plant)
     assert report["hankel_singular_values"] is None and "not computable" in report["notes"][0]
     assert len(report["natural_frequencies_hz"]) == 5
+
+
+def test_a_run_shorter_than_the_metrics_window_says_so_and_records_the_window_used(tmp_path):
+    """10 s of phase-2 stick–slip against the 40 s window: a ShortRunWarning, ``window_s`` = 10 in metrics.json,
+    and the stick fraction is that of every sample of the written time series (|ω_bit| < 0.01 rad/s)."""
+    import json
+
+    from workbench.runs import ShortRunWarning, simulate_and_write
+
+    with pytest.warns(ShortRunWarning, match=r"duration = 10 s: shorter than the metrics' 40 s window"):
+        simulate_and_write(["two-dof"], "phase2-stick-slip", {}, tmp_path, controller="pi", duration=10.0,
+                           plots=False)
+    written = json.loads((tmp_path / "two-dof" / "metrics.json").read_text())
+    assert written["config"]["metric_definitions"]["window_s"] == 10.0
+    series = np.genfromtxt(tmp_path / "two-dof" / "timeseries.csv", delimiter=",", names=True)
+    assert written["metrics"]["stick_fraction"] == pytest.approx(np.mean(np.abs(series["omega_bit"]) < 0.01), abs=1e-12)
+    assert 0.1 < written["metrics"]["stick_fraction"] < 0.9  # a run that sticks and slips: the fraction tests something

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from workbench.sim.scenarios import (SCENARIO_KEYS, apply_scenario_overrides, ge
                                      with_reference_speed)
 from workbench.sim.wave_engine import DistributedEngine
 
-__all__ = ["resolve", "split_controller_settings", "split_drive_limits", "split_measurement", "simulate_and_write",
+__all__ = ["resolve", "split_controller_settings", "split_drive_limits", "split_measurement", "simulate_and_write", "ShortRunWarning",
            "route_overrides"]
 
 
@@ -103,7 +104,8 @@ def simulate_and_write(
     ``metrics.json``, and the paper's figures unless ``plots`` is false; for a plant that knows its
     cross-sections (:mod:`plants.stations`), ``<plant>/fatigue.csv`` (depth [m], largest shear stress range
     [MPa], Miner damage rate [1/h] per station over the metrics' window) and, with ``plots``, ``fatigue.png``
-    of them all. With ``profiles`` (times [s]),
+    of them all. The metrics are over the last :data:`~workbench.analysis.metrics.DEFAULT_WINDOW` seconds, or the
+    whole run if it is shorter (:class:`ShortRunWarning`). With ``profiles`` (times [s]),
     a distributed plant's speed and torque along the string at those times go to ``profiles.csv``
     and ``profiles.png`` in its folder (only a distributed plant has them: others raise).
 
@@ -132,8 +134,9 @@ def simulate_and_write(
         engine = DistributedEngine(plant, scenarios[name], dt, profiles) if profiles else None
         result = simulate(plant, scenarios[name], controllers[name], dt=dt, record_interval=record_interval,
                           duration=duration, drive_limits=limits, measurement=measurement, engine=engine)
-        along = damage_rates(result, DEFAULT_WINDOW)
-        metrics = all_metrics(result, DEFAULT_WINDOW, along)
+        window = _window(result.config["simulation"]["duration"])
+        along = damage_rates(result, window)
+        metrics = all_metrics(result, window, along)
         target = out_dir / name
         target.mkdir(parents=True, exist_ok=True)
         if engine is not None:
@@ -145,14 +148,28 @@ def simulate_and_write(
                        delimiter=",", fmt="%.10g", header="depth_m,stress_range_max_MPa,damage_rate_per_h",
                        comments="")
         result.write_csv(target / "timeseries.csv")
-        result.config["metric_definitions"] = {"ssi": SSI_DEFINITION, "window_s": DEFAULT_WINDOW}
+        result.config["metric_definitions"] = {"ssi": SSI_DEFINITION, "window_s": window}
         result.write_metrics(target / "metrics.json", metrics)
         runs[name] = (result, metrics)
     if plots:
         paper_figures({n: r for n, (r, _) in runs.items()}, out_dir, scenario.name)
         if rates:
-            fatigue_figure(rates, out_dir / "fatigue.png", f"{scenario.name}, last {DEFAULT_WINDOW:g} s")
+            fatigue_figure(rates, out_dir / "fatigue.png", f"{scenario.name}, last {window:g} s")
     return runs
+
+
+class ShortRunWarning(UserWarning):
+    """The run is shorter than the metrics' window: they are taken over the whole run, start-up included."""
+
+
+def _window(duration: float) -> float:
+    """The metrics' window [s] for a run of ``duration`` [s]: the default one, or the whole run if shorter (warned)."""
+    if duration >= DEFAULT_WINDOW:
+        return DEFAULT_WINDOW
+    warnings.warn(f"duration = {duration:g} s: shorter than the metrics' {DEFAULT_WINDOW:g} s window, so they are over "
+                  "the whole run, the start-up from rest included (metrics.json's metric_definitions.window_s)",
+                  ShortRunWarning, stacklevel=3)
+    return float(duration)
 
 
 def _write_profiles(profiles: dict, target: Path, title: str, plots: bool) -> None:
