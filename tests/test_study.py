@@ -133,6 +133,23 @@ def test_a_scheduler_that_does_not_answer_is_one_line_before_any_case_runs(args,
     assert not (tmp_path / "out" / "cases").exists()
 
 
+@pytest.mark.timeout(300)
+def test_a_report_holds_only_its_study_files_cases(tmp_path):
+    """The study file edited (one WOB of the grid dropped) and rerun into the same folder: nothing to compute, and
+    its cases.csv is the one a fresh run of the edited file writes; the 8 results left from the first version are
+    counted in the report, not shown."""
+    first = _write(tmp_path)
+    study.run(study.load(first), tmp_path / "out", jobs=1, progress=False)
+    edited = tmp_path / "edited.toml"
+    edited.write_text(first.read_text().replace("wob_kN = [60, 100]", "wob_kN = [60]"))
+    counts = study.run(study.load(edited), tmp_path / "out", jobs=1, progress=False)
+    study.run(study.load(edited), tmp_path / "fresh", jobs=1, progress=False)
+    assert (counts["planned"], counts["skipped"]) == (8, 8)
+    assert (tmp_path / "out" / "cases.csv").read_text() == (tmp_path / "fresh" / "cases.csv").read_text()
+    assert len(list((tmp_path / "out" / "cases").iterdir())) == 16
+    assert "8 other result(s)" in (tmp_path / "out" / "report.md").read_text()
+
+
 def test_killed_run_resumes_with_only_the_missing_cases(tmp_path):
     path = _write(tmp_path, duration=60.0, n_dof=200)  # ~0.3 s per case: time to kill it mid-way
     out = tmp_path / "killed"

@@ -22,6 +22,7 @@ import numpy as np
 from workbench.analysis.verdict import CRITERIA, PASS
 from workbench.study import report_html as web
 from workbench.study.findings import case_key, each_row, findings, grid_columns, judge, verdict_matrix
+from workbench.study.plan import plan
 from workbench.study.uncertainty import BANDS, SAMPLE_KEY, percentiles, rank_correlations, stick_slip_probability
 
 __all__ = ["collect", "write_report", "METRICS", "TIMINGS", "CASE_COLUMNS"]
@@ -365,7 +366,13 @@ def write_report(spec, out, reference: str, command: str) -> Path:
     """Write cases.csv, figures, report.md and report.html into ``out``; returns the HTML path."""
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
-    timed = collect(out, timings=True)  # each case's file read once (a case keeps its time series there)
+    stored = collect(out, timings=True)  # each case's file read once (a case keeps its time series there)
+    # Only this study file's cases: results of an earlier version of it, or of another study run into the same
+    # folder, stay on disk (a later run may need them again) but are counted and left out of the report.
+    timed = stored[stored.id.isin({c.id for c in plan(spec)})] if not stored.empty else stored
+    others = len(stored) - len(timed)
+    aside = (f" {others} other result(s) in {out / 'cases'} are not cases of this study file (an earlier version "
+             "of it, or another study run into this folder) and are left out." if others else "")
     frame = timed.drop(columns=[c for c in TIMINGS if c in timed.columns])
     judged = judge(frame, spec.verdict) if not frame.empty else frame
     judged.to_csv(out / "cases.csv", index=False, float_format="%.10g")
@@ -373,9 +380,9 @@ def write_report(spec, out, reference: str, command: str) -> Path:
         columns = ["id", "plant", "controller", "scenario", *[c for c in TIMINGS if c in timed.columns]]
         timed[columns].to_csv(out / "timings.csv", index=False, float_format="%.6g")
     if judged.empty:
-        (out / "report.md").write_text(f"# Study: {spec.name}\n\n{spec.description}\n\nNo case has finished yet.\n")
+        (out / "report.md").write_text(f"# Study: {spec.name}\n\n{spec.description}\n\nNo case has finished yet.{aside}\n")
         (out / "report.html").write_text(web.page(spec.name, [f"<h1>Study: {web.inline(spec.name)}</h1>",
-                                                              "<p>No case has finished yet.</p>"]))
+                                                              f"<p>No case has finished yet.{web.inline(aside)}</p>"]))
         return out / "report.html"
     controllers, scenarios, plants = _order(judged, spec)
     figures: dict = {}
@@ -386,7 +393,7 @@ def write_report(spec, out, reference: str, command: str) -> Path:
     n_ok = int((judged.status == "ok").sum())
     lede = (f"{len(judged)} cases ({n_ok} ran); reference plant **{reference}**; each case judged over the whole "
             f"rig (the bit, the top drive, the string, the actuator, the controller) over the last {spec.window:g} s "
-            f"of {spec.duration:g} s; ssi = (max ω_bit − min ω_bit)/(2·mean ω_bit).")
+            f"of {spec.duration:g} s; ssi = (max ω_bit − min ω_bit)/(2·mean ω_bit).{aside}")
     contents = _Contents(spec, out, judged, reference, command, lede, controllers, scenarios, plants,
                          verdict_matrix(judged, reference, plants), findings(judged, reference, plants),
                          _mismatch_rows(judged, reference), _design_matrix(judged), figures,
