@@ -25,6 +25,12 @@ SCENARIO = get_scenario("phase2-stick-slip")
 TAU_C = DriveLimits().current_time_constant  # the NMPC's default drive [s]
 
 
+def _short_run(line: str) -> bool:
+    """The command line's warning that a run this short has its metrics over the whole run (not what these
+    tests are about: they run 0.1 s to see the NMPC's set-up warnings)."""
+    return "shorter than the metrics' 40 s window" in line
+
+
 def _bit_speed_after_a_torque_step(model, steps: int = 60) -> np.ndarray:
     """ω_b [rad/s] over ``steps`` samples of the prediction model from its steady sliding at 10 rad/s,
     the torque command 2 kN·m above the one that holds it."""
@@ -87,7 +93,7 @@ def test_asking_for_a_large_plant_itself_warns_with_the_expected_solve_time(tmp_
          "--duration", "0.1", "--no-plots",
          "--out", str(tmp_path)], capture_output=True, text=True, timeout=200)
     assert proc.returncode == 0, proc.stderr
-    warning = [line for line in proc.stderr.splitlines() if "warning" in line]
+    warning = [line for line in proc.stderr.splitlines() if "warning" in line and not _short_run(line)]
     assert warning == [f"workbench: warning: controller.model = plant: 'multi-dof' has {n} states; expect about "
                        f"{expected_solve_time(n)[0]:.2g} s per solve against a 0.05 s sample period (its ROM of "
                        f"order 16, the default for more than {MAX_DEFAULT_MODEL_STATES} states, about "
@@ -117,7 +123,7 @@ def test_a_default_rom_that_loses_the_steady_response_warns(tmp_path):
          "aarsnes-shor-startup", "--controller", "nmpc", "--duration", "0.1", "--no-plots", "--out", str(tmp_path)],
         capture_output=True, text=True, timeout=200)
     assert proc.returncode == 0, proc.stderr
-    assert [line for line in proc.stderr.splitlines() if "warning" in line] == [
+    assert [line for line in proc.stderr.splitlines() if "warning" in line and not _short_run(line)] == [
         "workbench: warning: controller.model: 'aarsnes-shor-well-b' has 399 states and is predicted by default with "
         "its balanced ROM of order 16, whose steady speed per torque is 100% off the plant's (balanced truncation "
         "ranked its slow modes low); name a model (controller.model = a catalog plant or a plant file) or raise "
