@@ -213,8 +213,8 @@ class WaveGrid:
     """The characteristic grid of a plant for the cell step ``dt`` [s]: nodes 0 (top drive) … n (bit), n
     segments (cells) between them. Per segment: impedance [N·m·s/rad]; per node: measured
     depth [m], static friction torque [N·m] (the integral of f_s over the node's share of the string),
-    kinetic torque [N·m] and viscous coefficient [N·m·s/rad]. ``travel_error``: the largest relative
-    difference between a section's wave travel time and its whole number of steps."""
+    kinetic torque [N·m] and viscous coefficient [N·m·s/rad]. ``travel_errors``: per section, the relative
+    difference between its whole number of steps and its wave travel time (n·dt/T − 1, signed)."""
 
     dt: float
     impedance: np.ndarray
@@ -223,7 +223,7 @@ class WaveGrid:
     kinetic: np.ndarray
     viscous: np.ndarray
     section_of_segment: np.ndarray
-    travel_error: float
+    travel_errors: np.ndarray
 
     @property
     def n_cells(self) -> int:
@@ -283,7 +283,7 @@ def wave_grid(plant: DistributedPlant, dt_cell: float) -> WaveGrid:
         viscous[n - 1] += viscous[n]
         static[0] = static[n] = viscous[0] = viscous[n] = 0.0
     kinetic = static * plant.string_friction.kinetic_ratio
-    error = max(abs(c * dt_cell - s.travel_time) / s.travel_time for s, c in zip(plant.sections, counts))
+    errors = np.array([c * dt_cell / s.travel_time - 1.0 for s, c in zip(plant.sections, counts)])
     return WaveGrid(dt_cell, np.array(imp), depth, static, kinetic, viscous,
-                    np.array(sec_of, dtype=np.int64), error)
+                    np.array(sec_of, dtype=np.int64), errors)
 

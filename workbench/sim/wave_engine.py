@@ -43,16 +43,14 @@ class CoarseGridWarning(UserWarning):
 
 
 def _warn_coarse_sections(plant: DistributedPlant, grid: WaveGrid) -> None:
-    counts = np.bincount(grid.section_of_segment, minlength=len(plant.sections))
-    for i, (section, n) in enumerate(zip(plant.sections, counts)):
-        error = n * grid.dt / section.travel_time - 1.0
+    for i, (section, error) in enumerate(zip(plant.sections, grid.travel_errors)):
         if abs(error) > TRAVEL_ROUNDING_WARNING:
+            n = int(np.count_nonzero(grid.section_of_segment == i))
             warnings.warn(f"plant {plant.name!r}: section {i + 1} of {len(plant.sections)} ({section.length:g} m) "
                           f"has a wave travel time of {section.travel_time * 1e3:.3g} ms, which the grid makes "
                           f"{n} cell step(s) of {grid.dt * 1e3:.3g} ms ({100 * error:+.3g} % in its compliance and "
-                          f"inertia); expected it within {100 * TRAVEL_ROUNDING_WARNING:g} %: merge it into a neighbour, or more cells "
-                          "or a shorter dt",
-                          CoarseGridWarning, stacklevel=3)
+                          f"inertia); expected it within {100 * TRAVEL_ROUNDING_WARNING:g} %: merge it into a "
+                          "neighbour, or more cells or a shorter dt", CoarseGridWarning, stacklevel=3)
 
 
 def grid_for(plant: DistributedPlant, dt: float) -> tuple[int, WaveGrid]:
@@ -85,7 +83,7 @@ class DistributedEngine:
         _warn_coarse_sections(plant, self.grid)
         self.on_bottom = scenario.on_bottom
         self.numerics = {"cells": self.grid.n_cells, "cell_step": self.h, "substeps": self.substeps,
-                         "travel_time_rounding": self.grid.travel_error}
+                         "travel_time_rounding": float(np.max(np.abs(self.grid.travel_errors)))}
         td = plant.top_drive
         self.kind = _KINDS[td.kind]
         names = ["omega_td", "omega_bit", "torque_td", "torque_surface", "torque_bit", "twist"]

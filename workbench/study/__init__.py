@@ -38,15 +38,17 @@ def run(spec: StudySpec, out, *, jobs: int | None = None, scheduler: str | None 
     (out / "run.json").write_text(json.dumps({"study": str(Path(spec.path).resolve()), "command": command}))
     cases = plan(spec)
     counts = _run_cases(spec, out, jobs=jobs, scheduler=scheduler, force=force, progress=progress, cases=cases)
-    counts["report"] = str(report(out, spec))
+    counts["report"] = str(report(out, spec, cases))
     return counts
 
 
-def report(out, spec: StudySpec | None = None) -> Path:
-    """(Re)write the report of the study in ``out`` from the results there now."""
+def report(out, spec: StudySpec | None = None, cases: list[Case] | None = None) -> Path:
+    """(Re)write the report of the study in ``out`` from the results there now (of ``cases``, the study's plan,
+    planned here if not given)."""
     out = Path(out)
     meta = json.loads((out / "run.json").read_text()) if (out / "run.json").is_file() else {}
     if spec is None:
         source = Path(meta.get("study", out / _SAVED))
         spec = load_study(source if source.is_file() else out / _SAVED)
-    return write_report(spec, out, reference_label(spec), meta.get("command", "workbench study report " + str(out)))
+    return write_report(spec, out, reference_label(spec), meta.get("command", "workbench study report " + str(out)),
+                        cases)

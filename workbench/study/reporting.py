@@ -362,14 +362,16 @@ class _Contents:
     uncertainty: tuple | None  # the uncertainty section's two tables (probability, metric bands), or None
 
 
-def write_report(spec, out, reference: str, command: str) -> Path:
-    """Write cases.csv, figures, report.md and report.html into ``out``; returns the HTML path."""
+def write_report(spec, out, reference: str, command: str, cases=None) -> Path:
+    """Write cases.csv, figures, report.md and report.html into ``out`` for the study's ``cases`` (its planned
+    :class:`~workbench.study.plan.Case` list; planned here if not given); returns the HTML path."""
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     stored = collect(out, timings=True)  # each case's file read once (a case keeps its time series there)
     # Only this study file's cases: results of an earlier version of it, or of another study run into the same
     # folder, stay on disk (a later run may need them again) but are counted and left out of the report.
-    timed = stored[stored.id.isin({c.id for c in plan(spec)})] if not stored.empty else stored
+    planned = {c.id for c in (plan(spec) if cases is None else cases)}
+    timed = stored[stored.id.isin(planned)] if not stored.empty else stored
     others = len(stored) - len(timed)
     aside = (f" {others} other result(s) in {out / 'cases'} are not cases of this study file (an earlier version "
              "of it, or another study run into this folder) and are left out." if others else "")
