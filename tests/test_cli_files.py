@@ -73,6 +73,19 @@ def test_linear_json_keys(capsys):
     assert report["wave_speed"] == pytest.approx(math.sqrt(79.6e9 / 7850), rel=1e-12)  # ≈ 3184 m/s
 
 
+def test_linear_text_gives_each_section_from_the_top(capsys):
+    """The text answer formats the wave speed and impedance of each section, in the file's order, as the JSON's."""
+    pipe_file = str(ROOT / "studies" / "plant_files" / "pipe-hwdp-collars.toml")
+    assert main(["linear", "--plant-file", pipe_file, "--scenario", "phase2-smooth"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    impedance = [math.pi * (0.127**4 - 0.1086**4) / 32, math.pi * (0.127**4 - 0.0762**4) / 32,
+                 math.pi * (0.2032**4 - 0.0714**4) / 32]  # I_p of the pipe, the heavy-weight pipe, the collars
+    impedance = [ip * math.sqrt(79.6e9 * 7850) for ip in impedance]  # ≈ 297, 556, 4120
+    c = math.sqrt(79.6e9 / 7850)
+    assert f"wave speed [m/s] (sections from the top): {c:.5g}, {c:.5g}, {c:.5g}" in lines
+    assert "impedance [N·m·s/rad] (sections from the top): " + ", ".join(f"{z:.5g}" for z in impedance) in lines
+
+
 def test_linear_needs_a_phase_for_the_paper_plants(capsys):
     assert main(["linear", "--plant", "two-dof"]) == 2
     err = capsys.readouterr().err

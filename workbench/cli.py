@@ -139,8 +139,11 @@ def _cmd_linear(args) -> int:
     print(f"plant {report['plant']}")
     print("natural frequencies [Hz]: " + ", ".join(f"{f:.4f}" for f in report["natural_frequencies_hz"]))
     if report["wave_speed"] is not None:
-        print(f"wave speed [m/s]: {report['wave_speed']}")
-        print(f"impedance [N·m·s/rad]: {report['impedance']}")
+        per_section = isinstance(report["wave_speed"], list)
+        where = " (sections from the top)" if per_section else ""
+        for key, label in (("wave_speed", "wave speed [m/s]"), ("impedance", "impedance [N·m·s/rad]")):
+            values = report[key] if per_section else [report[key]]
+            print(f"{label}{where}: " + ", ".join(f"{v:.5g}" for v in values))
     if report["equilibria"] is not None:
         print(f"steady sliding states at {scenario.name} (wob {scenario.wob:g} N):")
         for e in report["equilibria"]:
