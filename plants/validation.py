@@ -67,9 +67,9 @@ def require_nonnegative(field: str, value: float) -> float:
 def check_keys(where: str, table: dict, required, optional) -> None:
     """Raise naming ``where`` if ``table`` is not a table, has a key outside required + optional,
     or lacks a required one; the message lists the allowed keys."""
-    if not isinstance(table, dict):
-        raise ConfigError(f"{where}: expected a table")
     allowed = tuple(required) + tuple(optional)
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where} = {table!r}: expected a table with keys from {', '.join(allowed)}")
     for key in table:
         if key not in allowed:
             raise ConfigError(f"{where}: unknown key {key!r}; allowed: {', '.join(allowed)}")

@@ -264,6 +264,8 @@ BAD = [
      ["controllers[0].name", "pid", "soft-speed"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi", design = "rig"}]\n',
      ["controllers[0].design", "rig", "two-dof"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = ["two-dof"]\ncontrollers = [{name = "pi"}]\n',
+     ["plants[0] = 'two-dof'", "expected a table with keys from name, "]),
     ('name = "x"\nscenarios = ["nowhere"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n',
      ["scenarios[0]", "nowhere"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
