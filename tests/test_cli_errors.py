@@ -30,6 +30,31 @@ def test_an_unexpected_exception_is_one_line_and_status_1(monkeypatch, capsys):
         cli.main([*argv, "--debug"])
 
 
+def test_an_interrupted_simulate_keeps_and_reports_the_plants_it_finished(monkeypatch, capsys, tmp_path):
+    """Ctrl-C during the second plant: the first plant's files are on disk and its lines were printed."""
+    import workbench.runs
+
+    real, calls = workbench.runs.simulate, []
+
+    def interrupted_on_the_second(plant, *args, **kwargs):
+        calls.append(plant.name)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(plant, *args, **kwargs)
+
+    monkeypatch.setattr(workbench.runs, "simulate", interrupted_on_the_second)
+    argv = ["simulate", "--plant", "two-dof", "--plant", "multi-dof", "--scenario", "phase2-smooth",
+            "--duration", "2", "--no-plots", "--out", str(tmp_path)]
+    assert cli.main(argv) == 130
+    captured = capsys.readouterr()
+    assert calls == ["two-dof", "multi-dof"] and captured.err.strip().endswith("workbench: simulate interrupted")
+    assert "workbench: warning: duration = 2 s: shorter than the metrics' 40 s window" in captured.err
+    assert "two-dof: ssi=" in captured.out and f"two-dof: written to {tmp_path / 'two-dof'}/" in captured.out
+    assert "multi-dof" not in captured.out and "results in" not in captured.out
+    assert {p.name for p in (tmp_path / "two-dof").iterdir()} >= {"timeseries.csv", "metrics.json"}
+    assert not (tmp_path / "multi-dof").exists()
+
+
 def test_version_and_help_on_every_option(capsys):
     from importlib.metadata import version
 

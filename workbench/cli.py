@@ -90,19 +90,21 @@ def _cmd_simulate(args) -> int:
     from workbench.analysis.verdict import verdict
     from workbench.runs import simulate_and_write
 
-    runs = simulate_and_write(
-        _names(args.plant), args.scenario, _overrides(args), Path(args.out),
-        plant_files=args.plant_file or [], scenario_file=args.scenario_file, controller=args.controller,
-        dt=args.dt, record_interval=args.record_interval, duration=args.duration, plots=not args.no_plots,
-        profiles=_times(args.profiles),
-    )
-    for name, (result, metrics) in runs.items():
+    def written(name, result, metrics) -> None:  # each plant's lines as soon as its files are on disk
         summary = ", ".join(f"{k}={v:.4g}" for k, v in metrics.items())
         scenario = result.config["scenario"]
         if scenario["omega_d_source"] != "given":
             print(f"{name}: omega_d = {scenario['omega_d']:.6g} rad/s, {scenario['omega_d_source']}")
         print(f"{name}: {summary}")
         print(f"{name}: verdict {verdict(metrics)} (the whole rig at the default thresholds, docs/metrics.md)")
+        print(f"{name}: written to {Path(args.out) / name}/", flush=True)
+
+    simulate_and_write(
+        _names(args.plant), args.scenario, _overrides(args), Path(args.out),
+        plant_files=args.plant_file or [], scenario_file=args.scenario_file, controller=args.controller,
+        dt=args.dt, record_interval=args.record_interval, duration=args.duration, plots=not args.no_plots,
+        profiles=_times(args.profiles), on_written=written,
+    )
     print(f"results in {args.out}/")
     return 0
 

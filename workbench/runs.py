@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -99,6 +100,7 @@ def simulate_and_write(
     duration: float | None = None,
     plots: bool = True,
     profiles: tuple[float, ...] = (),
+    on_written: Callable[[str, object, dict], None] | None = None,
 ) -> dict:
     """Simulate each plant under the scenario; write ``out_dir/<plant>/timeseries.csv`` and
     ``metrics.json``, and the paper's figures unless ``plots`` is false; for a plant that knows its
@@ -107,7 +109,10 @@ def simulate_and_write(
     of them all. The metrics are over the last :data:`~workbench.analysis.metrics.DEFAULT_WINDOW` seconds, or the
     whole run if it is shorter (:class:`ShortRunWarning`). With ``profiles`` (times [s]),
     a distributed plant's speed and torque along the string at those times go to ``profiles.csv``
-    and ``profiles.png`` in its folder (only a distributed plant has them: others raise).
+    and ``profiles.png`` in its folder (only a distributed plant has them: others raise). ``on_written(name,
+    result, metrics)`` is called as soon as each plant's files are written, so that a caller can report each run
+    as it ends (an interrupted call leaves the plants already written on disk; the figures comparing the plants
+    come after the last).
 
     Returns {plant name: (SimResult, metrics dict)}.
     """
@@ -151,6 +156,8 @@ def simulate_and_write(
         result.config["metric_definitions"] = {"ssi": SSI_DEFINITION, "window_s": window}
         result.write_metrics(target / "metrics.json", metrics)
         runs[name] = (result, metrics)
+        if on_written is not None:
+            on_written(name, result, metrics)
     if plots:
         paper_figures({n: r for n, (r, _) in runs.items()}, out_dir, scenario.name)
         if rates:
