@@ -415,8 +415,7 @@ def _markdown(c: _Contents) -> list[str]:
         (u_columns, u_rows), (b_columns, b_rows) = c.uncertainty
         u = spec.uncertainty
         md += ["## Uncertainty", "", f"{u.samples} samples per point ({u.design}, seed {u.seed}) of "
-               + ", ".join(f"{p.key} ~ {p.distribution}({', '.join(f'{n}={v:g}' for n, v in p.values)})"
-                           for p in u.parameters)
+               + ", ".join(p.label for p in u.parameters)
                + f"; stick–slip: ssi >= {spec.verdict.ssi:g}; interval: Wilson score, 95 %; ρ: Spearman's rank "
                "correlation with ssi.", "", "| " + " | ".join(u_columns) + " |", "|" + "---|" * len(u_columns)]
         md += ["| " + " | ".join(row) + " |" for row in u_rows] + [""]

@@ -61,6 +61,11 @@ class Parameter:
     distribution: str
     values: tuple  # ((name, number), ...) in DISTRIBUTIONS order
 
+    @property
+    def label(self) -> str:
+        """The parameter as the reports write it, e.g. ``wob_kN ~ uniform(low=40, high=110)``."""
+        return f"{self.key} ~ {self.distribution}({', '.join(f'{n}={v:g}' for n, v in self.values)})"
+
     def frozen(self):
         """The scipy.stats frozen distribution."""
         p = dict(self.values)

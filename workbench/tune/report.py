@@ -33,14 +33,14 @@ def _setup(spec: TuneSpec) -> list[tuple[str, str]]:
                        for r in spec.search)
     bounds = ", ".join(f"{n} ≥ {_n(b)}" if n in MARGINS else f"{n} ≤ {_n(b)}" for n, b in spec.constraints) or "none"
     return [
-        ("controller", spec.controller + (f" with {dict(spec.fixed)}" if spec.fixed else "")),
+        ("controller", spec.controller + (" with " + ", ".join(f"{k} = {v}" for k, v in spec.fixed) if spec.fixed else "")),
         ("searched", ranges),
         ("design plants", ", ".join(p.label for p in spec.design) + f" (the controller built on {spec.design[0].label})"),
         ("verification plants", ", ".join(p.label for p in spec.verify) or "none"),
         ("scenarios", ", ".join(Path(s).stem if s.endswith(".toml") else s for s in spec.scenarios)),
         ("design grid", ", ".join(f"{k} = {list(v)}" for k, v in spec.grid) or "none"),
         ("uncertainty", "none" if u is None else f"{u.samples} samples ({u.design}, seed {u.seed}) of "
-         + ", ".join(f"{p.key} ~ {p.distribution}{dict(p.values)}" for p in u.parameters)),
+         + ", ".join(p.label for p in u.parameters)),
         ("objective", ", ".join(spec.objective.label(n) for n in spec.objective.names)
          + f" over the design cases, minimised; stick–slip at ssi ≥ {spec.verdict.ssi:g}"),
         ("constraints", bounds + (" (margins: linearised loop at each design plant, scenario and grid point)"
