@@ -41,6 +41,7 @@ import casadi as ca
 import numpy as np
 
 from controllers.estimators import ExtendedKalman, TrueState
+from controllers.interrupts import delivered_after
 from controllers.prediction import PredictionModel
 from controllers.rti import VOLTAGE_SLACK_COST, RealTimeIteration
 from plants.drive import DRIVE_KEYS, DriveLimits
@@ -300,8 +301,9 @@ class Nmpc:
         multipliers: CasADi's result (``studies/nmpc_minima.py`` replays recorded solves by it)."""
         w0 = w0.copy()
         w0[:self.layout[0]] = x_hat
-        return solver(x0=w0, p=np.concatenate([x_hat, [r, u_last, disturbance]]), lbx=self.lbw, ubx=self.ubw,
-                      lbg=self.lbg, ubg=self.ubg, lam_x0=lam_x0, lam_g0=lam_g0)
+        with delivered_after():  # a Ctrl-C during the solve stops the run, not only the solve
+            return solver(x0=w0, p=np.concatenate([x_hat, [r, u_last, disturbance]]), lbx=self.lbw, ubx=self.ubw,
+                          lbg=self.lbg, ubg=self.ubg, lam_x0=lam_x0, lam_g0=lam_g0)
 
     def _solve(self, x_hat, r, info) -> tuple[float | None, bool]:
         w0 = self.w0 if self.warm else self._rollout(x_hat)
@@ -387,8 +389,9 @@ class Nmpc:
                                + [base[:nx], self.slack_start])
 
         def solve(p, start, lam_x, lam_g):
-            sol = precise(x0=start, p=p, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg,
-                          lam_x0=lam_x, lam_g0=lam_g)
+            with delivered_after():
+                sol = precise(x0=start, p=p, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg,
+                              lam_x0=lam_x, lam_g0=lam_g)
             if not precise.stats().get("success", False):
                 raise RuntimeError(f"NMPC linearisation: a solve did not converge ({precise.stats()['return_status']})")
             return sol

@@ -1,0 +1,46 @@
+"""Ctrl-C during a CasADi NLP solve: delivered to the caller, not swallowed by the solver.
+
+CasADi's IPOPT interface polls Python's signals during a solve; a KeyboardInterrupt raised there is
+caught inside CasADi, which prints a ``KeyboardInterruptException`` warning and ends the solve with the
+status ``NonIpopt_Exception_Thrown``. The NMPC then counts a failed solve, applies its fallback and the
+run goes on: the user's Ctrl-C is lost and the sample it hit is spoiled. :func:`delivered_after` wraps a
+solve so that an interrupt that arrives during it still stops the solve early (as before) and is then
+delivered again, to the handler that was in place, once the solver has returned.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from contextlib import contextmanager
+
+__all__ = ["delivered_after"]
+
+
+@contextmanager
+def delivered_after():
+    """Around a CasADi solve: a SIGINT received inside is re-raised (``signal.raise_signal``) after it, to the
+    SIGINT handler that was installed before, so that Python's default handler raises KeyboardInterrupt in the
+    caller's code. Off the main thread (where Python delivers no signals), or with SIGINT ignored or handled
+    outside Python, nothing changes."""
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(previous):
+        yield
+        return
+    received = []
+
+    def record(signum, frame):
+        received.append(signum)
+        if previous is signal.default_int_handler:
+            raise KeyboardInterrupt  # the solver stops at its next poll, as it would have without the wrapper
+
+    signal.signal(signal.SIGINT, record)
+    try:
+        yield
+    except KeyboardInterrupt:  # raised outside the solver's own catch: the caller has it already
+        received.clear()
+        raise
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if received:
+            signal.raise_signal(signal.SIGINT)

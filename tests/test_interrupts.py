@@ -1,0 +1,93 @@
+"""Ctrl-C during an NMPC solve stops the run (controllers/interrupts.py): CasADi's IPOPT interface catches the
+KeyboardInterrupt itself and reports a failed solve, which the NMPC would cover by its fallback and go on."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import casadi as ca
+import pytest
+
+import plants
+from controllers import build_controller
+from controllers.interrupts import delivered_after
+from workbench.sim.loop import simulate
+from workbench.sim.scenarios import get_scenario
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def _rosenbrock_interrupted_at_iteration(k: int) -> ca.Function:
+    """IPOPT on the Rosenbrock function, with an iteration callback that sends this process SIGINT at
+    iteration ``k``: the interrupt arrives while IPOPT is running, as a user's Ctrl-C would."""
+
+    class Interrupter(ca.Callback):
+        def __init__(self, nlp):
+            ca.Callback.__init__(self)
+            self.nx, self.ng, self.calls = nlp["x"].numel(), nlp["g"].numel(), 0
+            self.construct("interrupter", {})
+
+        def get_n_in(self):
+            return ca.nlpsol_n_out()
+
+        def get_n_out(self):
+            return 1
+
+        def get_name_in(self, i):
+            return ca.nlpsol_out(i)
+
+        def get_name_out(self, i):
+            return "ret"
+
+        def get_sparsity_in(self, i):
+            n = ca.nlpsol_out(i)
+            size = {"f": 1, "x": self.nx, "lam_x": self.nx, "g": self.ng, "lam_g": self.ng}.get(n, 0)
+            return ca.Sparsity.dense(size, 1)
+
+        def eval(self, arg):
+            self.calls += 1
+            if self.calls == k:
+                signal.raise_signal(signal.SIGINT)
+            return [0]
+
+    x = ca.SX.sym("x", 2)
+    nlp = {"x": x, "f": (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2, "g": ca.SX(0, 1)}
+    interrupter = Interrupter(nlp)
+    solver = ca.nlpsol("rosenbrock", "ipopt", nlp, {"iteration_callback": interrupter, "print_time": False,
+                                                     "ipopt.print_level": 0, "ipopt.sb": "yes"})
+    solver.interrupter = interrupter  # kept alive with the solver
+    return solver
+
+
+def test_casadi_swallows_a_ctrl_c_during_ipopt_and_the_wrapper_delivers_it():
+    solver = _rosenbrock_interrupted_at_iteration(3)
+    solver(x0=[-1.2, 1.0])  # without the wrapper: no KeyboardInterrupt, a failed solve
+    assert not solver.stats()["success"] and solver.stats()["return_status"] == "User_Requested_Stop"
+    solver = _rosenbrock_interrupted_at_iteration(3)
+    with pytest.raises(KeyboardInterrupt):
+        with delivered_after():
+            solver(x0=[-1.2, 1.0])
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is restored
+    with delivered_after():  # no interrupt: the solve is untouched
+        solution = _rosenbrock_interrupted_at_iteration(10_000)(x0=[-1.2, 1.0])
+    assert [float(v) for v in solution["x"].full().ravel()] == pytest.approx([1.0, 1.0], abs=1e-6)
+
+
+def test_a_ctrl_c_during_a_converged_nmpc_run_stops_the_run():
+    """SIGINT 1 s into a 60 s run of the converged scheme (IPOPT about 9 ms a sample, most of the loop's time):
+    before the wrapper the run went on to the end with one NonIpopt_Exception_Thrown sample."""
+    scenario = get_scenario("phase2-stick-slip")
+    plant = plants.build_plant("two-dof", scenario.phase)
+    controller = build_controller("nmpc", plant, scenario, {"scheme": "converged", "model": "two-dof"})
+    timer = threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT))
+    start = time.perf_counter()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            simulate(plant, scenario, controller, duration=60.0)
+    finally:
+        timer.cancel()
+    assert time.perf_counter() - start < 5.0  # stopped at the interrupt, not at the end of the run
