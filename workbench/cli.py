@@ -95,6 +95,10 @@ def _cmd_simulate(args) -> int:
         scenario = result.config["scenario"]
         if scenario["omega_d_source"] != "given":
             print(f"{name}: omega_d = {scenario['omega_d']:.6g} rad/s, {scenario['omega_d_source']}")
+        simulated = result.config["simulation"]
+        if "interrupted_of" in simulated:
+            print(f"{name}: interrupted at t = {simulated['duration']:g} s of {simulated['interrupted_of']:g} s; "
+                  "the run so far is written and measured")
         print(f"{name}: {summary}")
         print(f"{name}: verdict {verdict(metrics)} (the whole rig at the default thresholds, docs/metrics.md)")
         print(f"{name}: written to {Path(args.out) / name}/", flush=True)

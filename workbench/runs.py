@@ -15,6 +15,7 @@ from plants.sources import PlantSource, plant_sources
 from plants.validation import ConfigError, require_integer
 from workbench.analysis.fatigue import damage_rates
 from workbench.analysis.metrics import DEFAULT_WINDOW, SSI_DEFINITION, all_metrics
+from workbench.errors import SimulationInterrupted
 from workbench.plotting import fatigue_figure, paper_figures, profile_figure
 from workbench.sim.loop import simulate
 from workbench.sim.measurements import NOISY_CHANNELS, MeasurementSpec
@@ -112,7 +113,9 @@ def simulate_and_write(
     and ``profiles.png`` in its folder (only a distributed plant has them: others raise). ``on_written(name,
     result, metrics)`` is called as soon as each plant's files are written, so that a caller can report each run
     as it ends (an interrupted call leaves the plants already written on disk; the figures comparing the plants
-    come after the last).
+    come after the last). A plant's run stopped by Ctrl-C is written as far as it got (its
+    ``config["simulation"]``: ``duration`` reached, ``interrupted_of`` asked) and reported to ``on_written``;
+    then the :class:`~workbench.errors.SimulationInterrupted` goes on to the caller.
 
     Returns {plant name: (SimResult, metrics dict)}.
     """
@@ -137,8 +140,12 @@ def simulate_and_write(
     rates = {}
     for name, plant in plants.items():
         engine = DistributedEngine(plant, scenarios[name], dt, profiles) if profiles else None
-        result = simulate(plant, scenarios[name], controllers[name], dt=dt, record_interval=record_interval,
-                          duration=duration, drive_limits=limits, measurement=measurement, engine=engine)
+        interrupted = None
+        try:
+            result = simulate(plant, scenarios[name], controllers[name], dt=dt, record_interval=record_interval,
+                              duration=duration, drive_limits=limits, measurement=measurement, engine=engine)
+        except SimulationInterrupted as stop:  # Ctrl-C: this plant's run so far is written, then the stop goes on
+            result, interrupted = stop.result, stop
         window = _window(result.config["simulation"]["duration"])
         along = damage_rates(result, window)
         metrics = all_metrics(result, window, along)
@@ -158,6 +165,8 @@ def simulate_and_write(
         runs[name] = (result, metrics)
         if on_written is not None:
             on_written(name, result, metrics)
+        if interrupted is not None:
+            raise interrupted
     if plots:
         paper_figures({n: r for n, (r, _) in runs.items()}, out_dir, scenario.name)
         if rates:

@@ -20,7 +20,7 @@ from controllers.linear import LinearController
 from controllers.open_loop import OpenLoop
 from plants.drive import LIMIT_FLAGS, Drive, DriveLimits
 from plants.validation import ConfigError, require_memory, require_positive
-from workbench.errors import SimulationError
+from workbench.errors import SimulationError, SimulationInterrupted
 from workbench.sim.compiled_loop import program_for
 from workbench.sim.engine import Engine, engine_for
 from workbench.sim.measurements import Measurements, MeasurementSpec
@@ -71,6 +71,11 @@ def simulate(
     on the latter. The loop that ran is ``result.config["simulation"]["loop"]`` (``compiled``, ``python``, or
     ``constant`` for a constant command); what the engine's discretisation chose is
     ``result.config["simulation"]["numerics"]`` (:attr:`workbench.sim.engine.Engine.numerics`).
+
+    Ctrl-C (KeyboardInterrupt) in the Python loop raises :class:`~workbench.errors.SimulationInterrupted`
+    holding the run as far as it got, the records up to the last whole sample (``config["simulation"]``:
+    ``duration`` reached and ``interrupted_of``, the duration asked for); before the first sample, and in
+    the compiled loop, which runs whole, it stays a plain KeyboardInterrupt.
     """
     if loop not in LOOPS:
         raise ConfigError(f"loop = {loop!r}: expected one of {', '.join(LOOPS)}")
@@ -113,10 +118,36 @@ def simulate(
     if kind == "compiled":
         run = _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_records, record_states,
                             initial_state, reference, scenario.omega_d)
-    else:
-        run = _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_every, record_states,
-                   initial_state, rig, reference or (lambda t: scenario.omega_d))
-    return _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_records, kind, *run)
+        return _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_records, kind, *run)
+    *run, done = _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_every, record_states,
+                      initial_state, rig, reference or (lambda t: scenario.omega_d))
+    if done is None:
+        return _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_records, kind, *run)
+    if done == 0:
+        raise KeyboardInterrupt  # nothing simulated to keep
+    partial = _result(plant, scenario, controller, engine, rig, done, rec_every, done // rec_every + 1, kind,
+                      *_until(done * dt, done // rec_every + 1, *run))
+    partial.config["simulation"]["interrupted_of"] = n_steps * dt
+    raise SimulationInterrupted(partial)
+
+
+def _until(t_end: float, n_records: int, record, log: dict, limits: dict) -> tuple:
+    """An interrupted run's record, controller log and limit record cut to its first ``n_records`` records
+    and the samples and events at or before ``t_end`` [s]."""
+    cut = {"outputs": {name: values[:n_records] for name, values in record.outputs.items()},
+           "torque_friction": record.torque_friction[:n_records], "stuck": record.stuck[:n_records],
+           "events": record.events[record.events[:, 0] <= t_end]}
+    if record.states is not None:
+        cut["states"] = record.states[:n_records]
+    if record.station_torque is not None:
+        cut["station_torque"] = record.station_torque[:n_records]
+
+    def samples(table: dict) -> dict:
+        keep = np.flatnonzero(np.asarray(table["t"]) <= t_end + 1e-12)
+        return {key: (values[keep] if isinstance(values, np.ndarray) else [values[i] for i in keep])
+                for key, values in table.items()}
+
+    return replace(record, **cut), samples(log), samples(limits) if limits else limits
 
 
 #: The ``loop`` choices of :func:`simulate`.
@@ -181,7 +212,9 @@ class _Log:
 
 def _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_every, record_states, initial_state,
          rig, reference) -> tuple:
-    """The Python loop: (the engine's record, the controller's log, the drive's limit record or {})."""
+    """The Python loop: (the engine's record, the controller's log, the drive's limit record or {}, None), or
+    after Ctrl-C (KeyboardInterrupt) the same with the whole steps done instead of None: the records up to
+    them are complete."""
     dt = engine.dt
     y = engine.start(n_records, rec_every, record_states, initial_state)
     controller.reset()
@@ -196,29 +229,32 @@ def _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_ev
     k = 0
     tick = 0
     log = _Log()
-    while done < n_steps:
-        if tick % drive_every == 0:
-            seen = y if rig is None else measure(k, y)
-            if controller.reads_truth:
-                seen = {**seen, "truth": y}
-            command, info = controller.step(t, seen, reference(t))
-            if not math.isfinite(command):
-                raise SimulationError(
-                    f"controller {controller.name!r} returned a non-finite command {command!r} at t = {t:.6g} s")
-            log.add(t, info)
-            k += 1
-            u = command if rig is None else drive.input(drive.torque(command), seen)
-        else:  # a drive tick between controller samples: the current loop reads its own sensors
-            u = drive.input(drive.torque(command), y)
-        tick += 1
-        if first:  # the t = 0 sample sees the command just applied (feedthrough)
-            engine.record_start(u)
-            first = False
-        steps = min(chunk, n_steps - done)
-        y = engine.advance(steps, t, u)
-        done += steps
-        t = done * dt
-    return engine.finish(), log.arrays(), {} if rig is None else rig[0].limit_record()
+    try:
+        while done < n_steps:
+            if tick % drive_every == 0:
+                seen = y if rig is None else measure(k, y)
+                if controller.reads_truth:
+                    seen = {**seen, "truth": y}
+                command, info = controller.step(t, seen, reference(t))
+                if not math.isfinite(command):
+                    raise SimulationError(
+                        f"controller {controller.name!r} returned a non-finite command {command!r} at t = {t:.6g} s")
+                log.add(t, info)
+                k += 1
+                u = command if rig is None else drive.input(drive.torque(command), seen)
+            else:  # a drive tick between controller samples: the current loop reads its own sensors
+                u = drive.input(drive.torque(command), y)
+            tick += 1
+            if first:  # the t = 0 sample sees the command just applied (feedthrough)
+                engine.record_start(u)
+                first = False
+            steps = min(chunk, n_steps - done)
+            y = engine.advance(steps, t, u)
+            done += steps
+            t = done * dt
+    except KeyboardInterrupt:  # the steps counted in ``done`` are whole: the caller keeps them
+        return engine.finish(), log.arrays(), {} if rig is None else rig[0].limit_record(), done
+    return engine.finish(), log.arrays(), {} if rig is None else rig[0].limit_record(), None
 
 
 def _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_records, record_states, initial_state,
