@@ -20,6 +20,15 @@ from workbench.sim.scenarios import get_scenario
 pytestmark = pytest.mark.timeout(120)
 
 
+@pytest.fixture(autouse=True)
+def python_handles_sigint():
+    """Python's own SIGINT handler, as in a terminal (a shell starts background jobs, CI's among them, with
+    SIGINT ignored, and then Python installs none)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 def _rosenbrock_interrupted_at_iteration(k: int) -> ca.Function:
     """IPOPT on the Rosenbrock function, with an iteration callback that sends this process SIGINT at
     iteration ``k``: the interrupt arrives while IPOPT is running, as a user's Ctrl-C would."""
