@@ -21,6 +21,7 @@ from controllers import build_controller
 from controllers.nmpc import NMPC_DEFAULTS, SCHEMES
 from plants.sources import PlantSource
 from workbench.analysis.metrics import DEFAULT_WINDOW, all_metrics
+from workbench.cli import output_folder
 from workbench.sim.loop import simulate
 from workbench.sim.scenarios import get_scenario
 from workbench.threads import one_blas_thread
@@ -69,7 +70,7 @@ def _table(rows: list[dict]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="reports/nmpc")
+    parser.add_argument("--out", default="reports/nmpc", type=output_folder)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--duration", type=float, default=100.0)
     parser.add_argument("--scheme", choices=SCHEMES, default=NMPC_DEFAULTS["scheme"])

@@ -37,6 +37,7 @@ from controllers import build_controller
 from controllers.rti import GLOBALIZATIONS, RealTimeIteration
 from workbench import study
 from workbench.analysis.metrics import stick_fraction
+from workbench.cli import output_folder
 from workbench.sim.loop import simulate
 from workbench.sim.scenarios import with_reference_speed
 from workbench.study.plan import plant_of, scenario_of
@@ -230,7 +231,7 @@ def table(rows: dict, mu_init: float = MU_INIT) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="reports/nmpc_minima")
+    parser.add_argument("--out", default="reports/nmpc_minima", type=output_folder)
     parser.add_argument("--plant", default="rom16")
     parser.add_argument("--scenario", default="phase2-stick-slip")
     parser.add_argument("--draws", type=int, nargs="+", default=[0], choices=range(nmpc_quality.ENSEMBLE_SAMPLES),

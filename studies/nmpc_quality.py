@@ -70,6 +70,7 @@ from scipy import stats
 from controllers.nmpc import NMPC_DEFAULTS
 from controllers.rti import GLOBALIZATIONS, STARTS
 from workbench import study
+from workbench.cli import output_folder
 from workbench.sim.scenarios import get_scenario
 from workbench.study.runner import run as run_cases
 
@@ -304,7 +305,7 @@ def _known_cases() -> list[tuple]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="reports/nmpc_quality")
+    parser.add_argument("--out", default="reports/nmpc_quality", type=output_folder)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--globalization", choices=GLOBALIZATIONS, default=NMPC_DEFAULTS["rti_globalization"],
                         help="the iteration's controller.rti_globalization (its runs in OUT/rti-<it> and "

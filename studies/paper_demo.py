@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from workbench.analysis.metrics import DEFAULT_WINDOW, SSI_DEFINITION
+from workbench.cli import output_folder
 from workbench.runs import simulate_and_write
 from workbench.sim.scenarios import PAPER_SCENARIOS, SCENARIOS
 
@@ -31,7 +32,7 @@ def _cell(value: float) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="reports/paper")
+    parser.add_argument("--out", default="reports/paper", type=output_folder)
     args = parser.parse_args(argv)
     out = Path(args.out)
     rows = []

@@ -227,3 +227,19 @@ def test_an_output_folder_that_cannot_be_written_is_refused_before_anything_runs
     for word in ["--out", *words]:
         assert word in lines[0], (word, lines[0])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.csv"] and blocker.read_text() == "kept\n"
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("script", ["paper_demo", "nmpc_fidelity", "nmpc_quality", "nmpc_minima"])
+def test_the_study_scripts_check_their_output_folder_first(script, tmp_path):
+    """The scripts behind `make demo` and the NMPC guide take the commands' --out check: status 2, argparse's
+    usage and one error line naming the path, no traceback, nothing written (before: `nmpc_quality.py --out
+    /proc/x` ended in a FileNotFoundError traceback)."""
+    blocker = tmp_path / "results.csv"
+    blocker.write_text("kept\n")
+    proc = subprocess.run([sys.executable, f"studies/{script}.py", "--out", str(blocker / "run")], capture_output=True,
+                          text=True, timeout=100, cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].endswith(
+        f"error: argument --out: {blocker / 'run'}: {blocker} is a file; expected a folder, or a path to create one at")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.csv"]

@@ -16,7 +16,7 @@ from workbench.errors import SimulationError
 from workbench.overrides import parse_assignments, settings_file_overrides
 from workbench.sim.scenarios import SCENARIOS
 
-__all__ = ["main", "command_help", "HELP_WIDTH"]
+__all__ = ["main", "command_help", "output_folder", "HELP_WIDTH"]
 
 #: Columns of the help texts :func:`command_help` returns (the documentation's CLI reference).
 HELP_WIDTH = 88
@@ -29,9 +29,10 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _output_folder(text: str) -> str:
+def output_folder(text: str) -> str:
     """``--out``: a folder, or a path whose nearest existing part is one, that a file can be created in —
-    checked before anything runs, so that no computed result is lost at the end (nothing is created here)."""
+    checked before anything runs, so that no computed result is lost at the end (nothing is created here). An
+    ``argparse`` type: the commands' and the study scripts' ``--out``."""
     path = Path(text)
     existing = path
     while not existing.exists() and existing != existing.parent:
@@ -343,7 +344,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--dt", type=float, default=1e-3, help="simulation step [s] (default 0.001)")
     sim.add_argument("--record-interval", type=float, default=0.01,
                      help="sampling interval of the written signals [s], a multiple of --dt (default 0.01)")
-    sim.add_argument("--out", required=True, type=_output_folder, help="output directory")
+    sim.add_argument("--out", required=True, type=output_folder, help="output directory")
     sim.add_argument("--no-plots", action="store_true", help="write the signals and metrics only, no figures")
     sim.add_argument("--profiles", metavar="T1,T2,...",
                      help="times [s] at which to keep speed and torque along the string (distributed plants): "
@@ -368,7 +369,7 @@ def _parser() -> argparse.ArgumentParser:
     st_run = command("run", "run the study's missing cases into --out, then write the report", _cmd_study_run,
                      st_sub)
     st_run.add_argument("file", help="study file (TOML)")
-    st_run.add_argument("--out", required=True, type=_output_folder, help="output directory")
+    st_run.add_argument("--out", required=True, type=output_folder, help="output directory")
     st_run.add_argument("--jobs", type=int, default=None, help="local processes (default: the number of cores)")
     st_run.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
     st_run.add_argument("--force", action="store_true",
@@ -380,11 +381,11 @@ def _parser() -> argparse.ArgumentParser:
                                 "sources with a Makefile", _cmd_export_nmpc)
     _plant_arguments(ex, many=False)
     ex.add_argument("--set-file", metavar="FILE", help="NMPC settings from a [controller] table; --set overrides them")
-    ex.add_argument("--out", required=True, type=_output_folder, help="output directory (C sources, Makefile, DAQP's headers and library)")
+    ex.add_argument("--out", required=True, type=output_folder, help="output directory (C sources, Makefile, DAQP's headers and library)")
     tn = command("tune", "search a controller's settings on design plants over uncertain conditions, then verify "
                          "them on plants the search never saw", _cmd_tune)
     tn.add_argument("file", help="tuning file (TOML; format in docs/guide/tuning.md)")
-    tn.add_argument("--out", required=True, type=_output_folder, help="output directory (rerun with the same one to continue a killed run)")
+    tn.add_argument("--out", required=True, type=output_folder, help="output directory (rerun with the same one to continue a killed run)")
     tn.add_argument("--jobs", type=int, default=None, help="local processes (default: the number of cores)")
     tn.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
     tn.add_argument("--trials", type=int, default=None, help="trials in all (default: the file's optimiser.trials)")
@@ -393,7 +394,7 @@ def _parser() -> argparse.ArgumentParser:
     _plant_arguments(red, many=False)
     red.add_argument("--order", type=int, help="states of the reduced model")
     red.add_argument("--tolerance", type=float, help="bound 2·sum(sigma_i>r) relative to ||G||_inf (per unit)")
-    red.add_argument("--out", required=True, type=_output_folder, help="output directory (reduction.json and figures)")
+    red.add_argument("--out", required=True, type=output_folder, help="output directory (reduction.json and figures)")
     return parser
 
 
