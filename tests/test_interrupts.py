@@ -73,7 +73,10 @@ def _rosenbrock_interrupted_at_iteration(k: int) -> ca.Function:
 
 def test_casadi_swallows_a_ctrl_c_during_ipopt_and_the_wrapper_delivers_it():
     solver = _rosenbrock_interrupted_at_iteration(3)
-    solver(x0=[-1.2, 1.0])  # without the wrapper: no KeyboardInterrupt, a failed solve
+    try:
+        solver(x0=[-1.2, 1.0])  # without the wrapper: no KeyboardInterrupt, a failed solve
+    except KeyboardInterrupt:  # (caught: one escaping would stop pytest itself)
+        pytest.fail("CasADi now delivers a Ctrl-C during IPOPT itself: controllers.interrupts is not needed")
     assert not solver.stats()["success"] and solver.stats()["return_status"] == "User_Requested_Stop"
     solver = _rosenbrock_interrupted_at_iteration(3)
     with pytest.raises(KeyboardInterrupt):
