@@ -2,7 +2,8 @@
 
 Writes, under --out (default reports/paper): one folder per scenario with each
 plant's timeseries.csv and metrics.json and the paper's figures, and
-summary.md with the metrics table. Run by ``make demo``.
+summary.md with the metrics table (``make demo`` runs the fidelity study instead;
+the study file ``studies/paper.toml`` holds the same eight cases).
 """
 
 from __future__ import annotations
