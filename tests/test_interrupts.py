@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import signal
 import threading
-import time
 
 import casadi as ca
 import pytest
@@ -14,6 +13,7 @@ import pytest
 import plants
 from controllers import build_controller
 from controllers.interrupts import delivered_after
+from workbench.errors import SimulationInterrupted
 from workbench.sim.loop import simulate
 from workbench.sim.scenarios import get_scenario
 
@@ -89,17 +89,25 @@ def test_casadi_swallows_a_ctrl_c_during_ipopt_and_the_wrapper_delivers_it():
 
 
 def test_a_ctrl_c_during_a_converged_nmpc_run_stops_the_run():
-    """SIGINT 1 s into a 60 s run of the converged scheme (IPOPT about 9 ms a sample, most of the loop's time):
-    before the wrapper the run went on to the end with one NonIpopt_Exception_Thrown sample."""
+    """SIGINT 1 s after the first sample of a 60 s run of the converged scheme (IPOPT about 9 ms a sample, most of the loop's time):
+    before the wrapper the run went on to the end with one NonIpopt_Exception_Thrown sample; now it stops there,
+    keeping the part simulated (SimulationInterrupted)."""
     scenario = get_scenario("phase2-stick-slip")
     plant = plants.build_plant("two-dof", scenario.phase)
     controller = build_controller("nmpc", plant, scenario, {"scheme": "converged", "model": "two-dof"})
     timer = threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT))
-    start = time.perf_counter()
-    timer.start()
+    step = controller.step
+
+    def first_sample_starts_the_timer(t, y, r):  # so that the interrupt lands in the loop, not in its set-up
+        if t == 0.0:
+            timer.start()
+        return step(t, y, r)
+
+    controller.step = first_sample_starts_the_timer
     try:
-        with pytest.raises(KeyboardInterrupt):
+        with pytest.raises(KeyboardInterrupt) as stopped:
             simulate(plant, scenario, controller, duration=60.0)
     finally:
         timer.cancel()
-    assert time.perf_counter() - start < 5.0  # stopped at the interrupt, not at the end of the run
+    assert isinstance(stopped.value, SimulationInterrupted)  # stopped at the interrupt, not at the end of the run
+    assert 0.0 < stopped.value.result.config["simulation"]["duration"] < 60.0

@@ -125,8 +125,9 @@ def simulate(
         return _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_records, kind, *run)
     if done == 0:
         raise KeyboardInterrupt  # nothing simulated to keep
-    partial = _result(plant, scenario, controller, engine, rig, done, rec_every, done // rec_every + 1, kind,
-                      *_until(done * dt, done // rec_every + 1, *run))
+    kept = done // rec_every + 1
+    partial = _result(plant, scenario, controller, engine, rig, done, rec_every, kept, kind,
+                      *_until(done * dt, kept, *run))
     partial.config["simulation"]["interrupted_of"] = n_steps * dt
     raise SimulationInterrupted(partial)
 
@@ -215,6 +216,7 @@ def _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_ev
     """The Python loop: (the engine's record, the controller's log, the drive's limit record or {}, None), or
     after Ctrl-C (KeyboardInterrupt) the same with the whole steps done instead of None: the records up to
     them are complete."""
+    stopped = None
     dt = engine.dt
     y = engine.start(n_records, rec_every, record_states, initial_state)
     controller.reset()
@@ -253,8 +255,8 @@ def _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_ev
             done += steps
             t = done * dt
     except KeyboardInterrupt:  # the steps counted in ``done`` are whole: the caller keeps them
-        return engine.finish(), log.arrays(), {} if rig is None else rig[0].limit_record(), done
-    return engine.finish(), log.arrays(), {} if rig is None else rig[0].limit_record(), None
+        stopped = done
+    return engine.finish(), log.arrays(), {} if rig is None else rig[0].limit_record(), stopped
 
 
 def _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_records, record_states, initial_state,

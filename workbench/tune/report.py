@@ -33,7 +33,8 @@ def _setup(spec: TuneSpec) -> list[tuple[str, str]]:
                        for r in spec.search)
     bounds = ", ".join(f"{n} ≥ {_n(b)}" if n in MARGINS else f"{n} ≤ {_n(b)}" for n, b in spec.constraints) or "none"
     return [
-        ("controller", spec.controller + (" with " + ", ".join(f"{k} = {v}" for k, v in spec.fixed) if spec.fixed else "")),
+        ("controller", spec.controller
+         + (" with " + ", ".join(f"{k} = {v}" for k, v in spec.fixed) if spec.fixed else "")),
         ("searched", ranges),
         ("design plants", ", ".join(p.label for p in spec.design) + f" (the controller built on {spec.design[0].label})"),
         ("verification plants", ", ".join(p.label for p in spec.verify) or "none"),
