@@ -21,12 +21,15 @@ loop taken out again, exactly), so the ROM is a plant like any other.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import ClassVar
 
 import control
 import numpy as np
+from slycot import ab09ad
+from slycot.exceptions import SlycotResultWarning
 
 from plants.drive import DriveLimits, current_loop_outputs, drive_closed
 from plants.friction import FrictionLaw
@@ -123,8 +126,6 @@ def _balanced(plant, channels: str = "command"):
 
 @lru_cache(maxsize=8)
 def _balanced_linear(plant, channels: str = "command"):
-    import warnings
-
     sys, scales, loop = _in_channels(plant, channels)
     unit = per_unit(sys, *scales)
     with warnings.catch_warnings():
@@ -164,6 +165,22 @@ def order_for_tolerance(hsv: np.ndarray, norm: float, tolerance: float) -> int:
     return int(np.flatnonzero(tails <= tolerance * norm)[0]) + 1
 
 
+def _truncated(plant, unit: control.StateSpace, order: int, channels: str) -> control.StateSpace:
+    """Square-root balanced truncation of the stable per-unit system ``unit`` to ``order`` states (slycot
+    ab09ad, as ``control.balred`` calls it); an order past the realisation ab09ad finds numerically minimal,
+    which it cuts to that order (and ``control.balred`` then failed on the sizes), is a
+    :class:`~plants.validation.ConfigError` naming the minimal order."""
+    A, B, C = (np.asarray(m, dtype=float) for m in (unit.A, unit.B, unit.C))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SlycotResultWarning)  # the order it cut to: checked here
+        minimal, Ar, Br, Cr, _ = ab09ad("C", "B", "N", A.shape[0], B.shape[1], C.shape[0], A, B, C, nr=order, tol=0.0)
+    if minimal < order:
+        raise ConfigError(
+            f"balanced truncation (slycot ab09ad) finds the realisation of plant {plant.name!r} ({channels} "
+            f"channels) numerically minimal at {minimal} states; expected an order from 1 to {minimal}")
+    return control.ss(Ar, Br, Cr, unit.D)
+
+
 def _reduced(plant, order: int, channels: str = "command") -> control.StateSpace:
     return _reduced_linear(_friction_free(plant), order, channels)
 
@@ -172,7 +189,7 @@ def _reduced(plant, order: int, channels: str = "command") -> control.StateSpace
 def _reduced_linear(plant, order: int, channels: str = "command") -> control.StateSpace:
     _, scales, unit, _, _, loop = _balanced(plant, channels)
     sys = plant.linear_part()
-    rom = per_unit(control.balred(unit, order, method="truncate"), *scales, inverse=True)
+    rom = per_unit(_truncated(plant, unit, order, channels), *scales, inverse=True)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (rom.A, rom.B, rom.C, rom.D))
     if loop is not None:  # reopen: take the current loop out again (exact in the reduced coordinates)
         g_t, kappa = loop
@@ -259,12 +276,22 @@ def reduce_plant(full, order: int | None = None, tolerance: float | None = None,
         raise ConfigError("rom: give exactly one of rom.order or rom.tolerance")
     sys = _stable_linear_part(full)
     n = sys.nstates
+    if channels not in CHANNELS:
+        raise ConfigError(f"rom.channels = {channels!r}: expected one of {', '.join(CHANNELS)}")
     if tolerance is not None:
         require_positive("rom.tolerance", tolerance)
         _, _, _, hsv, norm, _ = _balanced(full, channels)
         order = order_for_tolerance(hsv, norm, tolerance)
-    if isinstance(order, bool) or int(order) != order or not 1 <= order < n:
+        if order >= n:
+            raise ConfigError(
+                f"rom.tolerance = {tolerance!r}: no reduced model of plant {full.name!r} meets it (with {n - 1} "
+                f"states, one fewer than the full model, the bound is {hankel_tail_bounds(hsv)[n - 2] / norm:.3g} of "
+                "||G||_inf); expected a larger tolerance, or the full plant")
+    elif isinstance(order, bool) or int(order) != order or not 1 <= order < n:
         raise ConfigError(f"rom.order = {order!r}: expected an integer from 1 to {n - 1} (the full model has {n} states)")
-    if channels not in CHANNELS:
-        raise ConfigError(f"rom.channels = {channels!r}: expected one of {', '.join(CHANNELS)}")
+    try:
+        _reduced(full, int(order), channels)  # computed here (and kept), so that an order it cannot give is refused here
+    except ConfigError as exc:
+        asked = f"rom.order = {order!r}" if tolerance is None else f"rom.tolerance = {tolerance!r} asks for {order} states"
+        raise ConfigError(f"{asked}: {exc}") from None
     return RomPlant(full, int(order), channels)

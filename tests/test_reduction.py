@@ -1,5 +1,7 @@
 """Balanced truncation: the Hankel bounds, stability, tolerance → order, and the ROM's physics."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -71,9 +73,48 @@ def test_bad_reductions():
         reduce_plant(free, 2)
 
 
+@pytest.mark.timeout(120)
+def test_an_order_past_the_minimal_realisation_is_refused_and_the_minimal_one_is_the_full_model():
+    """Balanced truncation keeps at most the states of the realisation slycot's ab09ad finds numerically
+    minimal (122 of the 80-DOF chain's 160 here): a larger order, or a tolerance that asks for one, is
+    refused naming that order (before, ab09ad cut the order itself and python-control failed on the
+    matrices' sizes: an internal error). The ROM of that order is the full model to the noise floor: per-unit
+    H∞ error 2.4e-10 of ‖G‖∞ measured (bound 1e-8); at 60 states it is 3.0e-5."""
+    import control
+
+    full = plants.build_plant("multi-dof", 2, {"n_dof": 80})
+    with pytest.raises(ConfigError, match=r"rom\.order = 159: .*numerically minimal at \d+ states") as refused:
+        reduce_plant(full, 159)
+    minimal = int(re.search(r"minimal at (\d+) states; expected an order from 1 to \1$", str(refused.value)).group(1))
+    assert 60 < minimal < 159
+    with pytest.raises(ConfigError, match=rf"rom\.tolerance = 1e-14 asks for \d+ states: .*minimal at {minimal} states"):
+        reduce_plant(full, tolerance=1e-14)
+    scales = channel_scales(full, full.linear_part())
+    unit = per_unit(full.linear_part(), *scales)
+    error = hinf_error(unit, per_unit(reduce_plant(full, minimal).linear_part(), *scales))
+    assert error <= 1e-8 * control.norm(unit, p="inf")
+
+
+def test_a_tolerance_no_reduction_meets_is_refused_with_the_smallest_bound():
+    """The 2-DOF's four states: the bound with three is 2·σ_4, above 1e-12 of ‖G‖∞; refused saying so
+    (before: "rom.order = 4", an order the user never asked for)."""
+    two = plants.build_plant("two-dof", 2)
+    hsv = hankel_singular_values(two)
+    with pytest.raises(ConfigError, match=r"rom\.tolerance = 1e-12: no reduced model of plant 'two-dof' meets it "
+                                          r"\(with 3 states.*the bound is (\S+) of") as refused:
+        reduce_plant(two, tolerance=1e-12)
+    import control
+
+    norm = control.norm(per_unit(two.linear_part(), *channel_scales(two, two.linear_part())), p="inf")
+    assert float(re.search(r"the bound is (\S+) of", str(refused.value)).group(1)) == pytest.approx(
+        2 * hsv[3] / norm, rel=1e-3)
+
+
 @pytest.mark.parametrize("args, words", [
     (["--order", "0"], "rom.order = 0"),
     (["--order", "400"], "rom.order = 400"),
+    (["--order", "200"], "rom.order = 200: balanced truncation (slycot ab09ad) finds the realisation of plant "
+                         "'multi-dof' (command channels) numerically minimal at"),
     (["--tolerance", "0"], "rom.tolerance = 0.0"),
     (["--order", "3", "--tolerance", "0.1"], "exactly one of --order"),
 ])
