@@ -269,29 +269,31 @@ class RomPlant:
 
 
 def reduce_plant(full, order: int | None = None, tolerance: float | None = None,
-                 channels: str = "command") -> RomPlant:
+                 channels: str = "command", keys: tuple[str, str] = ("rom.order", "rom.tolerance")) -> RomPlant:
     """Balanced truncation of ``full`` to ``order`` states, or to the smallest order whose
-    bound meets ``tolerance`` (relative to ‖G‖∞ of the per-unit system), in ``channels``."""
+    bound meets ``tolerance`` (relative to ‖G‖∞ of the per-unit system), in ``channels``; ``keys``: the names
+    of the order and the tolerance in the caller's input, for its errors (``workbench reduce``: its options)."""
+    order_key, tolerance_key = keys
     if (order is None) == (tolerance is None):
-        raise ConfigError("rom: give exactly one of rom.order or rom.tolerance")
+        raise ConfigError(f"rom: give exactly one of {order_key} or {tolerance_key}")
     sys = _stable_linear_part(full)
     n = sys.nstates
     if channels not in CHANNELS:
         raise ConfigError(f"rom.channels = {channels!r}: expected one of {', '.join(CHANNELS)}")
     if tolerance is not None:
-        require_positive("rom.tolerance", tolerance)
+        require_positive(tolerance_key, tolerance)
         _, _, _, hsv, norm, _ = _balanced(full, channels)
         order = order_for_tolerance(hsv, norm, tolerance)
         if order >= n:
             raise ConfigError(
-                f"rom.tolerance = {tolerance!r}: no reduced model of plant {full.name!r} meets it (with {n - 1} "
+                f"{tolerance_key} = {tolerance!r}: no reduced model of plant {full.name!r} meets it (with {n - 1} "
                 f"states, one fewer than the full model, the bound is {hankel_tail_bounds(hsv)[n - 2] / norm:.3g} of "
                 "||G||_inf); expected a larger tolerance, or the full plant")
     elif isinstance(order, bool) or int(order) != order or not 1 <= order < n:
-        raise ConfigError(f"rom.order = {order!r}: expected an integer from 1 to {n - 1} (the full model has {n} states)")
+        raise ConfigError(f"{order_key} = {order!r}: expected an integer from 1 to {n - 1} (the full model has {n} states)")
     try:
         _reduced(full, int(order), channels)  # computed here (and kept), so that an order it cannot give is refused here
     except ConfigError as exc:
-        asked = f"rom.order = {order!r}" if tolerance is None else f"rom.tolerance = {tolerance!r} asks for {order} states"
+        asked = f"{order_key} = {order!r}" if tolerance is None else f"{tolerance_key} = {tolerance!r} asks for {order} states"
         raise ConfigError(f"{asked}: {exc}") from None
     return RomPlant(full, int(order), channels)

@@ -111,11 +111,12 @@ def test_a_tolerance_no_reduction_meets_is_refused_with_the_smallest_bound():
 
 
 @pytest.mark.parametrize("args, words", [
-    (["--order", "0"], "rom.order = 0"),
-    (["--order", "400"], "rom.order = 400"),
-    (["--order", "200"], "rom.order = 200: balanced truncation (slycot ab09ad) finds the realisation of plant "
+    (["--order", "0"], "--order = 0: expected an integer from 1 to 399"),
+    (["--order", "400"], "--order = 400"),
+    (["--order", "200"], "--order = 200: balanced truncation (slycot ab09ad) finds the realisation of plant "
                          "'multi-dof' (command channels) numerically minimal at"),
-    (["--tolerance", "0"], "rom.tolerance = 0.0"),
+    (["--tolerance", "0"], "--tolerance = 0.0"),
+    (["--tolerance", "1e-14"], "--tolerance = 1e-14 asks for"),
     (["--order", "3", "--tolerance", "0.1"], "exactly one of --order"),
 ])
 def test_reduce_command_errors(args, words, tmp_path, capsys):

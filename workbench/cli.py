@@ -174,7 +174,7 @@ def _cmd_reduce(args) -> int:
     if (args.order is None) == (args.tolerance is None):
         raise ConfigError("expected exactly one of --order R or --tolerance TOL")
     _, full = _one_plant(args)
-    rom = reduce_plant(full, args.order, args.tolerance)
+    rom = reduce_plant(full, args.order, args.tolerance, keys=("--order", "--tolerance"))
     report = reduction_report(rom)
     write_reduction(rom, report, Path(args.out))
     hsv = report["hankel_singular_values"]
