@@ -39,3 +39,38 @@ def test_fresh_compile_and_cached_kernel_give_identical_results(tmp_path):
     assert any((tmp_path / "numba-cache").rglob("*.nbi")), "the first run wrote no cache: nothing was compared"
     fresh, cached = (r.stdout.strip() for r in runs)
     assert len(fresh) == 64 and fresh == cached
+
+
+@pytest.mark.timeout(300)
+def test_the_kernel_compiles_once_whatever_the_spectrum_or_the_number_types():
+    """An overdamped string (here the stuck one: a light top drive; every eigenvalue real, so numpy's eig
+    returns real arrays) and a setting typed as
+    an integer (TOML ``3``) run the kernel compiled for the default plant: before, each compiled it again
+    (20–30 s on a cold cache, per process), and a TOML 3 and 3.0 gave runs 3e-17 apart."""
+    import numpy as np
+
+    import plants
+    from controllers import build_controller
+    from workbench.sim import kernel
+    from workbench.sim.loop import simulate
+    from workbench.sim.modal_engine import discretize
+    from workbench.sim.scenarios import get_scenario
+
+    scenario = get_scenario("phase2-stick-slip")
+
+    def runs(over):
+        plant = plants.build_plant("two-dof", scenario.phase, over)
+        return [simulate(plant, scenario, controller, duration=2.0)
+                for controller in (None, build_controller("pi", plant, scenario, {}))]
+
+    runs({})
+    compiled = (set(kernel.advance.signatures), set(kernel.advance_in.signatures))
+    overdamped = {"top_drive.inertia": 1e-3}
+    stuck = discretize(plants.build_plant("two-dof", scenario.phase, overdamped), 1e-3).pair.stick
+    assert np.all(stuck.lam.imag == 0.0), "the stuck string is not overdamped: nothing is tested"
+    runs(overdamped)
+    as_integer = runs({"friction.velocity_threshold": 3, "top_drive.inductance": 1})
+    assert (set(kernel.advance.signatures), set(kernel.advance_in.signatures)) == compiled
+    as_float = runs({"friction.velocity_threshold": 3.0, "top_drive.inductance": 1.0})
+    for a, b in zip(as_integer, as_float):
+        assert np.array_equal(a["omega_bit"], b["omega_bit"]) and np.array_equal(a["torque_surface"], b["torque_surface"])

@@ -89,7 +89,8 @@ def program_for(controller: LinearController, drive: Drive, measurements: Measur
     slots = np.array([names.index(c) if c in names else -1 for c in MEASURED], dtype=np.int64)
     dc = drive.kind == "dc-motor"
     law_of_volts = drive.voltage_law() if dc else (1.0, 0.0, 0.0, 1.0, math.inf)
-    drive_args = (dc, drive.limits.torque_rate_limit * drive.dt, drive.limits.torque_limit, *law_of_volts)
+    numbers = (drive.limits.torque_rate_limit * drive.dt, drive.limits.torque_limit, *law_of_volts)
+    drive_args = (dc, *(float(v) for v in numbers))  # floats, whatever the configuration's types: one compilation
     controller.reset()
     return LoopProgram(controller.law(), controller.x, drive_args, slots, noise_slot,
                        np.array([std for _, std in plan], dtype=float), noise,

@@ -66,16 +66,22 @@ def modal_form(A: np.ndarray, b: np.ndarray, e: np.ndarray, C: np.ndarray, d: np
     b, e, outputs = W @ b, W @ e, (C @ V) * weight
     if basis is not None:
         V, W = basis @ V, W @ basis.T
+    # Complex and C-ordered whatever the spectrum: eig returns real arrays when every eigenvalue is real (an
+    # overdamped string), and the compiled kernel would compile a second time for those types.
     return ModalForm(
-        lam=lam.astype(complex),
+        lam=_complex(lam),
         weight=weight,
-        V=V,
-        W=W,
-        b=b,
-        e=e,
-        outputs=outputs,
+        V=_complex(V),
+        W=_complex(W),
+        b=_complex(b),
+        e=_complex(e),
+        outputs=_complex(outputs),
         feedthrough=np.asarray(d, dtype=float),
     )
+
+
+def _complex(values: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(values, dtype=complex)
 
 
 @dataclass(frozen=True)

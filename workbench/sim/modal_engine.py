@@ -124,8 +124,10 @@ class ModalEngine:
         self.output_names = disc.output_names
         self.n_states = disc.pair.slip.V.shape[0]
         fr = plant.friction
-        self.friction = (fr.static_torque(plant.bit_radius, wob), fr.coulomb_torque(plant.bit_radius, wob),
-                         fr.stribeck_decay / STRIBECK_SPEED, fr.velocity_threshold)
+        # floats whatever number type the configuration holds (a TOML 3 is an int), so the kernel compiles once
+        self.friction = tuple(float(v) for v in (fr.static_torque(plant.bit_radius, wob),
+                                                 fr.coulomb_torque(plant.bit_radius, wob),
+                                                 fr.stribeck_decay / STRIBECK_SPEED, fr.velocity_threshold))
         self._sliding = lambda w: float(fr.sliding_torque(w, plant.bit_radius, wob))
         self.stations = lumped_stations(plant)
         self.numerics = {}  # the linear part stepped exactly, the bit's transitions located inside the step
