@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from plants import PLANTS, build_plant, plant_defaults
+from plants.catalog import PHASED
 from plants.files import flatten_table, load_plant_file, read_plant_table
 from plants.rom import reduce_plant
 from plants.validation import ConfigError
@@ -48,6 +49,15 @@ class PlantSource:
             return {k for k in flatten_table(table) if "." in k and not k.startswith("rom.")} | (
                 set(ROM_KEYS[:3]) if "rom" in table else set())
         return set(ROM_KEYS) | _of_source(rom_of).keys(phase)
+
+    def takes_phase(self, rom_of: str | None = None) -> bool:
+        """Whether this plant's parameters follow the scenario's drilling phase (the paper's two wells: a 500 m
+        or a 2000 m string); a published model and a plant file have their own string (a ROM: its plant's)."""
+        if self.kind == "catalog":
+            return self.name in PHASED
+        if self.kind == "file":
+            return False
+        return _of_source(rom_of).takes_phase()
 
     def build(self, phase, overrides: dict):
         """The plant at the phase ``phase`` (1 or 2, the paper's wells; ignored by plants that have none), with the

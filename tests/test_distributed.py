@@ -19,7 +19,7 @@ from plants.drive import DriveLimits
 from plants.plant import Bit
 from plants.topdrive import TopDrive
 from workbench.analysis import metrics
-from workbench.runs import ShortRunWarning, simulate_and_write
+from workbench.runs import PhaseNotUsedWarning, ShortRunWarning, simulate_and_write
 from workbench.sim.loop import simulate
 from workbench.sim.scenarios import apply_scenario_overrides, get_scenario
 from workbench.sim.wave_engine import CoarseGridWarning, DistributedEngine
@@ -273,7 +273,8 @@ def test_the_run_reports_the_grid_it_rounded_to(tmp_path, dt):
     step = dt / substeps
     counts = [max(1, round(t / step)) for t in travel]
     rounding = max(abs(n * step - t) / t for n, t in zip(counts, travel))
-    with pytest.warns(ShortRunWarning):  # 0.2 s: the grid is what is tested, not the metrics
+    # 0.2 s: the grid is what is tested, not the metrics; Well B keeps its own string under phase 2
+    with pytest.warns(ShortRunWarning), pytest.warns(PhaseNotUsedWarning, match="'aarsnes-shor-well-b'"):
         runs = simulate_and_write(["aarsnes-shor-well-b", "two-dof"], "phase2-smooth", {}, tmp_path,
                                   controller="pi", dt=dt, duration=0.2, plots=False)
     numerics = runs["aarsnes-shor-well-b"][0].config["simulation"]["numerics"]

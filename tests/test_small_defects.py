@@ -148,3 +148,45 @@ def test_a_run_shorter_than_the_metrics_window_says_so_and_records_the_window_us
     series = np.genfromtxt(tmp_path / "two-dof" / "timeseries.csv", delimiter=",", names=True)
     assert written["metrics"]["stick_fraction"] == pytest.approx(np.mean(np.abs(series["omega_bit"]) < 0.01), abs=1e-12)
     assert 0.1 < written["metrics"]["stick_fraction"] < 0.9  # a run that sticks and slips: the fraction tests something
+
+
+def test_a_plant_with_its_own_string_is_told_the_scenarios_phase_does_not_apply(tmp_path):
+    """The paper's scenarios carry a drilling phase (the 500 m or the 2000 m well); Well B, the published
+    models, a plant file and a ROM of them keep their own string under it — their linear part is the same in both
+    phases — and that is now said (a PhaseNotUsedWarning, one ``workbench: warning`` line), where it was silent;
+    the paper's plants and a ROM of them follow the phase and say nothing."""
+    import contextlib
+    import io
+    import warnings
+    from pathlib import Path
+
+    from workbench.cli import main
+    from workbench.runs import PhaseNotUsedWarning, resolve
+
+    def warned(names, scenario, overrides=None, files=()):
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            _, built = resolve(names, scenario, dict(overrides or {}), list(files))
+        return [str(w.message) for w in seen if issubclass(w.category, PhaseNotUsedWarning)], built
+
+    for scenario, depth in (("phase1-smooth", 500), ("phase2-stick-slip", 2000)):
+        messages, _ = warned(["aarsnes-shor-well-b"], scenario)
+        assert len(messages) == 1 and "'aarsnes-shor-well-b' has its own string" in messages[0], messages
+        assert f"phase {scenario[5]} of scenario {scenario!r} (the paper's {depth} m well)" in messages[0]
+    cheng = [warned(["cheng-4dof"], s)[1]["cheng-4dof"].linear_part().A for s in ("phase1-smooth", "phase2-smooth")]
+    assert np.array_equal(cheng[0], cheng[1])  # the phase did not apply: the claim the warning makes
+    paper = [warned(["two-dof"], s)[1]["two-dof"].linear_part().A for s in ("phase1-smooth", "phase2-smooth")]
+    assert not np.array_equal(paper[0], paper[1])  # ... and the paper's plant does follow it
+    assert warned(["two-dof", "multi-dof"], "phase2-smooth", {"n_dof": 20})[0] == []
+    assert warned(["rom"], "phase2-smooth", {"rom.order": 6, "n_dof": 20})[0] == []  # a ROM of the paper's string
+    assert len(warned(["rom"], "phase2-smooth", {"rom.order": 6, "rom.of": "cheng-4dof"})[0]) == 1
+    plant_file = Path(__file__).resolve().parent.parent / "studies" / "plant_files" / "pipe-hwdp-collars.toml"
+    assert "'pipe-hwdp-collars' has its own string" in warned([], "phase2-smooth", files=[plant_file])[0][0]
+    assert warned(["cheng-4dof"], "cheng-stick-slip")[0] == []  # its own scenario has no phase
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        status = main(["simulate", "--plant", "cheng-4dof", "--scenario", "phase2-smooth", "--set", "torque=1e4",
+                       "--duration", "0.2", "--no-plots", "--out", str(tmp_path / "run")])
+    lines = [line for line in err.getvalue().splitlines() if "has its own string" in line]
+    assert status == 0 and len(lines) == 1 and lines[0].startswith("workbench: warning: plant 'cheng-4dof'"), err.getvalue()

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers import build_controller
+from plants import plant_defaults
 from plants.distributed import DistributedPlant
 from plants.drive import DRIVE_KEYS, DriveLimits
 from plants.sources import PlantSource, plant_sources
@@ -24,7 +25,7 @@ from workbench.sim.scenarios import (SCENARIO_KEYS, apply_scenario_overrides, ge
 from workbench.sim.wave_engine import DistributedEngine
 
 __all__ = ["resolve", "split_controller_settings", "split_drive_limits", "split_measurement", "simulate_and_write", "ShortRunWarning",
-           "route_overrides"]
+           "PhaseNotUsedWarning", "route_overrides"]
 
 
 def split_controller_settings(overrides: dict) -> tuple[dict, dict]:
@@ -84,7 +85,17 @@ def resolve(plant_names: list[str], scenario_name: str | None, overrides: dict,
         while label in built:
             label += "'"
         built[label] = source.build(scenario.phase, over)
+        if scenario.phase is not None and not source.takes_phase(over.get("rom.of")):
+            depth = plant_defaults("two-dof", scenario.phase)["string.length"]
+            warnings.warn(f"plant {label!r} has its own string, so the drilling phase {scenario.phase} of scenario "
+                          f"{scenario.name!r} (the paper's {depth:g} m well) does not apply to it, only the scenario's "
+                          "operating point (omega_d, wob, torque)", PhaseNotUsedWarning, stacklevel=2)
     return scenario, built
+
+
+class PhaseNotUsedWarning(UserWarning):
+    """A plant with its own string (a published model, a plant file) runs a scenario of one of the paper's wells:
+    the scenario's operating point applies to it, its drilling phase does not."""
 
 
 def simulate_and_write(
