@@ -178,3 +178,33 @@ def test_soft_controllers_mitigate_on_the_200_dof():
         for name in ("soft-torque", "soft-speed", "z-torque"):
             r = simulate(plant, scenario, build_controller(name, plant, scenario))
             assert metrics.ssi(r) < 0.15 and metrics.stick_fraction(r) == 0.0, (scenario_name, overrides, name)
+
+
+@pytest.mark.timeout(120)
+def test_string_modes_above_the_nyquist_frequency_are_reported_at_their_own_frequency():
+    """Well B's lumped string sampled at 10 ms has 100 modes above the 50 Hz Nyquist frequency (up to 77.2 Hz);
+    soft-speed acts below 1 Hz and leaves them, so the report gives each at the continuous plant's own frequency
+    and damping ratio (the eigenvalues of its linear part; off bottom there is no friction slope), not at its
+    alias below 50 Hz: before, the least damped mode was reported at 49.97 Hz, damping ratio 1.3e-4, where the
+    plant's is 77.2 Hz at 6.9e-5. Measured: frequencies within 2.6e-9 and damping ratios within 4.3e-6 of the
+    plant's (relative); the bounds 1e-7 and 1e-4."""
+    scenario = get_scenario("aarsnes-shor-startup")
+    plant = plants.build_plant("aarsnes-shor-well-b", None)
+    report = stability_report(plant, scenario, build_controller("soft-speed", plant, scenario))
+    lam = np.linalg.eigvals(plant.linear_part().A)
+    fast = lam[lam.imag > np.pi / 0.01]
+    assert report["nyquist_hz"] == 50.0 and report["modes_above_nyquist"] == len(fast) == 100
+    assert report["modes_aliased"] == 0
+    frequency = np.array([m["frequency_hz"] for m in report["torsional_modes"]])
+    damping = np.array([m["damping_ratio"] for m in report["torsional_modes"]])
+    for mode in fast:
+        own, ratio = mode.imag / (2 * np.pi), -mode.real / abs(mode)
+        j = np.argmin(np.abs(frequency - own))
+        assert abs(frequency[j] - own) <= 1e-7 * own and abs(damping[j] - ratio) <= 1e-4 * ratio, (own, ratio)
+    top = fast[np.argmax(fast.imag)]
+    assert report["least_damped_mode_hz"] == pytest.approx(top.imag / (2 * np.pi), rel=1e-7)
+    assert report["least_damping_ratio"] == pytest.approx(-top.real / abs(top), rel=1e-4)
+    # the 2-DOF has no mode above it: nothing unfolded
+    two = plants.build_plant("two-dof", 2)
+    small = stability_report(two, get_scenario("phase2-smooth"), build_controller("pi", two, get_scenario("phase2-smooth")))
+    assert small["modes_above_nyquist"] == 0 and all(m["frequency_hz"] < 50.0 for m in small["torsional_modes"])

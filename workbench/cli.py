@@ -222,7 +222,7 @@ def _cmd_stability(args) -> int:
     gains = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in report["controller"].items()
                       if k != "name")
     print(f"{args.controller} on {report['plant']} at {scenario.name} (omega_D = {scenario.omega_d:g} rad/s, "
-          f"friction slope {report['friction_slope']:.4g} N·m·s/rad)")
+          f"friction slope {report['friction_slope'] + 0.0:.4g} N·m·s/rad)")  # + 0.0: off bottom -0.0 prints 0
     print(f"  gains: {gains}")
     verdict = "STABLE" if report["stable"] else "UNSTABLE"
     print(f"  {verdict}: spectral radius {report['spectral_radius']:.6f} (sample period {report['controller']['dt']} s)")
@@ -230,6 +230,11 @@ def _cmd_stability(args) -> int:
         print(f"  least damped mode: {report['least_damped_mode_hz']:.4g} Hz, damping ratio {report['least_damping_ratio']:.4g}")
     print("  torsional modes (Hz, damping ratio), least damped first: " + ", ".join(
         f"{m['frequency_hz']:.3g} ({m['damping_ratio']:.3g})" for m in report["torsional_modes"][:8]))
+    if report["modes_above_nyquist"]:
+        aliased = report["modes_aliased"]
+        print(f"  {report['modes_above_nyquist']} of the plant's modes lie above the {report['nyquist_hz']:.4g} Hz Nyquist "
+              "frequency of the sample period; shown at their own frequencies"
+              + (f", except {aliased} that the loop moves or that crowd z = 0 (shown at their aliases)" if aliased else ""))
     gm, pm, down = report["gain_margin"], report["phase_margin"], report["gain_margin_down"]
     print(f"  speed loop (broken at the torque command): gain margin {'inf' if gm is None else f'{gm:.3g}'}, "
           f"phase margin {'none (|L| < 1)' if pm is None else f'{pm:.3g} deg'}"

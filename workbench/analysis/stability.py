@@ -5,7 +5,8 @@ state) with the friction slope dT_c/dω there, discretised exactly (ZOH) at the
 controller's period, and closed through the drive's linear gains and the
 controller's matrices. A measurement taken at a sample sees the command held
 since the previous one, so the loop carries that command as a state. Poles are
-reported in the z-plane and as continuous equivalents s = ln(z)/dt [1/s];
+reported in the z-plane and as continuous equivalents s = ln(z)/dt [1/s] (a plant mode above the
+Nyquist frequency that the loop leaves at its own frequency, not its alias: :func:`_unfolded`);
 margins are those of the loop broken at the torque command (the gain margin upward, and downward where
 a loop around an unstable linearisation is stable only above some gain).
 """
@@ -24,7 +25,13 @@ from controllers.nmpc import Nmpc
 from plants.drive import Drive, DriveLimits
 from plants.validation import ConfigError
 
-__all__ = ["closed_loop", "nmpc_closed_loop", "stability_report"]
+__all__ = ["closed_loop", "nmpc_closed_loop", "stability_report", "UNFOLD_DISTANCE", "UNFOLD_MARGIN"]
+
+#: Largest |z − exp(λ·dt)| of a closed-loop pole taken as the image of a plant mode λ above the Nyquist
+#: frequency (the loop moved it that little: at 10 ms, well under 0.02 Hz; the branch is then unambiguous).
+UNFOLD_DISTANCE = 1e-3
+#: ... and it must be this many times nearer that image than the next nearest pole is.
+UNFOLD_MARGIN = 0.1
 
 
 def _zoh(A, B, dt):
@@ -35,15 +42,49 @@ def _zoh(A, B, dt):
     return E[:n, :n], E[:n, n:]
 
 
-def closed_loop(plant, scenario, controller, limits: DriveLimits = DriveLimits()):
-    """(closed-loop discrete StateSpace from ω_ref to the outputs, open loop broken at the torque
-    command as a discrete StateSpace)."""
+def _linearised(plant, scenario):
+    """(linear part, its output names, friction slope dT_c/dω at ω_D [N·m·s/rad], the state matrix with that
+    slope fed back from the bit speed): the plant about the steady sliding state."""
     sys = plant.linear_part()
     names = list(sys.output_labels)
     fr = plant.friction
     slope = fr.sliding_slope(scenario.omega_d, plant.bit_radius, scenario.wob) if scenario.omega_d != 0 else 0.0
     cb = sys.C[names.index("omega_bit")]
-    A = sys.A + np.outer(sys.B[:, 1], cb) * slope
+    return sys, names, slope, sys.A + np.outer(sys.B[:, 1], cb) * slope
+
+
+def _unfolded(z: np.ndarray, dt: float, plant_poles: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """Continuous equivalents s = ln(z)/dt [1/s] of the closed-loop poles ``z``, with the plant's modes above the
+    Nyquist frequency π/dt at their own frequency; and the number of such modes (conjugate pairs) and of those
+    left aliased.
+
+    ln(z)/dt puts every pole below the Nyquist frequency: a string mode above it (sampled at 10 ms, Well B's
+    lumped string has them up to 77 Hz) would be reported at its alias (77.2 Hz at 22.8 Hz), with a damping
+    ratio inflated by the ratio of the two. Every branch ln(z)/dt + i·2πk/dt is an exact equivalent of z (its
+    decay rate is −ln|z|/dt on each); for a pole that is the image exp(λ·dt) of a plant mode λ above the
+    Nyquist frequency, moved by the loop less than :data:`UNFOLD_DISTANCE` and nearer it than any other pole
+    by :data:`UNFOLD_MARGIN`, the branch nearest λ is taken. The others (a mode the loop moves, a heavily
+    damped one among poles crowding z = 0) stay at ln(z)/dt and are counted.
+    """
+    s = np.log(z.astype(complex)) / dt
+    fast = plant_poles[np.abs(plant_poles.imag) > math.pi / dt]
+    free = np.ones(len(z), dtype=bool)
+    for lam in fast:
+        distance = np.where(free, np.abs(z - np.exp(lam * dt)), np.inf)
+        first, second = np.partition(distance, 1)[:2] if len(z) > 1 else (distance[0], np.inf)
+        if first > UNFOLD_DISTANCE or first > UNFOLD_MARGIN * second:
+            continue
+        j = int(np.argmin(distance))
+        free[j] = False
+        s[j] += 2j * math.pi / dt * round((lam.imag - s[j].imag) * dt / (2 * math.pi))
+    pairs = int(np.sum(fast.imag > 0))
+    return s, pairs, pairs - int(np.sum(np.abs(s.imag) > math.pi / dt) // 2)
+
+
+def closed_loop(plant, scenario, controller, limits: DriveLimits = DriveLimits()):
+    """(closed-loop discrete StateSpace from ω_ref to the outputs, open loop broken at the torque
+    command as a discrete StateSpace)."""
+    sys, names, slope, A = _linearised(plant, scenario)
     dt = controller.dt
     Phi, Gam = _zoh(A, sys.B[:, [0]], dt)
     gains = Drive(plant, dt, limits).linear_gains()
@@ -167,11 +208,7 @@ def nmpc_closed_loop(plant, scenario, nmpc: Nmpc, limits: DriveLimits = DriveLim
     slope at ω_D) runs the drive's current loop every ``drive_dt`` with the command held over
     ``dt``. The loop's state is (plant, estimator, last command); margins as for linear controllers.
     """
-    sys = plant.linear_part()
-    names = list(sys.output_labels)
-    cb = sys.C[names.index("omega_bit")]
-    slope = plant.friction.sliding_slope(scenario.omega_d, plant.bit_radius, scenario.wob)
-    A = sys.A + np.outer(sys.B[:, 1], cb) * slope
+    sys, names, slope, A = _linearised(plant, scenario)
     tau, ticks = nmpc.drive_dt, round(nmpc.dt / nmpc.drive_dt)
     Phi, Gam = _zoh(A, sys.B[:, [0]], tau)
     gains = Drive(plant, tau, limits).linear_gains()
@@ -222,7 +259,7 @@ def stability_report(plant, scenario, controller, limits: DriveLimits = DriveLim
     z = np.linalg.eigvals(closed.A)
     z = z[np.argsort(-np.abs(z))]
     finite = np.abs(z) > 1e-12  # z = 0: the loop's one-sample delays, infinitely fast
-    s = np.log(z[finite].astype(complex)) / dt
+    s, above, aliased = _unfolded(z[finite], dt, np.linalg.eigvals(_linearised(plant, scenario)[3]))
     s = s[np.lexsort((-s.imag, -s.real))]
     zeta = -s.real / np.abs(s)
     upper = s.imag > 1e-9
@@ -244,6 +281,9 @@ def stability_report(plant, scenario, controller, limits: DriveLimits = DriveLim
         "least_damping_ratio": least["damping_ratio"] if least else None,
         "least_damped_mode_hz": least["frequency_hz"] if least else None,
         "torsional_modes": modes,
+        "nyquist_hz": 0.5 / dt,
+        "modes_above_nyquist": above,
+        "modes_aliased": aliased,
         "gain_margin": gm,
         "gain_margin_down": gm_down,
         "phase_margin": pm,
