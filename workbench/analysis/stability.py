@@ -6,7 +6,7 @@ controller's period, and closed through the drive's linear gains and the
 controller's matrices. A measurement taken at a sample sees the command held
 since the previous one, so the loop carries that command as a state. Poles are
 reported in the z-plane and as continuous equivalents s = ln(z)/dt [1/s] (a plant mode above the
-Nyquist frequency that the loop leaves at its own frequency, not its alias: :func:`_unfolded`);
+Nyquist frequency that the loop leaves at its own frequency, not its alias);
 margins are those of the loop broken at the torque command (the gain margin upward, and downward where
 a loop around an unstable linearisation is stable only above some gain).
 """
