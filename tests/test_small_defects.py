@@ -184,9 +184,15 @@ def test_a_plant_with_its_own_string_is_told_the_scenarios_phase_does_not_apply(
     assert "'pipe-hwdp-collars' has its own string" in warned([], "phase2-smooth", files=[plant_file])[0][0]
     assert warned(["cheng-4dof"], "cheng-stick-slip")[0] == []  # its own scenario has no phase
 
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        status = main(["simulate", "--plant", "cheng-4dof", "--scenario", "phase2-smooth", "--set", "torque=1e4",
-                       "--duration", "0.2", "--no-plots", "--out", str(tmp_path / "run")])
-    lines = [line for line in err.getvalue().splitlines() if "has its own string" in line]
-    assert status == 0 and len(lines) == 1 and lines[0].startswith("workbench: warning: plant 'cheng-4dof'"), err.getvalue()
+    def cli(duration):
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            status = main(["simulate", "--plant", "cheng-4dof", "--scenario", "phase2-smooth", "--set", "torque=1e4",
+                           "--duration", duration, "--no-plots", "--out", str(tmp_path / "run")])
+        return status, err.getvalue().splitlines()
+
+    status, err = cli("0.2")
+    lines = [line for line in err if "has its own string" in line]
+    assert status == 0 and len(lines) == 1 and lines[0].startswith("workbench: warning: plant 'cheng-4dof'"), err
+    status, err = cli("1e12")  # refused (too long to record) after the plant was built: the error line alone
+    assert status == 2 and len(err) == 1 and err[0].startswith("workbench: error: "), err

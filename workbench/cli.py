@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 import tempfile
@@ -12,7 +13,7 @@ from pathlib import Path
 from controllers import CONTROLLERS
 from plants import PLANTS
 from plants.validation import ConfigError
-from workbench.errors import SimulationError
+from workbench.errors import AfterRunWarning, SimulationError
 from workbench.overrides import parse_assignments, settings_file_overrides
 from workbench.sim.scenarios import SCENARIOS
 
@@ -433,10 +434,13 @@ def command_help(width: int = HELP_WIDTH) -> dict[str, str]:
 _OWN_PACKAGES = ("controllers", "plants", "workbench")
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+def _one_line_warning(message, category, filename, lineno, file=None, line=None, *, held: list) -> None:
     """The workbench's own warnings (a slow prediction model: controllers.nmpc_setup.SlowModelWarning) as one
-    line; any other as Python prints it."""
-    if category.__module__.split(".")[0] in _OWN_PACKAGES:
+    line, an :class:`~workbench.errors.AfterRunWarning` kept in ``held`` for after the command; any other as
+    Python prints it."""
+    if issubclass(category, AfterRunWarning):
+        held.append(f"workbench: warning: {message}")
+    elif category.__module__.split(".")[0] in _OWN_PACKAGES:
         print(f"workbench: warning: {message}", file=sys.stderr)
     else:
         sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
@@ -451,12 +455,14 @@ def main(argv: list[str] | None = None) -> int:
         return int(done.code or 0)
     args.raw = argv[2:] if argv[:2] == ["study", "run"] else argv
     command = args.command + (f" {args.study_command}" if args.command == "study" else "")
+    held: list[str] = []  # AfterRunWarning lines: printed once the command has run, none after a refusal
     try:
         with warnings.catch_warnings():
-            warnings.showwarning = _one_line_warning
+            warnings.showwarning = functools.partial(_one_line_warning, held=held)
             return args.func(args)
     except ConfigError as exc:
         print(f"workbench: error: {exc}", file=sys.stderr)
+        held.clear()
         return 2
     except SimulationError as exc:
         print(f"workbench: simulation failed: {exc}", file=sys.stderr)
@@ -474,6 +480,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"workbench: internal error in {command}: {type(exc).__name__}: {message} "
               "(rerun with --debug for the traceback)", file=sys.stderr)
         return 1
+    finally:
+        for line in held:
+            print(line, file=sys.stderr)
 
 
 if __name__ == "__main__":

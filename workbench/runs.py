@@ -16,7 +16,7 @@ from plants.sources import PlantSource, plant_sources
 from plants.validation import ConfigError, require_integer
 from workbench.analysis.fatigue import damage_rates
 from workbench.analysis.metrics import DEFAULT_WINDOW, SSI_DEFINITION, all_metrics
-from workbench.errors import SimulationInterrupted
+from workbench.errors import AfterRunWarning, SimulationInterrupted
 from workbench.plotting import fatigue_figure, paper_figures, profile_figure
 from workbench.sim.loop import simulate
 from workbench.sim.measurements import NOISY_CHANNELS, MeasurementSpec
@@ -93,7 +93,7 @@ def resolve(plant_names: list[str], scenario_name: str | None, overrides: dict,
     return scenario, built
 
 
-class PhaseNotUsedWarning(UserWarning):
+class PhaseNotUsedWarning(AfterRunWarning):
     """A plant with its own string (a published model, a plant file) runs a scenario of one of the paper's wells:
     the scenario's operating point applies to it, its drilling phase does not."""
 
