@@ -21,8 +21,9 @@ demo: $(STAMP)
 
 # Test files run in TEST_WORKERS processes (pytest-xdist), each file's tests in one of them, so a
 # module's fixtures are built once: on 2 cores the suite took 11 min 15 s against 18 min 48 s in one
-# process with numba's cache warm, and 13 min 58 s – 17 min 05 s on a fresh clone (2026-12-23). Tests that start processes
-# of their own (a study's --jobs 2, Dask) share the cores.
+# process with numba's cache warm, and 13 min 58 s – 17 min 05 s on a fresh clone (2026-12-23); 11 min 40 s – 15 min 11 s
+# once the kernel compiled once per use (2026-12-24). Tests that start processes of their own (a study's --jobs 2, Dask)
+# share the cores.
 TEST_WORKERS ?= 2
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
