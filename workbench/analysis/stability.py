@@ -69,6 +69,7 @@ def _unfolded(z: np.ndarray, dt: float, plant_poles: np.ndarray) -> tuple[np.nda
     s = np.log(z.astype(complex)) / dt
     fast = plant_poles[np.abs(plant_poles.imag) > math.pi / dt]
     free = np.ones(len(z), dtype=bool)
+    unfolded = 0  # plant modes of positive frequency given their own (one of each conjugate pair)
     for lam in fast:
         distance = np.where(free, np.abs(z - np.exp(lam * dt)), np.inf)
         first, second = np.partition(distance, 1)[:2] if len(z) > 1 else (distance[0], np.inf)
@@ -77,8 +78,9 @@ def _unfolded(z: np.ndarray, dt: float, plant_poles: np.ndarray) -> tuple[np.nda
         j = int(np.argmin(distance))
         free[j] = False
         s[j] += 2j * math.pi / dt * round((lam.imag - s[j].imag) * dt / (2 * math.pi))
+        unfolded += int(lam.imag > 0)
     pairs = int(np.sum(fast.imag > 0))
-    return s, pairs, pairs - int(np.sum(np.abs(s.imag) > math.pi / dt) // 2)
+    return s, pairs, pairs - unfolded
 
 
 def closed_loop(plant, scenario, controller, limits: DriveLimits = DriveLimits()):
