@@ -261,7 +261,8 @@ def stability_report(plant, scenario, controller, limits: DriveLimits = DriveLim
     z = np.linalg.eigvals(closed.A)
     z = z[np.argsort(-np.abs(z))]
     finite = np.abs(z) > 1e-12  # z = 0: the loop's one-sample delays, infinitely fast
-    s, above, aliased = _unfolded(z[finite], dt, np.linalg.eigvals(_linearised(plant, scenario)[3]))
+    _, _, slope, A = _linearised(plant, scenario)
+    s, above, aliased = _unfolded(z[finite], dt, np.linalg.eigvals(A))
     s = s[np.lexsort((-s.imag, -s.real))]
     zeta = -s.real / np.abs(s)
     upper = s.imag > 1e-9
@@ -275,7 +276,7 @@ def stability_report(plant, scenario, controller, limits: DriveLimits = DriveLim
         "controller": controller.config(),
         "scenario": scenario.name,
         "omega_d": scenario.omega_d,
-        "friction_slope": plant.friction.sliding_slope(scenario.omega_d, plant.bit_radius, scenario.wob),
+        "friction_slope": slope,
         "poles": [[float(v.real), float(v.imag)] for v in s],
         "poles_z": [[float(v.real), float(v.imag)] for v in z],
         "stable": stable,
