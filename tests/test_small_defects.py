@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import plants
+from plants.validation import ConfigError
 from workbench.sim.measurements import Measurements, MeasurementSpec
 from workbench.sim.scenarios import get_scenario
 
@@ -196,3 +197,24 @@ def test_a_plant_with_its_own_string_is_told_the_scenarios_phase_does_not_apply(
     assert status == 0 and len(lines) == 1 and lines[0].startswith("workbench: warning: plant 'cheng-4dof'"), err
     status, err = cli("1e12")  # refused (too long to record) after the plant was built: the error line alone
     assert status == 2 and len(err) == 1 and err[0].startswith("workbench: error: "), err
+
+
+@pytest.mark.parametrize("first, second", [("wob_kN=80", "wob=50000"), ("omega_rpm=60", "omega_d=5"),
+                                           ("torque_kNm=8", "torque=9000")])
+def test_two_keys_of_one_scenario_setting_are_refused_not_one_dropped(tmp_path, first, second):
+    """`--set wob_kN=80 --set wob=50000` ran at 50 kN, the 80 kN typed first lost without a word."""
+    from workbench.overrides import parse_assignments
+    from workbench.sim.scenarios import apply_scenario_overrides
+
+    (a, va), (b, vb) = (item.split("=") for item in (first, second))
+    both = parse_assignments([first, second])
+    with pytest.raises(ConfigError, match=f"{a} = {va} and {b} = {vb}: both set the scenario's "):
+        apply_scenario_overrides(get_scenario("phase2-stick-slip"), both)
+    for one in ({a: both[a]}, {b: both[b]}):  # either alone is taken
+        assert apply_scenario_overrides(get_scenario("phase2-stick-slip"), one) != get_scenario("phase2-stick-slip")
+    proc = subprocess.run([sys.executable, "-m", "workbench", "simulate", "--plant", "two-dof", "--scenario",
+                           "phase2-stick-slip", "--set", first, "--set", second, "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=120)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and f"{a} = {va} and {b} = {vb}" in lines[0], proc.stderr
+    assert not (tmp_path / "out").exists()

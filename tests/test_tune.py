@@ -229,7 +229,25 @@ BAD = [
     ('controller = "soft-speed"', 'controller = "open-loop"', "controller = 'open-loop': expected one of"),
     ('seed = 0', 'seed = 0\nmethod = "cmaes"', "optimiser.method = 'cmaes' searches one objective"),
     ('trials = 12', 'trials = 0', "optimiser.trials = 0: expected an integer >= 1"),
+    ('wob_kN = { distribution = "uniform", low = 40, high = 70 }',
+     'wob = { distribution = "uniform", low = 4e4, high = 7e4 }\n[grid]\nwob_kN = [50]',
+     "uncertainty.parameters.wob: sets the scenario's wob, as grid.wob_kN does"),
+    ('[constraints]', '[verification]\ngrid = { wob_kN = [40, 60], wob = [5e4] }\n[constraints]',
+     "verification.grid.wob: sets the scenario's wob, as verification.grid.wob_kN does"),
 ]
+
+
+def test_a_map_axis_replaces_the_uncertain_key_that_sets_the_same_value(tmp_path):
+    """The verification map over wob (N) leaves out the uncertain wob_kN, as it leaves out a key of its own name:
+    the verification study then samples only the friction at each of the map's WOBs."""
+    from workbench.tune.outputs import verification_toml
+
+    spec = tune.load(_write(tmp_path, TUNING.replace("[constraints]", "[verification]\ngrid = { wob = [4e4, 6e4] }\n"
+                                                     "[constraints]")))
+    path = tmp_path / "verification.toml"
+    path.write_text(verification_toml(spec, {"k": 3.0, "f_t": 0.3}))
+    verification = study.load(path)
+    assert verification.uncertainty.keys == ("friction.mu_static",) and verification.grid == (("wob", (4e4, 6e4)),)
 
 
 @pytest.mark.timeout(120)

@@ -159,7 +159,22 @@ def test_a_sampled_key_that_no_plant_has_is_refused_naming_the_table(tmp_path):
     with pytest.raises(ConfigError, match=r"uncertainty\.parameters\.bit\.mystery: not a scenario key"):
         study.plan(study.load(path))
     path.write_text(STUDY.replace("omega_rpm = [120]", "omega_rpm = [120]\nwob_kN = [60]"))
-    with pytest.raises(ConfigError, match="also a grid key"):
+    with pytest.raises(ConfigError, match=r"uncertainty\.parameters\.wob_kN: also grid\.wob_kN"):
+        study.load(path)
+
+
+@pytest.mark.parametrize("grid, uncertain, message", [
+    ("wob = [60e3]", None, r"uncertainty\.parameters\.wob_kN: sets the scenario's wob, as grid\.wob does"),
+    ("omega_d = [12.0]", None, r"grid\.omega_d: sets the scenario's omega_d, as grid\.omega_rpm does"),
+    (None, 'wob = { distribution = "uniform", low = 4e4, high = 1.2e5 }',
+     r"uncertainty\.parameters\.wob: sets the scenario's wob, as uncertainty\.parameters\.wob_kN does"),
+])
+def test_two_axes_that_set_one_scenario_value_are_refused_naming_both(tmp_path, grid, uncertain, message):
+    """A grid's wob and an uncertain wob_kN both set the weight on bit: one would silently override the other."""
+    text = STUDY.replace("omega_rpm = [120]", f"omega_rpm = [120]\n{grid}") if grid else STUDY
+    path = tmp_path / "two.toml"
+    path.write_text(text + (uncertain + "\n" if uncertain else ""))
+    with pytest.raises(ConfigError, match=message):
         study.load(path)
 
 

@@ -14,8 +14,8 @@ from dataclasses import asdict, dataclass, replace
 from plants.equilibria import equilibria
 from plants.validation import ConfigError, read_toml, require_finite, require_nonnegative, require_positive
 
-__all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "get_scenario", "SCENARIO_KEYS", "apply_scenario_overrides", "RPM",
-           "with_reference_speed", "setpoint"]
+__all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "get_scenario", "SCENARIO_KEYS", "apply_scenario_overrides",
+           "setting_of", "same_field", "RPM", "with_reference_speed", "setpoint"]
 
 #: One revolution per minute in rad/s.
 RPM = 2.0 * math.pi / 60.0
@@ -136,8 +136,30 @@ def get_scenario(name: str) -> Scenario:
         raise ConfigError(f"scenario = {name!r}: unknown; expected one of {', '.join(SCENARIOS)}") from None
 
 
+def setting_of(key: str) -> str:
+    """What override ``key`` sets: the scenario's field for a scenario key (``wob`` for ``wob`` and ``wob_kN``),
+    else the key itself (a plant parameter)."""
+    return SCENARIO_KEYS[key][0] if key in SCENARIO_KEYS else key
+
+
+def same_field(keys) -> tuple[str, str] | None:
+    """The first two of ``keys`` that set one thing in different units (``wob`` and ``wob_kN``, ``omega_d`` and
+    ``omega_rpm``, ``torque`` and ``torque_kNm``), or None."""
+    seen = {}
+    for key in keys:
+        if seen.get(setting_of(key), key) != key:
+            return seen[setting_of(key)], key
+        seen[setting_of(key)] = key
+    return None
+
+
 def apply_scenario_overrides(scenario: Scenario, overrides: dict) -> Scenario:
-    """Return ``scenario`` with the scenario keys of ``overrides`` applied (field units converted)."""
+    """Return ``scenario`` with the scenario keys of ``overrides`` applied (field units converted); two keys
+    of one field (``wob`` and ``wob_kN``) are a :class:`~plants.validation.ConfigError`, not one of them lost."""
+    if (pair := same_field(overrides)) is not None:
+        a, b = pair
+        raise ConfigError(f"{a} = {overrides[a]!r} and {b} = {overrides[b]!r}: both set the scenario's "
+                          f"{SCENARIO_KEYS[a][0]}; expected one of them")
     changes = {}
     for key, value in overrides.items():
         field, scale = SCENARIO_KEYS[key]
@@ -188,9 +210,8 @@ def load_scenario_file(path) -> Scenario:
     for key in table:
         if key not in _FILE_KEYS:
             raise ConfigError(f"{path}: unknown key {key!r}; allowed: {', '.join(_FILE_KEYS)}")
-    for pair in (("omega_d", "omega_rpm"), ("wob", "wob_kN"), ("torque", "torque_kNm")):
-        if all(k in table for k in pair):
-            raise ConfigError(f"{path}: expected {pair[0]} or {pair[1]}, not both")
+    if (pair := same_field(table)) is not None:
+        raise ConfigError(f"{path}: expected {pair[0]} or {pair[1]}, not both")
     has_torque = "torque" in table or "torque_kNm" in table
     for pair in (("omega_d", "omega_rpm"), ("wob", "wob_kN")):
         if pair[0] == "omega_d" and has_torque:

@@ -47,10 +47,11 @@ from controllers import CONTROLLERS
 from plants.validation import ConfigError, check_keys, read_toml, require_positive
 from workbench.analysis.metrics import DEFAULT_WINDOW
 from workbench.analysis.verdict import Thresholds
+from workbench.sim.scenarios import setting_of
 from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
 __all__ = ["PlantEntry", "ControllerEntry", "StudySpec", "load_study", "parse_plant", "parse_scenario", "parse_grid",
-           "parse_thresholds", "parse_durations"]
+           "parse_thresholds", "parse_durations", "check_axes"]
 
 _TOP = ("name", "description", "duration", "window", "reference", "scenarios", "plants", "controllers", "grid",
         "verdict", "uncertainty")
@@ -176,6 +177,22 @@ def parse_grid(path: Path, table, where: str = "grid") -> tuple:
     return tuple(out)
 
 
+def check_axes(path: Path, grid: tuple, uncertainty: Uncertainty | None, where: str = "grid") -> None:
+    """Refuse two axes of the cases that set one thing, where one would override the other: a key both on the
+    grid (table ``where``) and uncertain, or two keys of one scenario field in different units (``wob_kN`` and
+    ``wob``)."""
+    axes = [(f"{where}.{k}", k) for k, _ in grid]
+    axes += [(f"uncertainty.parameters.{k}", k) for k in (uncertainty.keys if uncertainty is not None else ())]
+    named = {}
+    for axis, key in axes:
+        if (other := named.get(setting_of(key))) is not None:
+            if other[1] == key:
+                raise ConfigError(f"{path}: {axis}: also {other[0]}; expected each key in one of grid and uncertainty")
+            raise ConfigError(f"{path}: {axis}: sets the scenario's {setting_of(key)}, as {other[0]} does; "
+                              "expected one of them")
+        named[setting_of(key)] = (axis, key)
+
+
 def parse_durations(path: Path, table: dict, duration: float, window: float) -> tuple[float, float]:
     """The file's ``duration`` and ``window`` [s] (defaults given), each > 0, the window no longer than a run."""
     try:
@@ -220,9 +237,7 @@ def load_study(path) -> StudySpec:
         raise ConfigError(f"{path}: reference = {reference!r}: not a plant label; expected one of {', '.join(labels)}")
     grid = parse_grid(path, table.get("grid", {}))
     uncertainty = parse_uncertainty(path, table["uncertainty"]) if "uncertainty" in table else None
-    if uncertainty is not None and (both := sorted(set(uncertainty.keys) & {k for k, _ in grid})):
-        raise ConfigError(f"{path}: uncertainty.parameters.{both[0]}: also a grid key; expected each key in one of "
-                          "grid and uncertainty")
+    check_axes(path, grid, uncertainty)
     return StudySpec(str(path), str(table["name"]), str(table.get("description", "")), plants, controllers,
                      scenarios, grid, duration, window, reference or "",
                      parse_thresholds(path, table.get("verdict", {})), uncertainty)

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.sim.scenarios import setting_of
 from workbench.study.spec import PlantEntry
 from workbench.tune.search import pareto
 from workbench.tune.spec import TuneSpec
@@ -150,7 +151,7 @@ def _plant_table(p: PlantEntry) -> list[str]:
 def verification_toml(spec: TuneSpec, settings: dict) -> str:
     """A study file: the default and the tuned controller (both built on the first design plant) on every design
     and verification plant, in the tuning's scenarios, over the verification map (default: the design grid) with
-    the design uncertainty (its keys that are map axes left out; ``verification.samples`` samples)."""
+    the design uncertainty (its keys that set what a map axis sets left out; ``verification.samples`` samples)."""
     name = spec.controller
     grid = spec.map_grid or spec.grid
     lines = [f"name = {toml_value(spec.name + '-verification')}",
@@ -167,7 +168,8 @@ def verification_toml(spec: TuneSpec, settings: dict) -> str:
     if grid:
         lines += ["[grid]"] + [f"{toml_value(k)} = {toml_value(list(v))}" for k, v in grid] + [""]
     u = spec.uncertainty
-    kept = [p for p in u.parameters if p.key not in {k for k, _ in grid}] if u is not None else []
+    axes = {setting_of(k) for k, _ in grid}
+    kept = [p for p in u.parameters if setting_of(p.key) not in axes] if u is not None else []
     if kept:
         lines += ["[uncertainty]", f"samples = {spec.map_samples or u.samples}", f"seed = {u.seed}",
                   f"design = {toml_value(u.design)}", "", "[uncertainty.parameters]"]

@@ -58,7 +58,7 @@ from pathlib import Path
 from controllers import CONTROLLERS
 from plants.validation import ConfigError, check_keys, read_toml, require_finite, require_integer, require_positive
 from workbench.analysis.verdict import Thresholds
-from workbench.study.spec import (PlantEntry, parse_durations, parse_grid, parse_plant, parse_scenario,
+from workbench.study.spec import (PlantEntry, check_axes, parse_durations, parse_grid, parse_plant, parse_scenario,
                                   parse_thresholds)
 from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
@@ -286,10 +286,9 @@ def load_tuning(path) -> TuneSpec:
     duration, window = parse_durations(path, table, 60.0, 30.0)
     grid = parse_grid(path, table.get("grid", {}))
     uncertainty = parse_uncertainty(path, table["uncertainty"]) if "uncertainty" in table else None
-    if uncertainty is not None and (both := sorted(set(uncertainty.keys) & {k for k, _ in grid})):
-        raise ConfigError(f"{path}: uncertainty.parameters.{both[0]}: also a grid key; expected each key in one of "
-                          "grid and uncertainty")
+    check_axes(path, grid, uncertainty)
     map_grid, map_samples = _verification(path, table.get("verification", {}))
+    check_axes(path, map_grid, None, "verification.grid")  # (its axes replace the uncertain keys they set)
     if map_samples is not None and uncertainty is None:
         raise ConfigError(f"{path}: verification.samples: there is no [uncertainty] table to sample")
     optimiser, objective = _optimiser(path, table.get("optimiser", {})), _objective(path, table.get("objective", {}), uncertainty)
