@@ -86,6 +86,14 @@ def _assemble(name, dt, kp, ki, torque_limit, gains, Ac=None, Bc=None, Cc=None, 
                             np.concatenate([[0.0], Cc]), Dc, correction_limit)
 
 
+def _either(a: str, value_a, b: str, value_b, sets: str) -> None:
+    """Refuse settings ``a`` and ``b`` given together where both set one gain (``sets`` says which): one would
+    be dropped without a word."""
+    if value_a is not None and value_b is not None:
+        raise ConfigError(f"controller.{a} = {value_a!r} and controller.{b} = {value_b!r}: both set {sets}; "
+                          "expected one of them")
+
+
 def _check(dt, torque_limit, **gains):
     require_positive("controller.dt", dt)
     require_positive("controller.torque_limit", torque_limit)
@@ -96,21 +104,35 @@ def _check(dt, torque_limit, **gains):
 def build_pi(plant, dt=0.01, kp=None, ki=None, torque_limit=DriveLimits.torque_limit, impedance=None) -> LinearController:
     """Stiff PI speed control: K_p = 50·Z (capped at J_td·π/(4·dt), so that the speed loop's crossover stays below a quarter of the Nyquist frequency of the sample period dt [s]), K_i = 5·J_td unless given."""
     require_positive("controller.dt", dt)
+    _either("impedance", impedance, "kp", kp, "K_p (K_p = 50·Z)")
     kp, rule = _stiff_kp(plant, dt, _impedance(plant, impedance)) if kp is None else (kp, "given")
     ki = 5.0 * plant.top_drive.inertia if ki is None else ki
     _check(dt, torque_limit, kp=kp, ki=ki)
     return _assemble("pi", dt, kp, ki, torque_limit, {"kp": kp, "ki": ki, "kp_rule": rule})
 
 
-def build_soft_speed(plant, dt=0.01, k=4.0, f_t=None, kp=None, ki=None, j_comp=0.0, torque_limit=DriveLimits.torque_limit,
+def build_soft_speed(plant, dt=0.01, k=None, f_t=None, kp=None, ki=None, j_comp=0.0, torque_limit=DriveLimits.torque_limit,
                      impedance=None) -> LinearController:
-    """Tuned PI: K_p = k·Z [N·m·s/rad], K_i = (2π·f_t)²·J_td [N·m/rad], f_t [Hz] the first torsional frequency (top
-    held); inertia compensation J_comp [kg·m²]; sample period ``dt`` [s], ``torque_limit`` [N·m]."""
-    _check(dt, torque_limit, k=k, j_comp=j_comp)
-    f_t = _first_frequency(plant) if f_t is None else require_positive("controller.f_t", f_t)
-    kp = k * _impedance(plant, impedance) if kp is None else kp
-    ki = (2 * math.pi * f_t) ** 2 * plant.top_drive.inertia if ki is None else ki
-    _check(dt, torque_limit, kp=kp, ki=ki)
+    """Tuned PI: K_p = k·Z [N·m·s/rad] (k = 4 unless given), K_i = (2π·f_t)²·J_td [N·m/rad], f_t [Hz] the first
+    torsional frequency (top held) unless given; or K_p = ``kp``, K_i = ``ki`` given (the config's k and f_t are
+    then their equivalents: kp/Z, or None without a Z, and √(ki/J_td)/2π); inertia compensation J_comp [kg·m²];
+    sample period ``dt`` [s], ``torque_limit`` [N·m]."""
+    _either("k", k, "kp", kp, "K_p (K_p = k·Z)")
+    _either("impedance", impedance, "kp", kp, "K_p (K_p = k·Z)")
+    _either("f_t", f_t, "ki", ki, "K_i (K_i = (2π·f_t)²·J_td)")
+    j_td = plant.top_drive.inertia
+    if kp is None:
+        k = 4.0 if k is None else k
+        _check(dt, torque_limit, k=k, j_comp=j_comp)
+        kp = k * _impedance(plant, impedance)
+    if ki is None:
+        f_t = _first_frequency(plant) if f_t is None else require_positive("controller.f_t", f_t)
+        ki = (2 * math.pi * f_t) ** 2 * j_td
+    _check(dt, torque_limit, kp=kp, ki=ki, j_comp=j_comp)
+    if k is None:  # (kp given: its rule's equivalents)
+        k = None if plant.impedance is None else kp / plant.impedance
+    if f_t is None:
+        f_t = math.sqrt(ki / j_td) / (2 * math.pi)
     # f = J_comp·(ω_td − ω_prev)/dt, state ω_prev.
     Ac, Bc = np.zeros((1, 1)), np.array([[0.0, 1.0, 0.0, 0.0]])
     Cf, Df = np.array([-j_comp / dt]), np.array([0.0, j_comp / dt, 0.0, 0.0])
@@ -133,7 +155,10 @@ def build_soft_torque(plant, dt=0.01, z_st=None, tau_hp=None, kp=None, ki=None, 
     one case of twelve and 4·Z none (README, "Controllers").
     """
     require_positive("controller.dt", dt)
-    z = _impedance(plant, impedance)
+    if z_st is not None and kp is not None and impedance is not None:
+        raise ConfigError(f"controller.impedance = {impedance!r}: not used, as controller.z_st and controller.kp are "
+                          "given (Z sets only their rules, Z_st = 4·Z and K_p = 50·Z); expected at most two of them")
+    z = _impedance(plant, impedance) if z_st is None or kp is None else None
     z_st = 4.0 * z if z_st is None else require_positive("controller.z_st", z_st)
     tau_hp = 10.0 / (2 * math.pi * _first_frequency(plant)) if tau_hp is None else require_positive("controller.tau_hp", tau_hp)
     kp, rule = _stiff_kp(plant, dt, z) if kp is None else (kp, "given")

@@ -218,3 +218,42 @@ def test_two_keys_of_one_scenario_setting_are_refused_not_one_dropped(tmp_path, 
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and f"{a} = {va} and {b} = {vb}" in lines[0], proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name, settings, named", [
+    ("soft-speed", {"k": 6.0, "kp": 2e3}, "controller.k = 6.0 and controller.kp = 2000.0: both set K_p"),
+    ("soft-speed", {"f_t": 0.3, "ki": 1e3}, "controller.f_t = 0.3 and controller.ki = 1000.0: both set K_i"),
+    ("soft-speed", {"impedance": 500.0, "kp": 2e3}, "controller.impedance = 500.0 and controller.kp = 2000.0"),
+    ("pi", {"impedance": 500.0, "kp": 2e3}, "controller.impedance = 500.0 and controller.kp = 2000.0"),
+    ("soft-torque", {"impedance": 500.0, "kp": 2e3, "z_st": 1e3}, "controller.impedance = 500.0: not used"),
+])
+def test_two_settings_of_one_gain_are_refused_not_one_dropped(name, settings, named):
+    """`--set controller.k=6 --set controller.kp=2000` ran K_p = 2000 and reported k = 4 (the rule's default)."""
+    from controllers import build_controller
+
+    scenario = get_scenario("phase2-stick-slip")
+    plant = plants.build_plant("two-dof", 2)
+    with pytest.raises(ConfigError, match=named.replace("(", r"\(").replace(".", r"\.")):
+        build_controller(name, plant, scenario, settings)
+    for key in settings:  # each alone is taken
+        build_controller(name, plant, scenario, {key: settings[key]})
+
+
+def test_soft_speed_with_its_gains_given_reports_the_rules_equivalents():
+    """Given K_p and K_i, the config's k and f_t are the rule's values that give them: built again from that
+    k and f_t, the law is the same (K_p = k·Z, K_i = (2π·f_t)²·J_td)."""
+    from controllers import build_controller
+
+    scenario = get_scenario("phase2-stick-slip")
+    plant = plants.build_plant("two-dof", 2)
+    given = build_controller("soft-speed", plant, scenario, {"kp": 2e3, "ki": 1.5e3}).config()
+    assert given["kp"] == 2e3 and given["ki"] == 1.5e3
+    again = build_controller("soft-speed", plant, scenario, {"k": given["k"], "f_t": given["f_t"]}).config()
+    assert again["kp"] == pytest.approx(2e3, rel=1e-12) and again["ki"] == pytest.approx(1.5e3, rel=1e-12)
+    assert build_controller("soft-speed", plant, scenario, {}).config()["k"] == 4.0  # the rule's default
+    torque_driven = plants.build_plant("navarro-lopez-2dof", None)  # no pipe, no Z: k has no equivalent
+    assert build_controller("soft-speed", torque_driven, get_scenario("navarro-lopez-smooth"),
+                            {"kp": 2e3}).config()["k"] is None
+    # soft-torque with Z_st and K_p given uses no Z: it builds on a plant without one (it was refused)
+    assert build_controller("soft-torque", torque_driven, get_scenario("navarro-lopez-smooth"),
+                            {"z_st": 1e3, "kp": 2e3}).config()["z_st"] == 1e3
