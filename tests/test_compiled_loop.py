@@ -29,6 +29,8 @@ LINEAR = ("pi", "soft-speed", "soft-torque", "z-torque")
 SIGNALS = ("omega_bit", "omega_td", "torque_surface", "torque_td", "current", "voltage", "torque_friction", "stuck")
 NOISY = MeasurementSpec(noise={"omega_bit_mwd": 0.3, "omega_td": 0.05, "torque_surface": 300.0, "torque_td": 100.0,
                                "current": 2.0}, seed=7, mwd_period=0.5, mwd_delay=1.0)
+#: NOISY without the motor current, which a torque top drive does not have (refused there).
+NO_CURRENT = replace(NOISY, noise={k: v for k, v in NOISY.noise.items() if k != "current"})
 SCENARIO = replace(get_scenario("phase2-stick-slip"), duration=20.0)
 
 
@@ -101,7 +103,7 @@ def test_torque_source_states_initial_state_and_time_varying_reference():
     for name in LINEAR:
         controller = build_controller(name, plant, SCENARIO, {})
         runs = [simulate(plant, SCENARIO, controller, initial_state=x0, record_states=True, reference=ramp,
-                         measurement=NOISY, loop=loop) for loop in ("python", "compiled")]
+                         measurement=NO_CURRENT, loop=loop) for loop in ("python", "compiled")]
         _assert_same(*runs)
         assert np.array_equal(runs[0].states, runs[1].states)
 

@@ -51,3 +51,41 @@ def test_nmpc_with_ekf_noise_and_delayed_mwd_still_mitigates(tmp_path):
     assert record["metrics"]["ssi"] < 0.05 and record["metrics"]["stick_fraction"] == 0.0
     assert record["metrics"]["estimator_rms_omega_bit"] < 0.5
     assert record["config"]["measurement"]["mwd_period"] == 0.5
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("plants, controller, extra, message", [
+    ("two-dof", "open-loop", ["drive.voltage_limit=500"], "--set drive.voltage_limit: the open-loop drive applies"),
+    ("two-dof", "soft-speed", ["measurement.mwd_delay=0.5"], "measurement.mwd_delay = 0.5: there is no MWD channel"),
+    ("two-dof", "soft-speed", ["measurement.noise.omega_bit_mwd=0.1"],
+     "measurement.noise.omega_bit_mwd = 0.1: there is no MWD channel"),
+    ("two-dof,navarro-lopez-2dof", "soft-speed", ["measurement.noise.current=1", "controller.kp=2000"],
+     "measurement.noise.current: plant 'navarro-lopez-2dof' has no motor current"),
+])
+def test_a_rig_setting_the_run_would_not_use_is_refused_before_any_run(tmp_path, capsys, plants, controller, extra,
+                                                                       message):
+    """Each of these ran without a word and without its setting: the open loop's constant 561.6 V under a 500 V
+    limit, an MWD delay or MWD noise with no MWD channel, current noise on a torque-source top drive (after the
+    first plant's run was written)."""
+    argv = ["simulate", "--plant", plants, "--scenario", "phase2-smooth", "--controller", controller,
+            "--duration", "2", "--out", str(tmp_path / "out"), "--no-plots"]
+    assert main(argv + [a for item in extra for a in ("--set", item)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], lines
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.timeout(120)
+def test_simulate_refuses_drive_limits_or_measurements_for_a_constant_command():
+    import plants
+    from plants.drive import DriveLimits
+    from plants.validation import ConfigError
+    from workbench.sim.loop import simulate
+    from workbench.sim.measurements import MeasurementSpec
+    from workbench.sim.scenarios import get_scenario
+
+    scenario = get_scenario("phase2-smooth")
+    plant = plants.build_plant("two-dof", scenario.phase)
+    for given in ({"drive_limits": DriveLimits(voltage_limit=500.0)}, {"measurement": MeasurementSpec(seed=3)}):
+        with pytest.raises(ConfigError, match=f"{next(iter(given))}: the open-loop controller's constant command"):
+            simulate(plant, scenario, duration=0.1, **given)

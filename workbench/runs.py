@@ -131,13 +131,16 @@ def simulate_and_write(
     Returns {plant name: (SimResult, metrics dict)}.
     """
     settings, overrides = split_controller_settings(overrides)
+    rig_keys = [k for k in overrides if k.startswith(("drive.", "measurement."))]
     limits, overrides = split_drive_limits(overrides)
-    measurement, rest = split_measurement(overrides)
-    if measurement is not None and controller == "open-loop":
-        first = next(k for k in overrides if k.startswith("measurement."))
-        raise ConfigError(f"--set {first}: the open-loop drive measures nothing; expected a closed-loop --controller")
-    overrides = rest
+    measurement, overrides = split_measurement(overrides)
+    if controller == "open-loop" and rig_keys:
+        why = ("measures nothing" if rig_keys[0].startswith("measurement.")
+               else "applies its constant command without the drive or its limits")
+        raise ConfigError(f"--set {rig_keys[0]}: the open-loop drive {why}; expected a closed-loop --controller")
     scenario, plants = resolve(plant_names, scenario_name, overrides, plant_files, scenario_file)
+    for plant in plants.values() if measurement is not None else ():
+        measurement.check_plant(plant)  # (before the first run: simulate checks it again)
     scenarios = {name: with_reference_speed(plant, scenario) for name, plant in plants.items()}
     controllers = {name: build_controller(controller, plant, scenarios[name], settings)
                    for name, plant in plants.items()}
@@ -154,7 +157,8 @@ def simulate_and_write(
         interrupted = None
         try:
             result = simulate(plant, scenarios[name], controllers[name], dt=dt, record_interval=record_interval,
-                              duration=duration, drive_limits=limits, measurement=measurement, engine=engine)
+                              duration=duration, drive_limits=None if controller == "open-loop" else limits, measurement=measurement,
+                              engine=engine)
         except SimulationInterrupted as stop:  # Ctrl-C: this plant's run so far is written, then the stop goes on
             result, interrupted = stop.result, stop
         window = _window(result.config["simulation"]["duration"])

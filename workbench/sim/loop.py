@@ -110,6 +110,12 @@ def simulate(
     require_memory(f"duration = {duration:g} s recorded every {rec_every * dt:g} s ({n_records} samples)",
                    16.0 * n_records * columns)  # the records and their copy into the result
     rig = None
+    if not controller.commands_torque and (drive_limits is not None or measurement is not None):
+        given = "drive_limits" if drive_limits is not None else "measurement"
+        raise ConfigError(f"{given}: the {controller.config()['name']} controller's constant command runs without the "
+                          "drive and sees no measurements; expected a controller that commands torque")
+    if measurement is not None:
+        measurement.check_plant(plant)
     if controller.commands_torque:
         limits = replace(drive_limits or DriveLimits(), torque_limit=controller.torque_limit)
         _check_assumed_drive(controller, limits)
