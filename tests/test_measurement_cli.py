@@ -56,6 +56,7 @@ def test_nmpc_with_ekf_noise_and_delayed_mwd_still_mitigates(tmp_path):
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("plants, controller, extra, message", [
     ("two-dof", "open-loop", ["drive.voltage_limit=500"], "--set drive.voltage_limit: the open-loop drive applies"),
+    ("two-dof", "open-loop", ["setpoint_filter=2"], "setpoint_filter = 2.0: the open-loop controller's command is constant"),
     ("two-dof", "soft-speed", ["measurement.mwd_delay=0.5"], "measurement.mwd_delay = 0.5: there is no MWD channel"),
     ("two-dof", "soft-speed", ["measurement.noise.omega_bit_mwd=0.1"],
      "measurement.noise.omega_bit_mwd = 0.1: there is no MWD channel"),
@@ -65,7 +66,7 @@ def test_nmpc_with_ekf_noise_and_delayed_mwd_still_mitigates(tmp_path):
 def test_a_rig_setting_the_run_would_not_use_is_refused_before_any_run(tmp_path, capsys, plants, controller, extra,
                                                                        message):
     """Each of these ran without a word and without its setting: the open loop's constant 561.6 V under a 500 V
-    limit, an MWD delay or MWD noise with no MWD channel, current noise on a torque-source top drive (after the
+    limit or from t = 0 through a set-point filter, an MWD delay or MWD noise with no MWD channel, current noise on a torque-source top drive (after the
     first plant's run was written)."""
     argv = ["simulate", "--plant", plants, "--scenario", "phase2-smooth", "--controller", controller,
             "--duration", "2", "--out", str(tmp_path / "out"), "--no-plots"]
@@ -76,16 +77,19 @@ def test_a_rig_setting_the_run_would_not_use_is_refused_before_any_run(tmp_path,
 
 
 @pytest.mark.timeout(120)
-def test_simulate_refuses_drive_limits_or_measurements_for_a_constant_command():
+def test_simulate_refuses_what_a_constant_command_would_not_use():
     import plants
     from plants.drive import DriveLimits
     from plants.validation import ConfigError
     from workbench.sim.loop import simulate
     from workbench.sim.measurements import MeasurementSpec
-    from workbench.sim.scenarios import get_scenario
+    from workbench.sim.scenarios import apply_scenario_overrides, get_scenario
 
     scenario = get_scenario("phase2-smooth")
     plant = plants.build_plant("two-dof", scenario.phase)
-    for given in ({"drive_limits": DriveLimits(voltage_limit=500.0)}, {"measurement": MeasurementSpec(seed=3)}):
+    for given in ({"drive_limits": DriveLimits(voltage_limit=500.0)}, {"measurement": MeasurementSpec(seed=3)},
+                  {"reference": lambda t: 0.5 * t}):
         with pytest.raises(ConfigError, match=f"{next(iter(given))}: the open-loop controller's constant command"):
             simulate(plant, scenario, duration=0.1, **given)
+    with pytest.raises(ConfigError, match="setpoint_ramp = 5.0: the open-loop controller's command is constant"):
+        simulate(plant, apply_scenario_overrides(scenario, {"setpoint_ramp": 5.0}), duration=0.1)

@@ -80,7 +80,7 @@ def simulate(
     if loop not in LOOPS:
         raise ConfigError(f"loop = {loop!r}: expected one of {', '.join(LOOPS)}")
     scenario = with_reference_speed(plant, scenario)
-    reference = reference or setpoint(scenario)
+    given_reference, reference = reference, reference or setpoint(scenario)
     require_positive("dt", dt)
     require_positive("record_interval", record_interval)
     duration = scenario.duration if duration is None else require_positive("duration", duration)
@@ -110,10 +110,9 @@ def simulate(
     require_memory(f"duration = {duration:g} s recorded every {rec_every * dt:g} s ({n_records} samples)",
                    16.0 * n_records * columns)  # the records and their copy into the result
     rig = None
-    if not controller.commands_torque and (drive_limits is not None or measurement is not None):
-        given = "drive_limits" if drive_limits is not None else "measurement"
-        raise ConfigError(f"{given}: the {controller.config()['name']} controller's constant command runs without the "
-                          "drive and sees no measurements; expected a controller that commands torque")
+    if not controller.commands_torque:
+        _constant_command_check(controller, scenario, drive_limits=drive_limits, measurement=measurement,
+                                reference=given_reference)
     if measurement is not None:
         measurement.check_plant(plant)
     if controller.commands_torque:
@@ -136,6 +135,20 @@ def simulate(
                       *_until(done * dt, kept, *run))
     partial.config["simulation"]["interrupted_of"] = n_steps * dt
     raise SimulationInterrupted(partial)
+
+
+def _constant_command_check(controller, scenario, **given) -> None:
+    """Refuse what a constant command (the open loop) would not use: the drive's limits, measurements, a
+    reference, or a scenario's set-point filter or ramp."""
+    name = controller.config()["name"]
+    for key, value in given.items():
+        if value is not None:
+            raise ConfigError(f"{key}: the {name} controller's constant command runs without the drive, measurements "
+                              "or a reference; expected a controller that commands torque")
+    for key in ("setpoint_filter", "setpoint_ramp"):
+        if getattr(scenario, key) > 0.0:
+            raise ConfigError(f"{key} = {getattr(scenario, key)!r}: the {name} controller's command is constant, with no "
+                              f"set-point to shape; expected a controller that commands torque, or {key} = 0")
 
 
 def _until(t_end: float, n_records: int, record, log: dict, limits: dict) -> tuple:
