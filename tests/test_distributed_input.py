@@ -84,3 +84,27 @@ def test_bad_catalog_settings_are_one_line_and_status_2(tmp_path, capsys):
                          "--set", f"{key}={value}", "--no-plots", "--out", str(tmp_path)])
         err = capsys.readouterr().err
         assert code == 2 and err.count("\n") == 1 and expected in err, (key, err)
+
+
+def test_profiles_are_written_at_the_times_asked_and_refused_where_they_cannot_be(tmp_path, capsys):
+    """`--profiles`: one profile per time asked, at that time; its top node turns at the top drive's recorded
+    speed. A time after the run's end and two times on one cell step were skipped or merged without a word."""
+    import numpy as np
+
+    run = ["simulate", "--plant", "aarsnes-shor-well-b", "--scenario", "aarsnes-shor-startup", "--controller",
+           "soft-speed", "--duration", "1", "--no-plots"]
+    assert cli.main([*run, "--profiles", "0.5,1", "--out", str(tmp_path / "ok")]) == 0
+    capsys.readouterr()
+    rows = np.loadtxt(tmp_path / "ok" / "aarsnes-shor-well-b" / "profiles.csv", delimiter=",", skiprows=1)
+    assert sorted(set(rows[:, 0])) == [0.5, 1.0] and np.all(np.diff(rows[rows[:, 0] == 0.5, 1]) > 0)
+    series = np.genfromtxt(tmp_path / "ok" / "aarsnes-shor-well-b" / "timeseries.csv", delimiter=",", names=True)
+    for t in (0.5, 1.0):
+        top = rows[(rows[:, 0] == t) & (rows[:, 1] == 0.0)]
+        assert top[0, 2] == pytest.approx(series["omega_td"][np.argmin(abs(series["t"] - t))], rel=1e-9, abs=1e-12)
+    for times, expected in (("0.5,5", "--profiles: 5 s is after the run's end at 1 s"),
+                            ("0.5,0.5002", "0.5 and 0.5002 s fall on one cell step")):
+        out = tmp_path / times
+        assert cli.main([*run, "--profiles", times, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and expected in err, err
+        assert not out.exists()

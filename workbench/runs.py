@@ -151,9 +151,14 @@ def simulate_and_write(
         if lumped:
             raise ConfigError(f"--profiles: plant {lumped[0]!r} is not a distributed string; profiles along the "
                               "string are kept for distributed plants only (e.g. aarsnes-shor-well-b)")
+    if profiles and max(profiles) > (length := duration or scenario.duration):
+        raise ConfigError(f"--profiles: {max(profiles):g} s is after the run's end at {length:g} s; expected times within "
+                          "the run")
+    engines = {name: DistributedEngine(plant, scenarios[name], dt, profiles) if profiles else None
+               for name, plant in plants.items()}  # (each checks its profile times before any run)
     rates = {}
     for name, plant in plants.items():
-        engine = DistributedEngine(plant, scenarios[name], dt, profiles) if profiles else None
+        engine = engines[name]
         interrupted = None
         try:
             result = simulate(plant, scenarios[name], controllers[name], dt=dt, record_interval=record_interval,

@@ -109,7 +109,12 @@ class DistributedEngine:
         times = sorted(float(t) for t in profile_times)
         if any(not np.isfinite(t) or t < 0.0 for t in times):
             raise ConfigError(f"profiles = {times!r}: expected times [s] >= 0")
-        self.profile_steps = np.unique(np.maximum(1, np.round(np.array(times) / self.h)).astype(np.int64))
+        steps = np.maximum(1, np.round(np.array(times) / self.h)).astype(np.int64)
+        if len(np.unique(steps)) < len(steps):
+            i = int(np.flatnonzero(np.diff(steps) == 0)[0])
+            raise ConfigError(f"profiles = {times!r}: {times[i]:g} and {times[i + 1]:g} s fall on one cell step "
+                              f"(at {steps[i] * self.h:g} s; the step is {self.h:.4g} s); expected distinct times")
+        self.profile_steps = steps
 
     def start(self, n_records: int, rec_every: int, record_states: bool,
               initial_state: np.ndarray | None) -> dict[str, float]:
