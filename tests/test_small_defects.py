@@ -257,3 +257,22 @@ def test_soft_speed_with_its_gains_given_reports_the_rules_equivalents():
     # soft-torque with Z_st and K_p given uses no Z: it builds on a plant without one (it was refused)
     assert build_controller("soft-torque", torque_driven, get_scenario("navarro-lopez-smooth"),
                             {"z_st": 1e3, "kp": 2e3}).config()["z_st"] == 1e3
+
+
+def test_linear_says_when_the_plant_has_fewer_modes_than_asked(capsys):
+    """`linear --modes 50` on the 2-DOF printed its one frequency as if it were the 50 asked, and "first 10 of 4"
+    Hankel values. The one: √(k·(1/J_td + 1/J_b))/2π of Table 2's J_td = 2122.3, J_b = 529 kg·m², k = 473 N·m/rad."""
+    import json
+    import math
+
+    from workbench import cli
+
+    assert cli.main(["linear", "--plant", "two-dof", "--scenario", "phase2-smooth", "--modes", "50", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    expected = math.sqrt(473.0 * (1 / 2122.3 + 1 / 529.0)) / (2 * math.pi)
+    assert len(report["natural_frequencies_hz"]) == 1
+    assert report["natural_frequencies_hz"][0] == pytest.approx(expected, rel=1e-12)
+    assert "natural_frequencies_hz: 1 of the 50 asked, all the plant has" in report["notes"]
+    assert cli.main(["linear", "--plant", "two-dof", "--scenario", "phase2-smooth", "--modes", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "Hankel singular values (per unit, all 4)" in text and "asked" not in text

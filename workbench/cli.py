@@ -162,7 +162,8 @@ def _cmd_linear(args) -> int:
             print("  none")
     hsv = report["hankel_singular_values"]
     if hsv is not None:
-        print(f"Hankel singular values (per unit, first 10 of {len(hsv)}): " + ", ".join(f"{s:.4g}" for s in hsv[:10]))
+        shown = f"first 10 of {len(hsv)}" if len(hsv) > 10 else f"all {len(hsv)}"
+        print(f"Hankel singular values (per unit, {shown}): " + ", ".join(f"{s:.4g}" for s in hsv[:10]))
     for note in report["notes"]:
         print(f"note: {note}")
     return 0

@@ -36,9 +36,12 @@ def linear_report(plant, scenario=None, modes: int = 5) -> dict:
             return None
 
     hsv = attempt("hankel_singular_values", lambda: [float(s) for s in hankel_singular_values(plant)])
+    frequencies = [float(f) for f in natural_frequencies(plant, modes)]
+    if len(frequencies) < modes:
+        notes.append(f"natural_frequencies_hz: {len(frequencies)} of the {modes} asked, all the plant has")
     report = {
         "plant": plant.name,
-        "natural_frequencies_hz": [float(f) for f in natural_frequencies(plant, modes)],
+        "natural_frequencies_hz": frequencies,
         "wave_speed": [s.wave_speed for s in sections] if sections else None,
         "impedance": [s.impedance for s in sections] if sections else None,
         "equilibria": None,
