@@ -145,6 +145,8 @@ def test_a_real_tuning_beats_the_rules_and_meets_every_constraint(tmp_path):
         assert (out / name).is_file(), name
     assert ("4 samples (sobol, seed 1) of friction.mu_static ~ uniform(low=0.7, high=0.9), wob_kN ~ "
             "uniform(low=40, high=70)") in (out / "report.md").read_text()
+    feasible = int(history["feasible"].sum())  # the report says how many of them its best-trials table shows
+    assert f"The {min(10, feasible)} best of the {feasible} meeting every constraint" in (out / "report.md").read_text()
     samples = [json.loads(p.read_text())["grid"] for p in (out / "cases").glob("*/metrics.json")]
     conditions = sorted({(g["friction.mu_static"], g["wob_kN"]) for g in samples})
     assert len(conditions) == 4  # the four samples, the same for every trial

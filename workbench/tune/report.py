@@ -109,7 +109,8 @@ def write_report(out: Path, spec: TuneSpec, frame, default, chosen, figures: dic
                   "The default and the tuned controller (both built on the first design plant) on every plant, over "
                   "the verification map and uncertainty samples: `verification/report.html`.", ""]
         lines += _md_table(*_verification_rows(verification)) + [""]
-    lines += ["## Best trials", ""] + _md_table(*_top(spec, frame)) + [""]
+    best = f"the {min(_TOP, feasible)} best of the {feasible} meeting every constraint; every trial in history.csv"
+    lines += ["## Best trials", "", best.capitalize() + ".", ""] + _md_table(*_top(spec, frame)) + [""]
     lines += [f"![{_TITLES[name]}]({Path(path).name})" for name, path in figures.items()]
     (out / "report.md").write_text("\n".join(lines) + "\n")
 
@@ -124,7 +125,7 @@ def write_report(out: Path, spec: TuneSpec, frame, default, chosen, figures: dic
                  "<p>Both controllers on every plant over the map: <a href='verification/report.html'>the "
                  "verification study's report</a> (its probability maps and cases).</p>",
                  H.table("verification", *_verification_rows(verification))]
-    body += ["<h2>Best trials</h2>", H.table("best", *_top(spec, frame))]
+    body += ["<h2>Best trials</h2>", f"<p>{H.inline(best.capitalize())}.</p>", H.table("best", *_top(spec, frame))]
     body += [H.figure(_TITLES[name], f"fig-{name}", path) for name, path in figures.items()]
     path = out / "report.html"
     path.write_text(H.page(f"Tuning: {spec.name}", body))
