@@ -276,3 +276,18 @@ def test_linear_says_when_the_plant_has_fewer_modes_than_asked(capsys):
     assert cli.main(["linear", "--plant", "two-dof", "--scenario", "phase2-smooth", "--modes", "1"]) == 0
     text = capsys.readouterr().out
     assert "Hankel singular values (per unit, all 4)" in text and "asked" not in text
+
+
+@pytest.mark.parametrize("plant, extra", [("two-dof", []), ("multi-dof", ["--set", "n_dof=20"])])
+def test_stability_says_how_many_of_the_modes_it_lists(capsys, plant, extra):
+    """The text listed the eight least damped modes as if they were all (the 200-DOF has 199)."""
+    import json
+
+    from workbench import cli
+
+    argv = ["stability", "--plant", plant, "--scenario", "phase2-stick-slip", "--controller", "soft-speed", *extra]
+    assert cli.main([*argv, "--json"]) == 0
+    n = len(json.loads(capsys.readouterr().out)["torsional_modes"])
+    assert cli.main(argv) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if "torsional modes" in x)
+    assert (f"(the first 8 of {n}, all in --json)" if n > 8 else f"(all {n})") in line and line.count(" (0") == min(n, 8)

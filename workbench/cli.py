@@ -230,8 +230,10 @@ def _cmd_stability(args) -> int:
     print(f"  {verdict}: spectral radius {report['spectral_radius']:.6f} (sample period {report['controller']['dt']} s)")
     if report["least_damping_ratio"] is not None:
         print(f"  least damped mode: {report['least_damped_mode_hz']:.4g} Hz, damping ratio {report['least_damping_ratio']:.4g}")
-    print("  torsional modes (Hz, damping ratio), least damped first: " + ", ".join(
-        f"{m['frequency_hz']:.3g} ({m['damping_ratio']:.3g})" for m in report["torsional_modes"][:8]))
+    modes = report["torsional_modes"]
+    shown = f"the first 8 of {len(modes)}, all in --json" if len(modes) > 8 else f"all {len(modes)}"
+    print(f"  torsional modes (Hz, damping ratio), least damped first ({shown}): " + ", ".join(
+        f"{m['frequency_hz']:.3g} ({m['damping_ratio']:.3g})" for m in modes[:8]))
     if report["modes_above_nyquist"]:
         aliased = report["modes_aliased"]
         print(f"  {report['modes_above_nyquist']} of the plant's modes lie above the {report['nyquist_hz']:.4g} Hz Nyquist "
