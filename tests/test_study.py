@@ -412,3 +412,27 @@ def test_a_plants_own_step_is_used_and_changes_only_its_cases(tmp_path):
     assert record["dt"] == 5e-4 and case.config["dt"] == 5e-4
     other = next(c for c in after if c.plant == "two-dof" and c.controller == "soft-speed")
     assert _run_case({**other.recipe, "duration": 1.0, "window": 0.5})["dt"] == 1e-3
+
+
+def test_a_map_over_a_grid_with_a_third_axis_shows_the_worst_of_it():
+    """A WOB × speed map of a grid that also varies the friction drew, at each point, only the last friction's
+    ssi. It is the worst over the third axis (here the largest ssi over mu_static per point, by pandas)."""
+    import pandas as pd
+
+    from workbench.study.reporting import map_values
+
+    rng = np.random.default_rng(5)
+    rows = [{"grid.wob_kN": w, "grid.omega_rpm": o, "grid.friction.mu_static": m, "ssi": float(rng.uniform(0, 2))}
+            for w, o, m in itertools.product([40, 80, 120], [60, 120], [0.6, 0.9])]
+    cases = pd.DataFrame(rows)
+    xs, ys, z = map_values(cases, "grid.omega_rpm", "grid.wob_kN", ["grid.friction.mu_static"])
+    worst = cases.groupby(["grid.wob_kN", "grid.omega_rpm"]).ssi.max().unstack()
+    assert list(xs) == [60, 120] and list(ys) == [40, 80, 120]
+    assert np.array_equal(z, worst.to_numpy())
+    # sampled: per (point, third-axis value) the fraction at or above the threshold, the worst of them
+    cases["grid.sample"] = 0
+    doubled = pd.concat([cases, cases.assign(**{"grid.sample": 1, "ssi": cases.ssi * 0.1})])
+    _, _, p = map_values(doubled, "grid.omega_rpm", "grid.wob_kN", ["grid.friction.mu_static"], threshold=0.15)
+    fraction = doubled.assign(hit=doubled.ssi >= 0.15).groupby(
+        ["grid.wob_kN", "grid.omega_rpm", "grid.friction.mu_static"]).hit.mean()
+    assert np.array_equal(p, fraction.groupby(level=[0, 1]).max().unstack().to_numpy())

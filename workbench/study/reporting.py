@@ -25,7 +25,7 @@ from workbench.study.findings import case_key, each_row, findings, grid_columns,
 from workbench.study.plan import plan
 from workbench.study.uncertainty import BANDS, SAMPLE_KEY, percentiles, rank_correlations, stick_slip_probability
 
-__all__ = ["collect", "write_report", "METRICS", "TIMINGS", "CASE_COLUMNS"]
+__all__ = ["collect", "write_report", "map_values", "METRICS", "TIMINGS", "CASE_COLUMNS"]
 
 #: A relative difference is shown only where the reference value is at least this (metrics are O(1)).
 RELATIVE_FLOOR = 0.01
@@ -187,6 +187,21 @@ def _map_axes(frame, uncertain=()):
     return (speed, wob) if speed and wob else None
 
 
+def map_values(cases, x: str, y: str, others=(), threshold: float | None = None):
+    """(x values, y values, z[y, x]) of one plant's ``cases`` (rows of ``cases.csv``) over the grid columns ``x``
+    and ``y``: each point's ssi, or with ``threshold`` (cases that sample each point) the fraction of its
+    samples with ssi >= threshold; the worst (largest) over the values of the ``others`` grid columns."""
+    xs, ys = np.sort(cases[x].unique()), np.sort(cases[y].unique())
+    cells: dict = {}  # (row, column) -> {the other columns' values: the ssi of that point's cases}
+    for r in each_row(cases):
+        cell = cells.setdefault((np.searchsorted(ys, r[y]), np.searchsorted(xs, r[x])), {})
+        cell.setdefault(tuple(r[o] for o in others), []).append(r.ssi)
+    z = np.full((len(ys), len(xs)), np.nan)
+    for cell, points in cells.items():
+        z[cell] = max(max(v) if threshold is None else np.mean(np.asarray(v) >= threshold) for v in points.values())
+    return xs, ys, z
+
+
 def _figure_maps(judged, out, figures: dict, ssi_threshold: float, uncertain=()) -> None:
     """Per (controller, scenario): each plant's ssi over the WOB × speed grid, with its ssi threshold
     contour and a cross where the whole-rig verdict fails, and the plants' contours overlaid. With
@@ -199,6 +214,8 @@ def _figure_maps(judged, out, figures: dict, ssi_threshold: float, uncertain=())
         return
     sampled = bool(uncertain)
     xk, yk = axes_keys
+    others = [g for g in grid_columns(judged) if g not in axes_keys and g[5:] not in (*uncertain, SAMPLE_KEY)]
+    worst = (" worst over " + ", ".join(f"{g[5:]} ({judged[g].nunique()} values)" for g in others)) if others else ""
     ok = judged[judged.status == "ok"]
     for (controller, scenario), group in ok.groupby(["controller", "scenario"], sort=True):
         plants = sorted(group.plant.unique())
@@ -206,13 +223,7 @@ def _figure_maps(judged, out, figures: dict, ssi_threshold: float, uncertain=())
         overlay = axes[0, -1]
         for i, plant in enumerate(plants):
             g = group[group.plant == plant]
-            xs, ys = np.sort(g[xk].unique()), np.sort(g[yk].unique())
-            cells: dict = {}
-            for r in each_row(g):
-                cells.setdefault((np.searchsorted(ys, r[yk]), np.searchsorted(xs, r[xk])), []).append(r.ssi)
-            z = np.full((len(ys), len(xs)), np.nan)
-            for cell, values in cells.items():
-                z[cell] = np.mean(np.asarray(values) >= ssi_threshold) if sampled else values[-1]
+            xs, ys, z = map_values(g, xk, yk, others, ssi_threshold if sampled else None)
             top, level = (1.0, 0.5) if sampled else (2.0, ssi_threshold)
             ax = axes[0, i]
             mesh = ax.pcolormesh(xs, ys, np.clip(z, 0, top), shading="nearest", cmap="magma_r", vmin=0, vmax=top)
@@ -223,7 +234,7 @@ def _figure_maps(judged, out, figures: dict, ssi_threshold: float, uncertain=())
             ax.scatter(failing[xk], failing[yk], marker="x", s=14, c="tab:green", linewidths=0.9,
                        label="verdict fails")
             overlay.plot([], [], color=f"C{i}", label=plant)
-            ax.set_title(f"{plant}: {'P(stick–slip)' if sampled else 'ssi'} (× verdict fails)", fontsize=9)
+            ax.set_title(f"{plant}: {'P(stick–slip)' if sampled else 'ssi'}{worst} (× verdict fails)", fontsize=9)
             ax.set_xlabel(xk[5:])
             ax.set_ylabel(yk[5:])
             fig.colorbar(mesh, ax=ax, fraction=0.05)
