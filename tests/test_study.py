@@ -436,3 +436,22 @@ def test_a_map_over_a_grid_with_a_third_axis_shows_the_worst_of_it():
     fraction = doubled.assign(hit=doubled.ssi >= 0.15).groupby(
         ["grid.wob_kN", "grid.omega_rpm", "grid.friction.mu_static"]).hit.mean()
     assert np.array_equal(p, fraction.groupby(level=[0, 1]).max().unstack().to_numpy())
+
+
+def test_the_fatigue_figure_draws_every_case_of_a_plant_or_their_worst():
+    """With a grid, the study's fatigue figure drew the last case of each plant alone. Now: one case, its line;
+    several on the same stations, the worst per station, named so; several on different stations (a grid
+    that changes the string), a line each, named by its grid point."""
+    from workbench.study.reporting import fatigue_lines
+
+    depth = np.array([10.0, 20.0, 30.0])
+    a = {"depth": depth, "stress_range_max": np.array([5.0, 1.0, 3.0]), "damage_rate": np.array([1e-8, 0.0, 4e-9])}
+    b = {"depth": depth, "stress_range_max": np.array([2.0, 6.0, 3.0]), "damage_rate": np.array([2e-8, 1e-9, 0.0])}
+    longer = {**b, "depth": np.array([10.0, 25.0, 40.0])}
+    lines = fatigue_lines({"p": [("wob_kN = 40", a)], "q": [("wob_kN = 40", a), ("wob_kN = 60", b)],
+                           "r": [("string.length = 30", a), ("string.length = 40", longer)]})
+    assert set(lines) == {"p", "q: worst of 2 cases", "r: string.length = 30", "r: string.length = 40"}
+    assert lines["p"] is a and lines["r: string.length = 40"] is longer
+    worst = lines["q: worst of 2 cases"]
+    assert np.array_equal(worst["stress_range_max"], [5.0, 6.0, 3.0])
+    assert np.array_equal(worst["damage_rate"], [2e-8, 1e-9, 4e-9]) and np.array_equal(worst["depth"], depth)

@@ -25,7 +25,7 @@ from workbench.study.findings import case_key, each_row, findings, grid_columns,
 from workbench.study.plan import plan
 from workbench.study.uncertainty import BANDS, SAMPLE_KEY, percentiles, rank_correlations, stick_slip_probability
 
-__all__ = ["collect", "write_report", "map_values", "METRICS", "TIMINGS", "CASE_COLUMNS"]
+__all__ = ["collect", "write_report", "map_values", "fatigue_lines", "METRICS", "TIMINGS", "CASE_COLUMNS"]
 
 #: A relative difference is shown only where the reference value is at least this (metrics are O(1)).
 RELATIVE_FLOOR = 0.01
@@ -137,6 +137,24 @@ def _figure_name(kind: str, controller: str, scenario: str) -> str:
     return f"{kind}_{controller}_{scenario}.png".replace("/", "_").replace("@", "_at_")
 
 
+def fatigue_lines(profiles: dict) -> dict:
+    """The fatigue figure's lines, label -> :func:`workbench.analysis.fatigue.damage_rates`, from ``profiles``:
+    plant -> [(its case's grid point in words, its rates), ...]. A plant of one case is one line; of several
+    along the same stations, their worst per station (the largest stress range and damage rate), labelled
+    "worst of N cases"; of several whose stations differ (a grid that changes the string), one line each."""
+    lines = {}
+    for plant, cases in profiles.items():
+        if len(cases) == 1:
+            lines[plant] = cases[0][1]
+        elif all(np.array_equal(c["depth"], cases[0][1]["depth"]) for _, c in cases):
+            lines[f"{plant}: worst of {len(cases)} cases"] = {
+                "depth": cases[0][1]["depth"],
+                **{k: np.max([c[k] for _, c in cases], axis=0) for k in ("stress_range_max", "damage_rate")}}
+        else:
+            lines.update({f"{plant}: {point}": rates for point, rates in cases})
+    return lines
+
+
 def _figure_overlays(judged, out, figures: dict) -> None:
     """Per controller and scenario, every plant's time histories overlaid and, after them all, the fatigue
     along the string of every plant that has stations (each case's stored result read once)."""
@@ -146,11 +164,14 @@ def _figure_overlays(judged, out, figures: dict) -> None:
     along = {}
     for (controller, scenario), group in ok.groupby(["controller", "scenario"], sort=True):
         fig, axes = new_figure(3, 1, figsize=(8, 6.5), sharex=True)
-        rates, counts, labelled = {}, group.plant.value_counts(), set()
+        profiles, counts, labelled = {}, group.plant.value_counts(), set()
         for r in each_row(group):
             record = _stored(out, r.id)
             if record.get("fatigue"):
-                rates[r.plant] = {k: np.asarray(v) for k, v in record["fatigue"].items()}
+                point = ", ".join(f"{g[5:]} = {r[g]:g}" for g in grid_columns(group) if isinstance(r[g], (int, float))
+                                  and not math.isnan(r[g]))
+                profiles.setdefault(r.plant, []).append(
+                    (point, {k: np.asarray(v) for k, v in record["fatigue"].items()}))
             s = record.get("series")
             if not s:
                 continue
@@ -171,7 +192,7 @@ def _figure_overlays(judged, out, figures: dict) -> None:
             ax.grid(alpha=0.3)
         figures[(controller, scenario)] = ("overlay", f"{controller} — {scenario}",
                                            _save(fig, out, "overlay", controller, scenario))
-        if rates:
+        if rates := fatigue_lines(profiles):
             name = _figure_name("fatigue", controller, scenario)
             fatigue_figure(rates, Path(out) / "figures" / name, f"{controller} — {scenario}")
             along[("fatigue", controller, scenario)] = ("fatigue", f"fatigue along the string: {controller} — "
