@@ -219,8 +219,9 @@ _SET_VALUES = st.one_of(
 @given(st.lists(st.tuples(st.sampled_from(_SET_KEYS), _SET_VALUES), min_size=1, max_size=3),
        st.sampled_from(["two-dof", "multi-dof"]), st.sampled_from(["open-loop", "pi", "soft-speed"]))
 def test_generated_set_values(assignments, plant, controller):
-    argv = ["simulate", "--plant", plant, "--scenario", "phase2-stick-slip", "--controller", controller,
-            "--duration", "0.3", "--no-plots"]
+    argv = ["simulate", "--plant", plant, "--scenario", "phase2-stick-slip", "--controller", controller, "--no-plots"]
+    if all(key != "duration" for key, _ in assignments):  # (--duration with --set duration is refused as such)
+        argv += ["--duration", "0.3"]
     for key, value in assignments:
         if key == "n_dof":
             value = {"abc": "abc", "0.05": "2.5", "3": "3"}.get(value, "1000000" if value == "1e308" else "12")

@@ -291,3 +291,14 @@ def test_stability_says_how_many_of_the_modes_it_lists(capsys, plant, extra):
     assert cli.main(argv) == 0
     line = next(x for x in capsys.readouterr().out.splitlines() if "torsional modes" in x)
     assert (f"(the first 8 of {n}, all in --json)" if n > 8 else f"(all {n})") in line and line.count(" (0") == min(n, 8)
+
+
+def test_duration_given_twice_is_refused(tmp_path, capsys):
+    """`--duration 5 --set duration=10` ran 5 s and recorded the scenario's duration as 10 s."""
+    from workbench import cli
+
+    assert cli.main(["simulate", "--plant", "two-dof", "--scenario", "phase2-smooth", "--duration", "5", "--set",
+                     "duration=10", "--out", str(tmp_path / "out"), "--no-plots"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--duration 5 and --set duration=10: both set the run's length" in err[0], err
+    assert not (tmp_path / "out").exists()

@@ -130,6 +130,9 @@ def simulate_and_write(
 
     Returns {plant name: (SimResult, metrics dict)}.
     """
+    if duration is not None and "duration" in overrides:
+        raise ConfigError(f"--duration {duration:g} and --set duration={overrides['duration']}: both set the run's "
+                          "length; expected one of them")
     settings, overrides = split_controller_settings(overrides)
     rig_keys = [k for k in overrides if k.startswith(("drive.", "measurement."))]
     limits, overrides = split_drive_limits(overrides)
