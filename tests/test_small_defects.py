@@ -302,3 +302,24 @@ def test_duration_given_twice_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--duration 5 and --set duration=10: both set the run's length" in err[0], err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["reduce", "--order", "2", "--set", "wob_kN=50"], "--set wob_kN: `workbench reduce` does not use it"),
+    (["linear", "--set", "duration=3"], "--set duration: `workbench linear` does not use it"),
+    (["stability", "--controller", "pi", "--set", "setpoint_ramp=4"],
+     "--set setpoint_ramp: `workbench stability` does not use it"),
+    (["export-nmpc", "--set", "drive.voltage_limit=500"],
+     "--set drive.voltage_limit: the NMPC takes the drive's limits as its own settings; expected --set "
+     "controller.voltage_limit"),
+])
+def test_an_analysis_refuses_the_settings_it_does_not_use(tmp_path, capsys, argv, message):
+    """Each ran without a word and without the setting: a reduction does not depend on the WOB, an analysis at
+    the operating point on the run's length or set-point ramp, and the exported NMPC dropped drive.* keys."""
+    from workbench import cli
+
+    out = ["--out", str(tmp_path / "out")] if argv[0] in ("reduce", "export-nmpc") else []
+    assert cli.main([argv[0], "--plant", "two-dof", "--scenario", "phase2-smooth", *argv[1:], *out]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not (tmp_path / "out").exists()

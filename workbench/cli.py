@@ -115,15 +115,31 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
-def _one_plant(args):
-    """The one plant of ``linear``/``reduce`` and the scenario, if one was given."""
+#: The scenario keys of a run in time, which an analysis at the operating point does not use.
+RUN_KEYS = ("duration", "setpoint_filter", "setpoint_ramp")
+
+
+def _unused(overrides: dict, keys, command: str, why: str) -> None:
+    """Refuse the ``--set`` keys among ``keys`` that ``command`` does not use (``why`` says what it does use)."""
+    if given := [k for k in overrides if k in keys]:
+        raise ConfigError(f"--set {given[0]}: `workbench {command}` does not use it ({why}); expected it left out")
+
+
+def _one_plant(args, command: str):
+    """The one plant of ``linear``/``reduce`` (``command``) and the scenario, if one was given."""
     from plants.sources import plant_sources
     from workbench.runs import resolve, route_overrides
+    from workbench.sim.scenarios import SCENARIO_KEYS
 
     names, files = _names(args.plant), args.plant_file or []
     if len(names) + len(files) != 1:
         raise ConfigError("expected exactly one plant: --plant NAME or --plant-file FILE")
     overrides = parse_assignments(args.set)
+    if command == "reduce":
+        _unused(overrides, SCENARIO_KEYS, command, "it reduces the plant's linear part, which no scenario key "
+                                                   "changes; the scenario gives only the drilling phase")
+    _unused(overrides, RUN_KEYS, command, "it analyses the steady sliding states at the operating point: omega_d, "
+                                          "wob, torque, on_bottom")
     if args.scenario is None and args.scenario_file is None:
         source = plant_sources(names, files)[0]
         scenario_over, (over,) = route_overrides(overrides, [source], None)
@@ -139,7 +155,7 @@ def _cmd_linear(args) -> int:
 
     from workbench.analysis.linear import linear_report
 
-    scenario, plant = _one_plant(args)
+    scenario, plant = _one_plant(args, "linear")
     report = linear_report(plant, scenario, args.modes)
     if args.json:
         print(json.dumps(report))
@@ -175,7 +191,7 @@ def _cmd_reduce(args) -> int:
 
     if (args.order is None) == (args.tolerance is None):
         raise ConfigError("expected exactly one of --order R or --tolerance TOL")
-    _, full = _one_plant(args)
+    _, full = _one_plant(args, "reduce")
     rom = reduce_plant(full, args.order, args.tolerance, keys=("--order", "--tolerance"))
     report = reduction_report(rom)
     write_reduction(rom, report, Path(args.out))
@@ -202,6 +218,11 @@ def _operating_point(args, what: str):
     if args.scenario is None and args.scenario_file is None:
         raise ConfigError(f"expected --scenario NAME or --scenario-file FILE ({what})")
     settings, overrides = split_controller_settings(_overrides(args))
+    _unused(overrides, RUN_KEYS, args.command, "it linearises the loop at the operating point: omega_d, wob, torque, "
+                                               "on_bottom")
+    if args.command == "export-nmpc" and (drive := [k for k in overrides if k.startswith("drive.")]):
+        raise ConfigError(f"--set {drive[0]}: the NMPC takes the drive's limits as its own settings; expected "
+                          f"--set controller.{drive[0][len('drive.'):]}=...")
     limits, overrides = split_drive_limits(overrides)
     scenario, built = resolve(names, args.scenario, overrides, files, args.scenario_file)
     plant = next(iter(built.values()))
