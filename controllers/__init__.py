@@ -6,7 +6,8 @@ from controllers.linear import CONTROLLER_INPUTS, LinearController
 from controllers.open_loop import OpenLoop
 from plants.validation import ConfigError
 
-__all__ = ["Controller", "TorqueController", "OpenLoop", "LinearController", "CONTROLLERS", "CONTROLLER_INPUTS", "build_controller"]
+__all__ = ["Controller", "TorqueController", "OpenLoop", "LinearController", "CONTROLLERS", "CONTROLLER_INPUTS", "build_controller",
+           "controller_keys"]
 
 #: Controller names known to the command line, with a one-line description.
 CONTROLLERS = {
@@ -18,6 +19,17 @@ CONTROLLERS = {
     "z-torque": "impedance matching: speed error corrected by the estimated pipe torque over Z",
     "nmpc": "nonlinear MPC on CasADi (multiple shooting, smooth friction), true state or EKF, fallback soft-speed",
 }
+
+def controller_keys(name: str) -> tuple[str, ...]:
+    """The settable keys of controller ``name`` (none for the open loop)."""
+    if name == "nmpc":
+        from controllers.nmpc_setup import NMPC_KEYS  # CasADi is loaded only when asked for
+
+        return NMPC_KEYS
+    from controllers.industrial import CONTROLLER_KEYS
+
+    return CONTROLLER_KEYS.get(name, ())
+
 
 def build_controller(name: str, plant, scenario, settings: dict | None = None, design=None):
     """The controller ``name`` tuned for ``plant`` (its tuning rules), with ``settings`` overriding; with a

@@ -287,6 +287,12 @@ BAD = [
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
      '[grid]\nwob_kN = [50, 60, 50]\n', ["same configuration", "plant two-dof, controller pi, scenario phase2-smooth, "
                                          "wob_kN = 50;", "grid value once"]),
+    # an unknown controller setting: at load, not as every case failing at its run
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\n'
+     'controllers = [{name = "pi", set = { wob_kN = 80 }}]\n',
+     ["controllers[0].set.wob_kN", "not a setting of 'pi'", "valid: dt, kp, ki"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\n'
+     'controllers = [{name = "open-loop", set = { k = 3 }}]\n', ["controllers[0].set.k", "has no settings"]),
 ]
 
 

@@ -145,10 +145,10 @@ def _constant_command_check(controller, scenario, **given) -> None:
         if value is not None:
             raise ConfigError(f"{key}: the {name} controller's constant command runs without the drive, measurements "
                               "or a reference; expected a controller that commands torque")
-    for key in ("setpoint_filter", "setpoint_ramp"):
-        if getattr(scenario, key) > 0.0:
-            raise ConfigError(f"{key} = {getattr(scenario, key)!r}: the {name} controller's command is constant, with no "
-                              f"set-point to shape; expected a controller that commands torque, or {key} = 0")
+    for key, value in (("setpoint_filter", scenario.setpoint_filter), ("setpoint_ramp", scenario.setpoint_ramp)):
+        if value > 0.0:
+            raise ConfigError(f"{key} = {value!r}: the {name} controller's command is constant, with no set-point to "
+                              f"shape; expected a controller that commands torque, or {key} = 0")
 
 
 def _until(t_end: float, n_records: int, record, log: dict, limits: dict) -> tuple:

@@ -43,7 +43,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from controllers import CONTROLLERS
+from controllers import CONTROLLERS, controller_keys
 from plants.validation import ConfigError, check_keys, read_toml, require_positive
 from workbench.analysis.metrics import DEFAULT_WINDOW
 from workbench.analysis.verdict import Thresholds
@@ -147,6 +147,9 @@ def _controller(path: Path, i: int, table: dict, labels: set) -> ControllerEntry
         if tuned != name:
             raise ConfigError(f"{where}.tuned = {table['tuned']!r}: holds settings of {tuned!r}; expected {name!r}")
         settings = {**given, **settings}
+    if unknown := [k for k in settings if k not in controller_keys(name)]:  # (found here, not in each case's run)
+        valid = ", ".join(controller_keys(name)) or f"none, the {name} controller has no settings"
+        raise ConfigError(f"{where}.set.{unknown[0]}: not a setting of {name!r}; valid: {valid}")
     return ControllerEntry(label, name, design, tuple(sorted(settings.items())))
 
 

@@ -55,7 +55,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from controllers import CONTROLLERS
+from controllers import CONTROLLERS, controller_keys
 from plants.validation import ConfigError, check_keys, read_toml, require_finite, require_integer, require_positive
 from workbench.analysis.verdict import Thresholds
 from workbench.study.spec import (PlantEntry, check_axes, parse_durations, parse_grid, parse_plant, parse_scenario,
@@ -63,7 +63,7 @@ from workbench.study.spec import (PlantEntry, check_axes, parse_durations, parse
 from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
 __all__ = ["Range", "Objective", "Optimiser", "TuneSpec", "load_tuning", "METHODS", "MEASURES", "PROBABILITY",
-           "MARGINS", "RUN_METRICS", "controller_keys", "with_trials"]
+           "MARGINS", "RUN_METRICS", "with_trials"]
 
 #: The optimisers (optuna samplers); tpe takes constraints and several objectives natively, cmaes one objective
 #: (constraints as a penalty), random is the baseline.
@@ -154,17 +154,6 @@ class TuneSpec:
     verdict: Thresholds = field(default_factory=Thresholds)
     map_grid: tuple = ()
     map_samples: int | None = None
-
-
-def controller_keys(name: str) -> tuple[str, ...]:
-    """The settable keys of controller ``name``."""
-    if name == "nmpc":
-        from controllers.nmpc_setup import NMPC_KEYS
-
-        return NMPC_KEYS
-    from controllers.industrial import CONTROLLER_KEYS
-
-    return CONTROLLER_KEYS.get(name, ())
 
 
 def _range(where: str, key: str, table) -> Range:
