@@ -323,3 +323,19 @@ def test_an_analysis_refuses_the_settings_it_does_not_use(tmp_path, capsys, argv
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("option, value, expected", [("--plant", "two-dof,,multi-dof", "NAME[,NAME...]"),
+                                                     ("--plant", "two-dof,", "NAME[,NAME...]"),
+                                                     ("--profiles", "1,,2", "T1,T2,... [s]")])
+def test_an_empty_item_in_a_comma_list_is_refused_not_skipped(tmp_path, capsys, option, value, expected):
+    """`--plant two-dof,,multi-dof` ran the two plants and skipped the empty name without a word."""
+    from workbench import cli
+
+    plant = value if option == "--plant" else "aarsnes-shor-well-b"
+    argv = ["simulate", "--plant", plant, "--scenario", "aarsnes-shor-startup", "--controller", "pi",
+            "--out", str(tmp_path / "out"), *(["--profiles", value] if option == "--profiles" else [])]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{option} {value!r}: an empty item between commas; expected {expected}" in err[0], err
+    assert not (tmp_path / "out").exists()

@@ -65,16 +65,20 @@ def _cmd_list(args) -> int:
     return 0
 
 
-def _names(values) -> list[str]:
-    """Comma-separated names, from one string or from a repeated option's list of them."""
+def _names(values, option: str = "--plant", form: str = "NAME[,NAME...]") -> list[str]:
+    """Comma-separated items, from one string or from a repeated option's list of them; an empty one (``a,,b``,
+    a trailing comma) is refused, naming ``option`` and the ``form`` expected, not skipped."""
     texts = [values] if isinstance(values, str) else list(values or [])
-    return [n.strip() for text in texts for n in text.split(",") if n.strip()]
+    items = [n.strip() for text in texts for n in text.split(",")]
+    if "" in items:
+        raise ConfigError(f"{option} {','.join(texts)!r}: an empty item between commas; expected {form}")
+    return items
 
 
 def _times(text: str | None) -> tuple[float, ...]:
     """``--profiles 10,20.5``: times [s]."""
     times = []
-    for item in _names(text):
+    for item in _names(text, "--profiles", "T1,T2,... [s]"):
         try:
             times.append(float(item))
         except ValueError:
