@@ -123,7 +123,7 @@ def build_soft_speed(plant, dt=0.01, k=None, f_t=None, kp=None, ki=None, j_comp=
     j_td = plant.top_drive.inertia
     if kp is None:
         k = 4.0 if k is None else k
-        _check(dt, torque_limit, k=k, j_comp=j_comp)
+        _check(dt, torque_limit, k=k)
         kp = k * _impedance(plant, impedance)
     if ki is None:
         f_t = _first_frequency(plant) if f_t is None else require_positive("controller.f_t", f_t)

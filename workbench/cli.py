@@ -142,8 +142,9 @@ def _one_plant(args, command: str):
     if command == "reduce":
         _unused(overrides, SCENARIO_KEYS, command, "it reduces the plant's linear part, which no scenario key "
                                                    "changes; the scenario gives only the drilling phase")
-    _unused(overrides, RUN_KEYS, command, "it analyses the steady sliding states at the operating point: omega_d, "
-                                          "wob, torque, on_bottom")
+    else:
+        _unused(overrides, RUN_KEYS, command, "it analyses the steady sliding states at the operating point: "
+                                              "omega_d, wob, torque, on_bottom")
     if args.scenario is None and args.scenario_file is None:
         source = plant_sources(names, files)[0]
         scenario_over, (over,) = route_overrides(overrides, [source], None)

@@ -165,8 +165,8 @@ def simulate_and_write(
         interrupted = None
         try:
             result = simulate(plant, scenarios[name], controllers[name], dt=dt, record_interval=record_interval,
-                              duration=duration, drive_limits=None if controller == "open-loop" else limits, measurement=measurement,
-                              engine=engine)
+                              duration=duration, drive_limits=None if controller == "open-loop" else limits,
+                              measurement=measurement, engine=engine)
         except SimulationInterrupted as stop:  # Ctrl-C: this plant's run so far is written, then the stop goes on
             result, interrupted = stop.result, stop
         window = _window(result.config["simulation"]["duration"])

@@ -80,7 +80,13 @@ def simulate(
     if loop not in LOOPS:
         raise ConfigError(f"loop = {loop!r}: expected one of {', '.join(LOOPS)}")
     scenario = with_reference_speed(plant, scenario)
-    given_reference, reference = reference, reference or setpoint(scenario)
+    controller = controller or OpenLoop.from_plant(plant, scenario)
+    if not controller.commands_torque:  # (before the engine is built: a large chain's takes long)
+        _constant_command_check(controller, scenario, drive_limits=drive_limits, measurement=measurement,
+                                reference=reference)
+    if measurement is not None:
+        measurement.check_plant(plant)
+    reference = reference or setpoint(scenario)
     require_positive("dt", dt)
     require_positive("record_interval", record_interval)
     duration = scenario.duration if duration is None else require_positive("duration", duration)
@@ -88,7 +94,6 @@ def simulate(
     rec_every = round(record_interval / dt)
     if rec_every < 1 or abs(rec_every * dt - record_interval) > 1e-9 * record_interval:
         raise ConfigError(f"record_interval = {record_interval!r}: expected a whole multiple of dt = {dt!r} s")
-    controller = controller or OpenLoop.from_plant(plant, scenario)
     ctrl_every, drive_every = None, 1
     if controller.dt is not None:
         # A controller may run its drive (the current loop) faster than itself: every drive_dt [s].
@@ -110,11 +115,6 @@ def simulate(
     require_memory(f"duration = {duration:g} s recorded every {rec_every * dt:g} s ({n_records} samples)",
                    16.0 * n_records * columns)  # the records and their copy into the result
     rig = None
-    if not controller.commands_torque:
-        _constant_command_check(controller, scenario, drive_limits=drive_limits, measurement=measurement,
-                                reference=given_reference)
-    if measurement is not None:
-        measurement.check_plant(plant)
     if controller.commands_torque:
         limits = replace(drive_limits or DriveLimits(), torque_limit=controller.torque_limit)
         _check_assumed_drive(controller, limits)

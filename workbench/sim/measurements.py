@@ -40,12 +40,11 @@ class MeasurementSpec:
         if self.mwd_period is not None:
             require_positive("measurement.mwd_period", self.mwd_period)
         require_nonnegative("measurement.mwd_delay", self.mwd_delay)
-        if self.mwd_period is None:
-            unused = ([f"measurement.mwd_delay = {self.mwd_delay!r}"] if self.mwd_delay != 0.0 else []) + \
-                ([f"measurement.noise.omega_bit_mwd = {self.noise['omega_bit_mwd']!r}"] if "omega_bit_mwd" in self.noise else [])
-            if unused:
-                raise ConfigError(f"{unused[0]}: there is no MWD channel without measurement.mwd_period; expected an "
-                                  "mwd_period [s]")
+        if self.mwd_period is None and (self.mwd_delay != 0.0 or "omega_bit_mwd" in self.noise):
+            key, value = (("mwd_delay", self.mwd_delay) if self.mwd_delay != 0.0
+                          else ("noise.omega_bit_mwd", self.noise["omega_bit_mwd"]))
+            raise ConfigError(f"measurement.{key} = {value!r}: there is no MWD channel without measurement.mwd_period; "
+                              "expected an mwd_period [s]")
 
     def check_plant(self, plant) -> None:
         """Refuse noise on the motor current of ``plant`` if its top drive has none (a torque or speed source,

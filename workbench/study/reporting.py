@@ -164,11 +164,11 @@ def _figure_overlays(judged, out, figures: dict) -> None:
     along = {}
     for (controller, scenario), group in ok.groupby(["controller", "scenario"], sort=True):
         fig, axes = new_figure(3, 1, figsize=(8, 6.5), sharex=True)
-        profiles, counts, labelled = {}, group.plant.value_counts(), set()
+        profiles, counts, labelled, grid = {}, group.plant.value_counts(), set(), grid_columns(group)
         for r in each_row(group):
             record = _stored(out, r.id)
             if record.get("fatigue"):
-                point = ", ".join(f"{g[5:]} = {r[g]:g}" for g in grid_columns(group) if isinstance(r[g], (int, float))
+                point = ", ".join(f"{g[5:]} = {r[g]:g}" for g in grid if isinstance(r[g], (int, float))
                                   and not math.isnan(r[g]))
                 profiles.setdefault(r.plant, []).append(
                     (point, {k: np.asarray(v) for k, v in record["fatigue"].items()}))
