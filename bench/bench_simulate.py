@@ -57,9 +57,12 @@ def scenario_table() -> None:
 def scaling_table() -> None:
     print("\n### Cost against the number of disks (the first 20 s of two phase-2 scenarios; dt = 1 ms)\n")
     print("Each stick/slip transition changes modal basis, an O(N²) product; smooth drilling has none after start-up.\n")
-    print("| N | states | set-up (eig) [s] | stick-slip: wall per simulated s [s] | per step per state [ns] "
+    print("The set-up diagonalises the slip and stick forms; the column after it times, in the same run, the exact\n"
+          "eigenvector condition number (an SVD of the slip form's V) that the set-up computed for each form until\n"
+          "2026-12-24 and now only where an O(N²) bound does not clear the limit.\n")
+    print("| N | states | set-up (eig) [s] | former exact κ₂ check, one form [s] | stick-slip: wall per simulated s [s] | per step per state [ns] "
           "| transitions | smooth: wall per simulated s [s] | per step per state [ns] |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for n_dof in (50, 100, 200, 500, 1000):
         modal_engine._modal.cache_clear()
         modal_engine._discretize_cached.cache_clear()
@@ -67,6 +70,10 @@ def scaling_table() -> None:
         start = time.perf_counter()
         modal_engine.discretize(plant, DT)
         setup = time.perf_counter() - start
+        eigenvectors = np.linalg.eig(plant.linear_part().A)[1]
+        start = time.perf_counter()
+        np.linalg.cond(eigenvectors)
+        exact_check = time.perf_counter() - start
         n_states = 2 * n_dof
         cells = []
         for name in ("phase2-stick-slip", "phase2-smooth"):
@@ -77,7 +84,7 @@ def scaling_table() -> None:
             cells += [f"{per_second:.5f}", f"{1e9 * per_second * DT / n_states:.1f}"]
             if name == "phase2-stick-slip":
                 cells.append(str(len(result.events)))
-        print(f"| {n_dof} | {n_states} | {setup:.2f} | " + " | ".join(cells) + " |", flush=True)
+        print(f"| {n_dof} | {n_states} | {setup:.2f} | {exact_check:.2f} | " + " | ".join(cells) + " |", flush=True)
 
 
 def main() -> None:

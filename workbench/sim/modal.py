@@ -11,6 +11,7 @@ mode of each complex-conjugate pair is kept (weight 2), since the state is real.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,14 +53,7 @@ def modal_form(A: np.ndarray, b: np.ndarray, e: np.ndarray, C: np.ndarray, d: np
     if basis is not None:
         A, b, e, C = basis.T @ A @ basis, basis.T @ b, basis.T @ e, C @ basis
     lam, V = np.linalg.eig(A)
-    condition = np.linalg.cond(V)
-    if not np.isfinite(condition) or condition > MAX_EIGENVECTOR_CONDITION:
-        raise ConfigError(
-            f"the {what} dynamics are not diagonalisable to working accuracy: eigenvector condition "
-            f"{condition:.3g}, expected <= {MAX_EIGENVECTOR_CONDITION:.0e} (inertias, stiffnesses or dampings "
-            "many orders of magnitude apart); the exact modal step cannot be used"
-        )
-    W = np.linalg.inv(V)
+    W = _checked_inverse(V, what)
     keep = lam.imag >= 0.0
     weight = np.where(lam.imag[keep] > 0.0, 2.0, 1.0)
     V, W, lam = V[:, keep], W[keep, :], lam[keep]
@@ -78,6 +72,32 @@ def modal_form(A: np.ndarray, b: np.ndarray, e: np.ndarray, C: np.ndarray, d: np
         outputs=_complex(outputs),
         feedthrough=np.asarray(d, dtype=float),
     )
+
+
+def _checked_inverse(V: np.ndarray, what: str) -> np.ndarray:
+    """V⁻¹, refusing an eigenvector matrix whose 2-norm condition number exceeds
+    :data:`MAX_EIGENVECTOR_CONDITION`.
+
+    κ₂(V) = ‖V‖₂·‖V⁻¹‖₂ is bounded above by √(‖V‖₁‖V‖∞‖V⁻¹‖₁‖V⁻¹‖∞) (‖M‖₂² ≤ ‖M‖₁‖M‖∞), which costs
+    O(n²) once V⁻¹ is known; only a matrix that bound does not clear gets the exact κ₂ (an SVD, a third
+    of the whole build for a chain of thousands of states), so the decision is the exact one.
+    """
+    try:
+        W = np.linalg.inv(V)
+    except np.linalg.LinAlgError:
+        W = None
+    if W is not None:
+        norms = [np.linalg.norm(M, order) for M in (V, W) for order in (1, np.inf)]
+        if math.sqrt(math.prod(norms)) <= MAX_EIGENVECTOR_CONDITION:
+            return W
+    condition = np.linalg.cond(V)
+    if W is None or not np.isfinite(condition) or condition > MAX_EIGENVECTOR_CONDITION:
+        raise ConfigError(
+            f"the {what} dynamics are not diagonalisable to working accuracy: eigenvector condition "
+            f"{condition:.3g}, expected <= {MAX_EIGENVECTOR_CONDITION:.0e} (inertias, stiffnesses or dampings "
+            "many orders of magnitude apart); the exact modal step cannot be used"
+        )
+    return W
 
 
 def _complex(values: np.ndarray) -> np.ndarray:

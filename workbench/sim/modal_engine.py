@@ -11,6 +11,7 @@ status codes into errors.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -26,7 +27,8 @@ from workbench.sim.compiled_loop import LoopProgram
 from workbench.sim.modal import ModalPair, modal_pair
 from workbench.sim.result import EngineRecord
 
-__all__ = ["ModalEngine", "Discretization", "discretize", "max_time_step", "MAX_EVENTS"]
+__all__ = ["ModalEngine", "Discretization", "discretize", "max_time_step", "MAX_EVENTS", "SlowSetUpWarning",
+           "SLOW_SETUP_STATES", "MEASURED_SETUP_TIME", "expected_setup_time"]
 
 #: Ratio of the bit's local period to the largest step that still resolves it.
 STEPS_PER_LOCAL_PERIOD = 20.0
@@ -34,6 +36,27 @@ STEPS_PER_LOCAL_PERIOD = 20.0
 MAX_FRICTION_COUPLING = 0.5
 #: Stick/slip events a run may log (a run with more stops with a SimulationError).
 MAX_EVENTS = 200_000
+#: A linear part of at least this many states announces its diagonalisation (:class:`SlowSetUpWarning`).
+SLOW_SETUP_STATES = 2000
+#: (states, seconds) to build the slip and stick modal forms of the paper's chain (N = states/2) on a 2-core
+#: AMD EPYC, measured 2026-12-24 (``bench/bench_simulate.py``'s set-up column and a 3000-state build).
+MEASURED_SETUP_TIME = ((400, 0.65), (1000, 3.5), (2000, 14.2), (3000, 39.6))
+
+
+class SlowSetUpWarning(UserWarning):
+    """A linear part so large that diagonalising it (once per plant and process) takes a noticeable time."""
+
+
+def expected_setup_time(n_states: int) -> float:
+    """The time [s] to build the modal forms of an ``n_states`` linear part on the machine of
+    :data:`MEASURED_SETUP_TIME`: interpolated log-log in it, beyond it grown as n³ (the eigendecompositions')."""
+    points = MEASURED_SETUP_TIME
+    if n_states <= points[0][0]:
+        return points[0][1] * (n_states / points[0][0]) ** 3
+    for (n0, t0), (n1, t1) in zip(points, points[1:]):
+        if n_states <= n1:
+            return t0 * (t1 / t0) ** (math.log(n_states / n0) / math.log(n1 / n0))
+    return points[-1][1] * (n_states / points[-1][0]) ** 3
 
 
 @dataclass(frozen=True)
@@ -60,6 +83,10 @@ def _modal(plant) -> tuple[ModalPair, tuple[str, ...], float]:
     """The plant's slip/stick modal forms, output names and the bit's local frequency [rad/s]."""
     sys = plant.linear_part()
     names = tuple(sys.output_labels)
+    if sys.nstates >= SLOW_SETUP_STATES:
+        warnings.warn(f"{plant.name!r} has {sys.nstates} states: diagonalising them for the exact modal step takes "
+                      f"about {expected_setup_time(sys.nstates):.2g} s on 2 cores (once per plant and process; "
+                      "the time grows as the cube of the states)", SlowSetUpWarning, stacklevel=2)
     pair = modal_pair(sys.A, sys.B, sys.C, sys.D, names.index("omega_bit"))
     cb, bf = pair.bit_speed, pair.friction_column
     # Local frequency of the bit on the string: ω_loc² = |c_b·A²·B_f| / |c_b·B_f| (Markov parameters).
