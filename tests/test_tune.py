@@ -165,6 +165,34 @@ def test_a_real_tuning_beats_the_rules_and_meets_every_constraint(tmp_path):
     assert dict(entry.settings) == pytest.approx(chosen["params"], rel=1e-15)
 
 
+@pytest.mark.timeout(60)
+def test_a_report_with_no_feasible_trial_says_so_in_both_formats(tmp_path):
+    """No trial meets the margins: both report.md and report.html say the tuned settings are the least violation's
+    (the HTML left it out once), and the best-trials section says none is ranked instead of an empty table."""
+    from workbench.tune.outputs import history_frame
+    from workbench.tune.report import write_report
+
+    spec = tune.load(_write(tmp_path))
+    def trial(number, violation):
+        details = {"cases": 4, **{spec.objective.label(n): v for n, v in zip(spec.objective.names, (1.2, 0.5))},
+                   "gain_margin (least)": 2.0 / (1 + violation), "phase_margin_deg (least)": 35.0}
+        return {"trial": number, "params": {"k": 4.0, "f_t": 0.3},
+                "evaluation": Evaluation((1.2, 0.5), {"gain_margin": violation, "phase_margin_deg": -0.1}, details)}
+    history = [trial(0, 0.4), trial(1, 0.1), {"trial": 2, "params": {"k": 9.0, "f_t": 0.9},
+                                                "evaluation": Evaluation(None, error="the bit never slipped")}]
+    chosen = best_trial(history)
+    assert chosen["trial"] == 1  # the least violation
+    frame = history_frame(history, spec)
+    write_report(tmp_path, spec, frame, history[0]["evaluation"], chosen, {}, [], "workbench tune t.toml")
+    md, page = (tmp_path / "report.md").read_text(), (tmp_path / "report.html").read_text()
+    for text in (md, page):
+        assert "3 trials, 0 meeting every constraint, 1 failed (first: the bit never slipped)." in text
+        assert "No trial met every constraint" in text and "those of the least total violation" in text
+        assert "No trial met every constraint, so none is ranked here" in text
+    assert "| trial |" not in md and 'data-table="best"' not in page
+    assert "tuned (trial 1)" in md and "tuned (trial 1)" in page
+
+
 @pytest.mark.timeout(300)
 def test_processes_and_dask_give_the_serial_history(tmp_path):
     """The batches' cases on two processes and on a Dask cluster: the same trials, the same history."""

@@ -89,43 +89,58 @@ def _md_table(columns, rows) -> list[str]:
            ["| " + " | ".join(str(v) for v in row) + " |" for row in rows]
 
 
+def _statements(frame, feasible: int, default, chosen) -> dict[str, list[str]]:
+    """What the report says in words, by section (Markdown inline; the HTML renders the same text)."""
+    failed = frame[frame["error"] != ""] if len(frame) else frame
+    summary = [f"{len(frame)} trials, {feasible} meeting every constraint, {len(failed)} failed"
+               + (f" (first: {failed.iloc[0]['error']})" if len(failed) else "") + "."]
+    if default is not None and default.error:
+        summary.append(f"The default tuning failed on the design plants: {default.error}")
+    comparison = []
+    if chosen is not None and not chosen["evaluation"].feasible:
+        comparison.append("**No trial met every constraint**; the tuned settings are those of the least total violation.")
+    comparison.append("Tuned settings: `tuned.toml`; every trial: `history.csv`.")
+    if feasible:
+        best = [f"The {min(_TOP, feasible)} best of the {feasible} meeting every constraint; every trial in history.csv."]
+    else:
+        best = ["No trial met every constraint, so none is ranked here; every trial in history.csv."]
+    return {"summary": summary, "comparison": comparison, "best": best}
+
+
 def write_report(out: Path, spec: TuneSpec, frame, default, chosen, figures: dict, verification, command: str) -> Path:
     """Write ``OUT/report.md`` and ``OUT/report.html``; returns the HTML's path."""
     out = Path(out)
-    failed = frame[frame["error"] != ""] if len(frame) else frame
     feasible = int(frame["feasible"].sum()) if len(frame) else 0
+    said = _statements(frame, feasible, default, chosen)
     lines = [f"# Tuning: {spec.name}", "", spec.description, "", f"Command: `{command}`", ""]
     lines += [f"- **{k}**: {v}" for k, v in _setup(spec)] + [""]
-    lines += [f"{len(frame)} trials, {feasible} meeting every constraint, {len(failed)} failed"
-              + (f" (first: {failed.iloc[0]['error']})" if len(failed) else "") + ".", ""]
-    if default is not None and default.error:
-        lines += [f"The default tuning failed on the design plants: {default.error}", ""]
+    lines += [x for text in said["summary"] for x in (text, "")]
     lines += ["## Default and tuned on the design plants", ""] + _md_table(*_comparison(spec, frame, default, chosen))
-    if chosen is not None and not chosen["evaluation"].feasible:
-        lines += ["", "**No trial met every constraint**; the tuned settings are those of the least total violation."]
-    lines += ["", "Tuned settings: `tuned.toml`; every trial: `history.csv`.", ""]
+    lines += [""] + [x for text in said["comparison"] for x in (text, "")]
     if verification:
         lines += ["## Verification over the map", "",
                   "The default and the tuned controller (both built on the first design plant) on every plant, over "
                   "the verification map and uncertainty samples: `verification/report.html`.", ""]
         lines += _md_table(*_verification_rows(verification)) + [""]
-    best = f"the {min(_TOP, feasible)} best of the {feasible} meeting every constraint; every trial in history.csv"
-    lines += ["## Best trials", "", best.capitalize() + ".", ""] + _md_table(*_top(spec, frame)) + [""]
+    lines += ["## Best trials", ""] + [x for text in said["best"] for x in (text, "")]
+    lines += (_md_table(*_top(spec, frame)) + [""]) if feasible else []
     lines += [f"![{_TITLES[name]}]({Path(path).name})" for name, path in figures.items()]
     (out / "report.md").write_text("\n".join(lines) + "\n")
 
     body = [f"<h1>Tuning: {H.inline(spec.name)}</h1>", f"<p>{H.inline(spec.description)}</p>",
             f"<p>Command: <code>{H.inline(command)}</code></p>",
             "<ul>" + "".join(f"<li><b>{k}</b>: {H.inline(v)}</li>" for k, v in _setup(spec)) + "</ul>",
-            f"<p>{len(frame)} trials, {feasible} meeting every constraint, {len(failed)} failed.</p>",
+            *[f"<p>{H.inline(text)}</p>" for text in said["summary"]],
             "<h2>Default and tuned on the design plants</h2>",
-            H.table("comparison", *_comparison(spec, frame, default, chosen))]
+            H.table("comparison", *_comparison(spec, frame, default, chosen)),
+            *[f"<p>{H.inline(text)}</p>" for text in said["comparison"]]]
     if verification:
         body += ["<h2>Verification over the map</h2>",
                  "<p>Both controllers on every plant over the map: <a href='verification/report.html'>the "
                  "verification study's report</a> (its probability maps and cases).</p>",
                  H.table("verification", *_verification_rows(verification))]
-    body += ["<h2>Best trials</h2>", f"<p>{H.inline(best.capitalize())}.</p>", H.table("best", *_top(spec, frame))]
+    body += ["<h2>Best trials</h2>", *[f"<p>{H.inline(text)}</p>" for text in said["best"]]]
+    body += [H.table("best", *_top(spec, frame))] if feasible else []
     body += [H.figure(_TITLES[name], f"fig-{name}", path) for name, path in figures.items()]
     path = out / "report.html"
     path.write_text(H.page(f"Tuning: {spec.name}", body))
