@@ -53,11 +53,12 @@ def speed_table() -> None:
 
 def cost_table() -> None:
     print("\n### Cost of the reduction against N (phase 2, to order 16; Hankel SVD + truncation, slycot)\n")
-    print("| N | states | Hankel singular values [s] | truncation [s] |")
-    print("|---|---|---|---|")
+    print("The H∞ norm is computed only for a reduction to a tolerance (until 2026-12-24 with every balancing).\n")
+    print("| N | states | Hankel singular values [s] | truncation [s] | H∞ norm, a tolerance only [s] |")
+    print("|---|---|---|---|---|")
     for n_dof in (50, 100, 200, 400):
-        rom_module._balanced_linear.cache_clear()
-        rom_module._reduced_linear.cache_clear()
+        for cached in (rom_module._balanced_linear, rom_module._reduced_linear, rom_module._hinf_norm):
+            cached.cache_clear()
         full = plants.build_plant("multi-dof", 2, {"n_dof": n_dof})
         start = time.perf_counter()
         rom_module.hankel_singular_values(full)
@@ -65,7 +66,10 @@ def cost_table() -> None:
         start = time.perf_counter()
         reduce_plant(full, 16).linear_part()
         t_red = time.perf_counter() - start
-        print(f"| {n_dof} | {2 * n_dof} | {t_hsv:.2f} | {t_red:.2f} |", flush=True)
+        start = time.perf_counter()
+        rom_module._hinf_norm(full)
+        t_norm = time.perf_counter() - start
+        print(f"| {n_dof} | {2 * n_dof} | {t_hsv:.2f} | {t_red:.2f} | {t_norm:.2f} |", flush=True)
 
 
 def main() -> None:

@@ -136,7 +136,14 @@ def _balanced_linear(plant, channels: str = "command"):
             f"plant {plant.name!r}: {int(np.sum(~np.isfinite(hsv)))} of {len(hsv)} Hankel singular values are not "
             "computable to working accuracy (its Gramians are not positive definite in floating point: modes "
             "barely damped or many orders of magnitude apart); expected a plant whose modes are all well damped")
-    return sys, scales, unit, hsv, float(control.norm(unit, p="inf")), loop
+    return sys, scales, unit, hsv, loop
+
+
+@lru_cache(maxsize=8)
+def _hinf_norm(plant, channels: str = "command") -> float:
+    """‖G‖∞ of the per-unit system balanced truncation sees (only a tolerance needs it: at 1000 states it
+    takes three times as long as the Hankel singular values)."""
+    return float(control.norm(_balanced_linear(plant, channels)[2], p="inf"))
 
 
 def balanced_channels(plant, channels: str = "command") -> control.StateSpace:
@@ -187,7 +194,7 @@ def _reduced(plant, order: int, channels: str = "command") -> control.StateSpace
 
 @lru_cache(maxsize=16)
 def _reduced_linear(plant, order: int, channels: str = "command") -> control.StateSpace:
-    _, scales, unit, _, _, loop = _balanced(plant, channels)
+    _, scales, unit, _, loop = _balanced(plant, channels)
     sys = plant.linear_part()
     rom = per_unit(_truncated(plant, unit, order, channels), *scales, inverse=True)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (rom.A, rom.B, rom.C, rom.D))
@@ -282,7 +289,7 @@ def reduce_plant(full, order: int | None = None, tolerance: float | None = None,
         raise ConfigError(f"rom.channels = {channels!r}: expected one of {', '.join(CHANNELS)}")
     if tolerance is not None:
         require_positive(tolerance_key, tolerance)
-        _, _, _, hsv, norm, _ = _balanced(full, channels)
+        hsv, norm = _balanced(full, channels)[3], _hinf_norm(_friction_free(full), channels)
         order = order_for_tolerance(hsv, norm, tolerance)
         if order >= n:
             raise ConfigError(

@@ -183,7 +183,7 @@ def test_torque_channel_hankel_bound_holds():
 
     for order in (4, 12):
         rom = reduce_plant(SMALL, order, channels="torque")
-        _, scales, unit, hsv, _, loop = _balanced(SMALL, "torque")
+        _, scales, unit, hsv, loop = _balanced(SMALL, "torque")
         reduced_closed = _closed_again(rom, loop)
         error = hinf_error(unit, per_unit(reduced_closed, *scales))
         assert hsv[order] * (1 - 1e-6) <= error <= 2 * hsv[order:].sum() * (1 + 1e-6)
