@@ -143,6 +143,51 @@ def test_reduce_command_writes_the_report(tmp_path, capsys):
     assert (tmp_path / "hankel_singular_values.png").stat().st_size > 10_000
 
 
+def test_the_report_gives_the_steady_gains_of_the_full_plant_and_the_rom():
+    """The 2-DOF's steady gains by hand (MODEL.md §3, no friction but the input): at rest in speed the motor's
+    V = R·i + K·n·ω and K·n·i = (c_td + c_b)·ω, the spring carries c_b·ω, so ω/V = K·n/(R·(c_td + c_b) + (K·n)²)
+    and T_surface/V = c_b·ω/V; a friction torque T_f at the bit with V = 0 gives
+    ω/T_f = −1/((K·n)²/R + c_td + c_b) and T_surface/T_f = 1 + c_b·ω/T_f. The ROM's steady gains are
+    −C·A⁻¹·B + D of its own matrices; the per-unit error scales by the nominal 10 rad/s command (K·n·10 V) and
+    10 kN·m of friction over 10 rad/s and 10 kN·m."""
+    from workbench.analysis.reduction import reduction_report
+
+    full = plants.build_plant("two-dof", 2)
+    kn, r, c_td, c_b = 6.0 * 7.2, 0.01, 425.0, 40.0
+    per_volt = kn / (r * (c_td + c_b) + kn ** 2)
+    per_friction = -1.0 / (kn ** 2 / r + c_td + c_b)
+    exact = {"voltage->omega_bit": per_volt, "voltage->torque_surface": c_b * per_volt,
+             "torque_friction->omega_bit": per_friction, "torque_friction->torque_surface": 1.0 + c_b * per_friction}
+    rom = reduce_plant(full, 3)
+    report = reduction_report(rom)
+    s = rom.linear_part()
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (s.A, s.B, s.C, s.D))
+    steady = C @ np.linalg.solve(-A, B) + D
+    outputs = list(s.output_labels)
+    for channel, value in exact.items():
+        c = report["channels"][channel]
+        inp, out = channel.split("->")
+        j, i = (0 if inp == "voltage" else 1), outputs.index(out)
+        assert c["steady_gain_full"] == pytest.approx(value, rel=1e-9)  # measured within 1.6e-12
+        assert c["steady_gain_rom"] == pytest.approx(steady[i, j], rel=1e-9)
+        scale = (kn * 10.0 if inp == "voltage" else 1e4) / (10.0 if out == "omega_bit" else 1e4)
+        assert c["steady_error_per_unit"] == pytest.approx(abs(steady[i, j] - value) * scale, rel=1e-6)
+
+
+@pytest.mark.timeout(120)
+def test_a_rom_whose_steady_gains_are_off_is_flagged_with_what_to_try(tmp_path, capsys):
+    """The 100-disk chain's ROM 16 balanced in the dc-motor's voltage channel: its steady surface torque per
+    volt is 10.0 against 0.92 (0.39 per unit, measured); balanced with the current loop closed, 0.0042 per unit
+    at order 16 on the 200-DOF. The 50-disk chain's ROM 8 in the voltage channel stays within 0.032: silent."""
+    common = ["reduce", "--plant", "multi-dof", "--scenario", "phase2-smooth", "--out", str(tmp_path)]
+    assert main([*common, "--set", "n_dof=100", "--order", "16"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("workbench: warning: the ROM's steady gain of voltage->torque_surface is ")
+    assert "per unit (more than 0.05)" in err[0] and "try --channels torque" in err[0]
+    assert main([*common, "--set", "n_dof=50", "--order", "8"]) == 0
+    assert capsys.readouterr().err == ""
+
+
 def _drive_closed_static_gain(plant, reference_plant):
     """Static gain from (torque command, friction) to (ω_td, ω_bit) with the current loop closed — by
     the drive's own linear gains (plants.drive), not the reduction's copy of them under test."""

@@ -192,21 +192,34 @@ def _cmd_linear(args) -> int:
 
 def _cmd_reduce(args) -> int:
     from plants.rom import reduce_plant
-    from workbench.analysis.reduction import reduction_report, write_reduction
+    from workbench.analysis.reduction import STEADY_GAIN_TOLERANCE, reduction_report, write_reduction
 
     if (args.order is None) == (args.tolerance is None):
         raise ConfigError("expected exactly one of --order R or --tolerance TOL")
     _, full = _one_plant(args, "reduce")
-    rom = reduce_plant(full, args.order, args.tolerance, keys=("--order", "--tolerance"))
+    rom = reduce_plant(full, args.order, args.tolerance, args.channels, keys=("--order", "--tolerance"))
     report = reduction_report(rom)
     write_reduction(rom, report, Path(args.out))
     hsv = report["hankel_singular_values"]
+    shown = hsv[: report["order"] + 2]
     print(f"{report['plant']}: {report['full_order']} states -> {report['order']}")
-    print("Hankel singular values (per unit): " + ", ".join(f"{s:.4g}" for s in hsv[: report["order"] + 2]) + ", ...")
+    print("Hankel singular values (per unit" + ("" if len(shown) == len(hsv) else f"; the first {len(shown)} of "
+          f"{len(hsv)}, all in reduction.json") + "): " + ", ".join(f"{s:.4g}" for s in shown))
     print(f"a-priori bound 2·sum(sigma_i>r) = {report['error_bound_per_unit']:.4g}; measured per-unit H-inf error "
           f"{report['error_hinf_per_unit']:.4g} (of ||G|| = {report['hinf_norm_per_unit']:.4g})")
     for channel, c in report["channels"].items():
-        print(f"  {channel}: H-inf error {c['hinf_error']:.4g} ({100 * c['relative']:.3g} % of {c['hinf_norm']:.4g})")
+        print(f"  {channel}: H-inf error {c['hinf_error']:.4g} ({100 * c['relative']:.3g} % of {c['hinf_norm']:.4g}); "
+              f"steady gain {c['steady_gain_rom']:.4g} against {c['steady_gain_full']:.4g} "
+              f"({c['steady_error_per_unit']:.2g} per unit)")
+    worst, c = max(report["channels"].items(), key=lambda item: item[1]["steady_error_per_unit"])
+    if c["steady_error_per_unit"] > STEADY_GAIN_TOLERANCE:
+        hint = (" (try --channels torque, rom.channels = torque in a run: balanced with the drive's current loop closed, "
+                "where a dc-motor's back-EMF does not hide the torques)" if report["channels_balanced"] == "command"
+                and full.top_drive.kind == "dc-motor" else "")
+        warnings.warn(f"the ROM's steady gain of {worst} is {c['steady_gain_rom']:.4g} against the full plant's "
+                      f"{c['steady_gain_full']:.4g}, {c['steady_error_per_unit']:.2g} per unit (more than "
+                      f"{STEADY_GAIN_TOLERANCE:g}): its steady operating point is off{hint}; check it in simulation",
+                      AfterRunWarning, stacklevel=2)
     print(f"written: {args.out}/reduction.json, hankel_singular_values.png, bode.png")
     return 0
 
@@ -429,6 +442,9 @@ def _parser() -> argparse.ArgumentParser:
     _plant_arguments(red, many=False)
     red.add_argument("--order", type=int, help="states of the reduced model")
     red.add_argument("--tolerance", type=float, help="bound 2·sum(sigma_i>r) relative to ||G||_inf (per unit)")
+    red.add_argument("--channels", choices=("command", "torque"), default="command",  # plants.rom.CHANNELS
+                     help="what is balanced: the plant's own command (default), or the torque command with the "
+                          "drive's current loop closed (the ROM the NMPC predicts with; rom.channels)")
     red.add_argument("--out", required=True, type=output_folder, help="output directory (reduction.json and figures)")
     return parser
 

@@ -10,10 +10,17 @@ import numpy as np
 
 from plants.rom import balanced_channels, channel_scales, hankel_singular_values, hankel_tail_bounds
 
-__all__ = ["CHANNELS", "hinf_error", "reduction_report", "write_reduction"]
+__all__ = ["CHANNELS", "STEADY_GAIN_TOLERANCE", "PHASE_FLOOR", "hinf_error", "reduction_report", "write_reduction"]
 
 #: The output channels whose errors are reported: bit speed and surface torque.
 CHANNELS = ("omega_bit", "torque_surface")
+#: A ROM whose steady (DC) gain in a reported channel misses the full plant's by more than this, per unit (a
+#: nominal input's error as a fraction of the nominal output: 0.05 is 500 N·m of surface torque for the command
+#: of 10 rad/s), is flagged: balanced truncation bounds the error's peak over frequency, not its value at zero.
+STEADY_GAIN_TOLERANCE = 0.05
+#: The Bode figure leaves out the phase where a response is below this fraction of its peak: there the
+#: evaluation's round-off (ε times the condition of jω·I − A) is the response.
+PHASE_FLOOR = 1e-9
 
 
 def hinf_error(full: control.StateSpace, rom: control.StateSpace) -> float:
@@ -27,7 +34,9 @@ def _siso(sys, output: str, inp: int) -> control.StateSpace:
 
 
 def reduction_report(rom_plant) -> dict:
-    """Everything ``workbench reduce`` prints and writes, as plain data (SI units unless per-unit)."""
+    """Everything ``workbench reduce`` prints and writes, as plain data (SI units unless per-unit): per channel
+    the H∞ error and norm, and the steady (DC) gains of the full plant and the ROM with their difference per
+    unit (times the input's nominal magnitude over the output's, :func:`plants.rom.channel_scales`)."""
     full_plant, balanced_in = rom_plant.full, rom_plant.channels
     full, rom = full_plant.linear_part(), rom_plant.linear_part()
     # The singular values, the bound and the measured per-unit error all in the channels balanced.
@@ -40,7 +49,13 @@ def reduction_report(rom_plant) -> dict:
             g, r = _siso(full, output, j), _siso(rom, output, j)
             norm = float(control.norm(g, p="inf"))
             err = hinf_error(g, r)
-            channels[f"{inp}->{output}"] = {"hinf_error": err, "hinf_norm": norm, "relative": err / norm}
+            steady_full, steady_rom = (float(np.squeeze(control.dcgain(sys))) for sys in (g, r))
+            channels[f"{inp}->{output}"] = {
+                "hinf_error": err, "hinf_norm": norm, "relative": err / norm,
+                "steady_gain_full": steady_full, "steady_gain_rom": steady_rom,
+                "steady_error_per_unit": abs(steady_rom - steady_full) * float(scales[0][j])
+                / float(scales[1][list(full.output_labels).index(output)]),
+            }
     return {
         "plant": full_plant.name,
         "full_order": int(full.nstates),
@@ -81,20 +96,25 @@ def write_reduction(rom_plant, report: dict, out_dir: Path) -> list[Path]:
 
     full, rom = rom_plant.full.linear_part(), rom_plant.linear_part()
     omega = np.logspace(-2, 3, 600)
-    fig, axes = new_figure(2, 2, figsize=(10, 6), sharex=True)
-    for col, output in enumerate(CHANNELS):
-        g, gr = _siso(full, output, 1), _siso(rom, output, 1)
-        for sys, style, label in ((g, "-", f"full ({full.nstates} states)"), (gr, "--", f"ROM ({rom.nstates})")):
-            resp = sys(1j * omega)
-            h = np.squeeze(resp)
-            axes[0, col].loglog(omega / (2 * np.pi), np.abs(h), style, lw=1.0, label=label)
-            axes[1, col].semilogx(omega / (2 * np.pi), np.degrees(np.unwrap(np.angle(h))), style, lw=1.0)
-        axes[0, col].set_title(f"torque_friction → {output}", fontsize=10)
-        axes[0, col].grid(alpha=0.3, which="both")
-        axes[1, col].grid(alpha=0.3, which="both")
-        axes[1, col].set_xlabel("frequency [Hz]")
-    axes[0, 0].set_ylabel("magnitude [SI]")
-    axes[1, 0].set_ylabel("phase [deg]")
+    inputs = list(full.input_labels)
+    fig, axes = new_figure(2 * len(inputs), len(CHANNELS), figsize=(10, 4.2 * len(inputs)), sharex=True)
+    for row, inp in enumerate(inputs):
+        magnitude, phase = axes[2 * row], axes[2 * row + 1]
+        for col, output in enumerate(CHANNELS):
+            g, gr = _siso(full, output, row), _siso(rom, output, row)
+            for sys, style, label in ((g, "-", f"full ({full.nstates} states)"), (gr, "--", f"ROM ({rom.nstates})")):
+                h = np.squeeze(sys(1j * omega))
+                degrees = np.degrees(np.unwrap(np.angle(h)))
+                degrees[np.abs(h) < PHASE_FLOOR * np.max(np.abs(h))] = np.nan
+                magnitude[col].loglog(omega / (2 * np.pi), np.abs(h), style, lw=1.0, label=label)
+                phase[col].semilogx(omega / (2 * np.pi), degrees, style, lw=1.0)
+            magnitude[col].set_title(f"{inp} → {output}", fontsize=10)
+            magnitude[col].grid(alpha=0.3, which="both")
+            phase[col].grid(alpha=0.3, which="both")
+        magnitude[0].set_ylabel("magnitude [SI]")
+        phase[0].set_ylabel("phase [deg]")
+    for col in range(len(CHANNELS)):
+        axes[-1, col].set_xlabel("frequency [Hz]")
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out_dir / "bode.png", dpi=110)
