@@ -62,7 +62,8 @@ def test_a_nearly_or_exactly_defective_matrix_is_refused_naming_it(coupling):
 def test_a_large_linear_part_announces_its_diagonalisation(monkeypatch):
     scenario = get_scenario("phase2-stick-slip")
     monkeypatch.setattr(modal_engine, "SLOW_SETUP_STATES", 400)  # the 200-DOF chain's 400 states
-    modal_engine._modal.cache_clear()
+    modal_engine._modal.cache_clear()  # and the discretisations, which another test may have made of these plants
+    modal_engine._discretize_cached.cache_clear()
     with warnings.catch_warnings():
         warnings.simplefilter("error", SlowSetUpWarning)
         modal_engine.discretize(plants.build_plant("two-dof", scenario.phase), 1e-3)  # 4 states: silent
