@@ -34,11 +34,12 @@ from slycot.exceptions import SlycotResultWarning
 from plants.drive import DriveLimits, current_loop_outputs, drive_closed
 from plants.friction import FrictionLaw
 from plants.plant import LumpedPlant
-from plants.validation import ConfigError, require_positive
+from plants.validation import AfterRunWarning, ConfigError, require_positive
 
 __all__ = [
     "NOMINAL_SPEED", "NOMINAL_TORQUE", "channel_scales", "per_unit", "hankel_singular_values", "balanced_channels",
-    "order_for_tolerance", "RomPlant", "reduce_plant", "CHANNELS", "hankel_tail_bounds",
+    "order_for_tolerance", "RomPlant", "reduce_plant", "CHANNELS", "hankel_tail_bounds", "STEADY_OUTPUTS",
+    "STEADY_GAIN_TOLERANCE", "steady_gains", "steady_gain_note", "SteadyGainWarning",
 ]
 
 #: The per-unit scales of balancing: a speed of 10 rad/s [rad/s] ...
@@ -67,6 +68,11 @@ def per_unit(sys: control.StateSpace, inputs: np.ndarray, outputs: np.ndarray, i
     """The system in per-unit channels (or back, with ``inverse``)."""
     i, o = (1.0 / inputs, 1.0 / outputs) if inverse else (inputs, outputs)
     return control.ss(sys.A, sys.B * i, sys.C / o[:, None], sys.D * i / o[:, None])
+
+
+class SteadyGainWarning(AfterRunWarning):
+    """A reduced plant built for a run whose steady gains miss its full plant's (:func:`steady_gain_note`); the
+    command line prints it after the run."""
 
 
 #: A pole whose real part is above −ZERO_POLE·‖A‖₁ counts as on the imaginary axis: an exact zero (the rigid-body
@@ -273,6 +279,46 @@ class RomPlant:
         full = self.full.config()
         return {**full, "name": "rom", "rom": {"of": self.full.name, "order": self.order, "channels": self.channels,
                                                 "error_bound_per_unit": self.error_bound()}}
+
+
+#: The outputs whose steady gains :func:`steady_gains` compares: bit speed and surface torque.
+STEADY_OUTPUTS = ("omega_bit", "torque_surface")
+#: A ROM whose steady (DC) gain misses the full plant's by more than this, per unit (a nominal input's error as a
+#: fraction of the nominal output: 0.05 is 500 N·m of surface torque for the command of 10 rad/s), is flagged:
+#: balanced truncation bounds the error's peak over frequency, not its value at zero.
+STEADY_GAIN_TOLERANCE = 0.05
+
+
+def _steady(sys: control.StateSpace) -> np.ndarray:
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    return C @ np.linalg.solve(-A, B) + D
+
+
+def steady_gains(rom: RomPlant) -> dict[str, tuple[float, float, float]]:
+    """{"input->output": (the full plant's steady gain, the ROM's, their difference per unit)} for every input and
+    each of :data:`STEADY_OUTPUTS`, in the plants' own channels (SI units; per unit: times the input's nominal
+    magnitude over the output's, :func:`channel_scales`)."""
+    sys = rom.full.linear_part()
+    inputs, outputs = channel_scales(rom.full, sys)
+    full, reduced = _steady(sys), _steady(rom.linear_part())
+    names = list(sys.output_labels)
+    gains = {}
+    for output in STEADY_OUTPUTS:
+        i = names.index(output)
+        for j, inp in enumerate(sys.input_labels):
+            a, b = float(full[i, j]), float(reduced[i, j])
+            gains[f"{inp}->{output}"] = (a, b, abs(b - a) * float(inputs[j]) / float(outputs[i]))
+    return gains
+
+
+def steady_gain_note(rom: RomPlant) -> str | None:
+    """One sentence on the channel whose steady gain is furthest from the full plant's, if that is more than
+    :data:`STEADY_GAIN_TOLERANCE` per unit; else None."""
+    channel, (full, reduced, error) = max(steady_gains(rom).items(), key=lambda item: item[1][2])
+    if error <= STEADY_GAIN_TOLERANCE:
+        return None
+    return (f"the ROM's steady gain of {channel} is {reduced:.4g} against the full plant's {full:.4g}, {error:.2g} per "
+            f"unit (more than {STEADY_GAIN_TOLERANCE:g}): its steady operating point is off")
 
 
 def reduce_plant(full, order: int | None = None, tolerance: float | None = None,

@@ -9,13 +9,14 @@ order meeting ``rom.tolerance``, balanced in ``rom.channels`` (``command`` or
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 from plants import PLANTS, build_plant, plant_defaults
 from plants.catalog import PHASED
 from plants.files import flatten_table, load_plant_file, read_plant_table
-from plants.rom import reduce_plant
+from plants.rom import RomPlant, SteadyGainWarning, reduce_plant, steady_gain_note
 from plants.validation import ConfigError
 
 __all__ = ["PlantSource", "ROM_KEYS", "plant_sources"]
@@ -73,14 +74,25 @@ class PlantSource:
                 if f"rom.{key}" in overrides:
                     rom = {"channels": rom.get("channels", "command"), key: overrides[f"rom.{key}"]}
             channels = overrides.get("rom.channels", rom.get("channels", "command"))
-            return reduce_plant(plant, rom.get("order"), rom.get("tolerance"), channels)
+            return _announced(reduce_plant(plant, rom.get("order"), rom.get("tolerance"), channels))
         of = overrides.get("rom.of", DEFAULT_ROM_OF)
         inner = {k: v for k, v in overrides.items() if k not in ROM_KEYS}
         full = _of_source(of).build(phase, inner)
         order, tolerance = overrides.get("rom.order"), overrides.get("rom.tolerance")
         if order is None and tolerance is None:
             raise ConfigError("plant 'rom' needs --set rom.order=R or --set rom.tolerance=TOL")
-        return reduce_plant(full, order, tolerance, overrides.get("rom.channels", "command"))
+        return _announced(reduce_plant(full, order, tolerance, overrides.get("rom.channels", "command")))
+
+
+def _announced(rom: RomPlant) -> RomPlant:
+    """``rom``, with a :class:`~plants.rom.SteadyGainWarning` if its steady gains miss its full plant's."""
+    note = steady_gain_note(rom)
+    if note is not None:
+        hint = ("; rom.channels = torque balances with the drive's current loop closed, where a dc-motor's back-EMF "
+                "does not hide the torques" if rom.channels == "command" and rom.full.top_drive.kind == "dc-motor" else "")
+        warnings.warn(f"plant 'rom' (order {rom.order} of {rom.full.name!r}, {rom.channels} channels): {note}{hint}",
+                      SteadyGainWarning, stacklevel=3)
+    return rom
 
 
 def _of_source(of: str | None) -> PlantSource:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["ConfigError", "require_positive", "require_nonnegative", "require_finite", "require_integer", "check_keys", "read_toml",
+__all__ = ["ConfigError", "AfterRunWarning", "require_positive", "require_nonnegative", "require_finite", "require_integer", "check_keys", "read_toml",
            "require_memory", "require_dense_states", "memory_budget"]
 
 
@@ -22,6 +22,11 @@ MIN_MAGNITUDE = 1.0 / MAX_MAGNITUDE
 
 class ConfigError(ValueError):
     """A configuration value is missing, unknown or out of range."""
+
+
+class AfterRunWarning(UserWarning):
+    """A remark on the input that the command line prints once the command has run: an input it then refuses
+    gets its one error line alone (a warning that must come before a long run is a plain UserWarning)."""
 
 
 def require_finite(field: str, value: float) -> float:

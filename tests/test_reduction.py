@@ -188,6 +188,24 @@ def test_a_rom_whose_steady_gains_are_off_is_flagged_with_what_to_try(tmp_path, 
     assert capsys.readouterr().err == ""
 
 
+@pytest.mark.timeout(120)
+def test_a_run_on_a_rom_whose_steady_gains_are_off_says_so_after_the_run(tmp_path, capsys):
+    """`--plant rom` in the voltage channel (the default) on the 100-disk chain: one warning line, after the run's
+    output; the torque-balanced ROM runs silent; an input then refused gets its error line alone."""
+    common = ["simulate", "--plant", "rom", "--set", "rom.order=16", "--set", "n_dof=100", "--scenario",
+              "phase2-smooth", "--duration", "41", "--no-plots", "--out", str(tmp_path)]
+    assert main(common) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("workbench: warning: plant 'rom' (order 16 of 'multi-dof', command "
+                                               "channels): the ROM's steady gain of voltage->torque_surface is ")
+    assert "rom.channels = torque balances with the drive's current loop closed" in err[0]
+    assert main([*common, "--set", "rom.channels=torque"]) == 0
+    assert capsys.readouterr().err == ""
+    assert main([*common, "--controller", "soft-speed", "--set", "controller.k=-1"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == ["workbench: error: controller.k = -1: expected a finite "
+                                                            "number >= 0"]
+
+
 def _drive_closed_static_gain(plant, reference_plant):
     """Static gain from (torque command, friction) to (ω_td, ω_bit) with the current loop closed — by
     the drive's own linear gains (plants.drive), not the reduction's copy of them under test."""

@@ -12,8 +12,8 @@ from pathlib import Path
 
 from controllers import CONTROLLERS
 from plants import PLANTS
-from plants.validation import ConfigError
-from workbench.errors import AfterRunWarning, SimulationError
+from plants.validation import AfterRunWarning, ConfigError
+from workbench.errors import SimulationError
 from workbench.overrides import parse_assignments, settings_file_overrides
 from workbench.sim.scenarios import SCENARIOS
 
@@ -191,8 +191,8 @@ def _cmd_linear(args) -> int:
 
 
 def _cmd_reduce(args) -> int:
-    from plants.rom import reduce_plant
-    from workbench.analysis.reduction import STEADY_GAIN_TOLERANCE, reduction_report, write_reduction
+    from plants.rom import reduce_plant, steady_gain_note
+    from workbench.analysis.reduction import reduction_report, write_reduction
 
     if (args.order is None) == (args.tolerance is None):
         raise ConfigError("expected exactly one of --order R or --tolerance TOL")
@@ -211,15 +211,12 @@ def _cmd_reduce(args) -> int:
         print(f"  {channel}: H-inf error {c['hinf_error']:.4g} ({100 * c['relative']:.3g} % of {c['hinf_norm']:.4g}); "
               f"steady gain {c['steady_gain_rom']:.4g} against {c['steady_gain_full']:.4g} "
               f"({c['steady_error_per_unit']:.2g} per unit)")
-    worst, c = max(report["channels"].items(), key=lambda item: item[1]["steady_error_per_unit"])
-    if c["steady_error_per_unit"] > STEADY_GAIN_TOLERANCE:
+    note = steady_gain_note(rom)
+    if note is not None:
         hint = (" (try --channels torque, rom.channels = torque in a run: balanced with the drive's current loop closed, "
                 "where a dc-motor's back-EMF does not hide the torques)" if report["channels_balanced"] == "command"
                 and full.top_drive.kind == "dc-motor" else "")
-        warnings.warn(f"the ROM's steady gain of {worst} is {c['steady_gain_rom']:.4g} against the full plant's "
-                      f"{c['steady_gain_full']:.4g}, {c['steady_error_per_unit']:.2g} per unit (more than "
-                      f"{STEADY_GAIN_TOLERANCE:g}): its steady operating point is off{hint}; check it in simulation",
-                      AfterRunWarning, stacklevel=2)
+        warnings.warn(f"{note}{hint}; check it in simulation", AfterRunWarning, stacklevel=2)
     print(f"written: {args.out}/reduction.json, hankel_singular_values.png, bode.png")
     return 0
 
@@ -481,7 +478,7 @@ _OWN_PACKAGES = ("controllers", "plants", "workbench")
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None, *, held: list) -> None:
     """The workbench's own warnings (a slow prediction model: controllers.nmpc_setup.SlowModelWarning) as one
-    line, an :class:`~workbench.errors.AfterRunWarning` kept in ``held`` for after the command; any other as
+    line, an :class:`~plants.validation.AfterRunWarning` kept in ``held`` for after the command; any other as
     Python prints it."""
     if issubclass(category, AfterRunWarning):
         held.append(f"workbench: warning: {message}")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["SimulationError", "SimulationInterrupted", "AfterRunWarning"]
+__all__ = ["SimulationError", "SimulationInterrupted"]
 
 
 class SimulationError(RuntimeError):
@@ -18,8 +18,3 @@ class SimulationInterrupted(KeyboardInterrupt):
     def __init__(self, result):
         super().__init__(f"interrupted at t = {result.config['simulation']['duration']:g} s")
         self.result = result
-
-
-class AfterRunWarning(UserWarning):
-    """A remark on the input that the command line prints once the command has run: an input it then refuses
-    gets its one error line alone (a warning that must come before a long run is a plain UserWarning)."""

@@ -13,10 +13,10 @@ from plants import plant_defaults
 from plants.distributed import DistributedPlant
 from plants.drive import DRIVE_KEYS, DriveLimits
 from plants.sources import PlantSource, plant_sources
-from plants.validation import ConfigError, require_integer
+from plants.validation import AfterRunWarning, ConfigError, require_integer
 from workbench.analysis.fatigue import damage_rates
 from workbench.analysis.metrics import DEFAULT_WINDOW, SSI_DEFINITION, all_metrics
-from workbench.errors import AfterRunWarning, SimulationInterrupted
+from workbench.errors import SimulationInterrupted
 from workbench.plotting import fatigue_figure, paper_figures, profile_figure
 from workbench.sim.loop import simulate
 from workbench.sim.measurements import NOISY_CHANNELS, MeasurementSpec

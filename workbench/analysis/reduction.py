@@ -8,16 +8,13 @@ from pathlib import Path
 import control
 import numpy as np
 
-from plants.rom import balanced_channels, channel_scales, hankel_singular_values, hankel_tail_bounds
+from plants.rom import (STEADY_OUTPUTS, balanced_channels, channel_scales, hankel_singular_values, hankel_tail_bounds,
+                        steady_gains)
 
-__all__ = ["CHANNELS", "STEADY_GAIN_TOLERANCE", "PHASE_FLOOR", "hinf_error", "reduction_report", "write_reduction"]
+__all__ = ["CHANNELS", "PHASE_FLOOR", "hinf_error", "reduction_report", "write_reduction"]
 
 #: The output channels whose errors are reported: bit speed and surface torque.
-CHANNELS = ("omega_bit", "torque_surface")
-#: A ROM whose steady (DC) gain in a reported channel misses the full plant's by more than this, per unit (a
-#: nominal input's error as a fraction of the nominal output: 0.05 is 500 N·m of surface torque for the command
-#: of 10 rad/s), is flagged: balanced truncation bounds the error's peak over frequency, not its value at zero.
-STEADY_GAIN_TOLERANCE = 0.05
+CHANNELS = STEADY_OUTPUTS
 #: The Bode figure leaves out the phase where a response is below this fraction of its peak: there the
 #: evaluation's round-off (ε times the condition of jω·I − A) is the response.
 PHASE_FLOOR = 1e-9
@@ -43,18 +40,17 @@ def reduction_report(rom_plant) -> dict:
     hsv = hankel_singular_values(full_plant, balanced_in)
     unit_full, unit_rom = balanced_channels(full_plant, balanced_in), balanced_channels(rom_plant, balanced_in)
     scales = channel_scales(full_plant, full)
+    steady = steady_gains(rom_plant)
     channels = {}
     for output in CHANNELS:
         for j, inp in enumerate(full.input_labels):
             g, r = _siso(full, output, j), _siso(rom, output, j)
             norm = float(control.norm(g, p="inf"))
             err = hinf_error(g, r)
-            steady_full, steady_rom = (float(np.squeeze(control.dcgain(sys))) for sys in (g, r))
+            steady_full, steady_rom, steady_error = steady[f"{inp}->{output}"]
             channels[f"{inp}->{output}"] = {
                 "hinf_error": err, "hinf_norm": norm, "relative": err / norm,
-                "steady_gain_full": steady_full, "steady_gain_rom": steady_rom,
-                "steady_error_per_unit": abs(steady_rom - steady_full) * float(scales[0][j])
-                / float(scales[1][list(full.output_labels).index(output)]),
+                "steady_gain_full": steady_full, "steady_gain_rom": steady_rom, "steady_error_per_unit": steady_error,
             }
     return {
         "plant": full_plant.name,
