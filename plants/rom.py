@@ -311,14 +311,17 @@ def steady_gains(rom: RomPlant) -> dict[str, tuple[float, float, float]]:
     return gains
 
 
-def steady_gain_note(rom: RomPlant) -> str | None:
+def steady_gain_note(rom: RomPlant, torque_channels: str) -> str | None:
     """One sentence on the channel whose steady gain is furthest from the full plant's, if that is more than
-    :data:`STEADY_GAIN_TOLERANCE` per unit; else None."""
+    :data:`STEADY_GAIN_TOLERANCE` per unit, else None; for a dc-motor balanced in its voltage channel it names
+    ``torque_channels``, the caller's way of asking for the torque-balanced ROM (``--channels torque``)."""
     channel, (full, reduced, error) = max(steady_gains(rom).items(), key=lambda item: item[1][2])
     if error <= STEADY_GAIN_TOLERANCE:
         return None
+    hint = (f" (try {torque_channels}: balanced with the drive's current loop closed, where a dc-motor's back-EMF "
+            "does not hide the torques)" if rom.channels == "command" and rom.full.top_drive.kind == "dc-motor" else "")
     return (f"the ROM's steady gain of {channel} is {reduced:.4g} against the full plant's {full:.4g}, {error:.2g} per "
-            f"unit (more than {STEADY_GAIN_TOLERANCE:g}): its steady operating point is off")
+            f"unit (more than {STEADY_GAIN_TOLERANCE:g}): its steady operating point is off{hint}")
 
 
 def reduce_plant(full, order: int | None = None, tolerance: float | None = None,

@@ -86,11 +86,9 @@ class PlantSource:
 
 def _announced(rom: RomPlant) -> RomPlant:
     """``rom``, with a :class:`~plants.rom.SteadyGainWarning` if its steady gains miss its full plant's."""
-    note = steady_gain_note(rom)
+    note = steady_gain_note(rom, "rom.channels = torque")
     if note is not None:
-        hint = ("; rom.channels = torque balances with the drive's current loop closed, where a dc-motor's back-EMF "
-                "does not hide the torques" if rom.channels == "command" and rom.full.top_drive.kind == "dc-motor" else "")
-        warnings.warn(f"plant 'rom' (order {rom.order} of {rom.full.name!r}, {rom.channels} channels): {note}{hint}",
+        warnings.warn(f"plant 'rom' (order {rom.order} of {rom.full.name!r}, {rom.channels} channels): {note}",
                       SteadyGainWarning, stacklevel=3)
     return rom
 

@@ -2,6 +2,7 @@
 
 import re
 
+import control
 import numpy as np
 import pytest
 
@@ -148,7 +149,7 @@ def test_the_report_gives_the_steady_gains_of_the_full_plant_and_the_rom():
     V = R·i + K·n·ω and K·n·i = (c_td + c_b)·ω, the spring carries c_b·ω, so ω/V = K·n/(R·(c_td + c_b) + (K·n)²)
     and T_surface/V = c_b·ω/V; a friction torque T_f at the bit with V = 0 gives
     ω/T_f = −1/((K·n)²/R + c_td + c_b) and T_surface/T_f = 1 + c_b·ω/T_f. The ROM's steady gains are
-    −C·A⁻¹·B + D of its own matrices; the per-unit error scales by the nominal 10 rad/s command (K·n·10 V) and
+    python-control's ``dcgain`` of its linear part; the per-unit error scales by the nominal 10 rad/s command (K·n·10 V) and
     10 kN·m of friction over 10 rad/s and 10 kN·m."""
     from workbench.analysis.reduction import reduction_report
 
@@ -161,8 +162,7 @@ def test_the_report_gives_the_steady_gains_of_the_full_plant_and_the_rom():
     rom = reduce_plant(full, 3)
     report = reduction_report(rom)
     s = rom.linear_part()
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (s.A, s.B, s.C, s.D))
-    steady = C @ np.linalg.solve(-A, B) + D
+    steady = np.asarray(control.dcgain(s))  # python-control's, not the code's own solve
     outputs = list(s.output_labels)
     for channel, value in exact.items():
         c = report["channels"][channel]
@@ -198,7 +198,7 @@ def test_a_run_on_a_rom_whose_steady_gains_are_off_says_so_after_the_run(tmp_pat
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("workbench: warning: plant 'rom' (order 16 of 'multi-dof', command "
                                                "channels): the ROM's steady gain of voltage->torque_surface is ")
-    assert "rom.channels = torque balances with the drive's current loop closed" in err[0]
+    assert "(try rom.channels = torque: balanced with the drive's current loop closed" in err[0]
     assert main([*common, "--set", "rom.channels=torque"]) == 0
     assert capsys.readouterr().err == ""
     assert main([*common, "--controller", "soft-speed", "--set", "controller.k=-1"]) == 2

@@ -211,12 +211,9 @@ def _cmd_reduce(args) -> int:
         print(f"  {channel}: H-inf error {c['hinf_error']:.4g} ({100 * c['relative']:.3g} % of {c['hinf_norm']:.4g}); "
               f"steady gain {c['steady_gain_rom']:.4g} against {c['steady_gain_full']:.4g} "
               f"({c['steady_error_per_unit']:.2g} per unit)")
-    note = steady_gain_note(rom)
+    note = steady_gain_note(rom, "--channels torque, rom.channels = torque in a run")
     if note is not None:
-        hint = (" (try --channels torque, rom.channels = torque in a run: balanced with the drive's current loop closed, "
-                "where a dc-motor's back-EMF does not hide the torques)" if report["channels_balanced"] == "command"
-                and full.top_drive.kind == "dc-motor" else "")
-        warnings.warn(f"{note}{hint}; check it in simulation", AfterRunWarning, stacklevel=2)
+        warnings.warn(f"{note}; check it in simulation", AfterRunWarning, stacklevel=2)
     print(f"written: {args.out}/reduction.json, hankel_singular_values.png, bode.png")
     return 0
 

@@ -107,6 +107,11 @@ def _statements(frame, feasible: int, default, chosen) -> dict[str, list[str]]:
     return {"summary": summary, "comparison": comparison, "best": best}
 
 
+def _paragraphs(texts: list[str]) -> list[str]:
+    """Markdown lines: each text, then a blank line."""
+    return [line for text in texts for line in (text, "")]
+
+
 def write_report(out: Path, spec: TuneSpec, frame, default, chosen, figures: dict, verification, command: str) -> Path:
     """Write ``OUT/report.md`` and ``OUT/report.html``; returns the HTML's path."""
     out = Path(out)
@@ -114,15 +119,15 @@ def write_report(out: Path, spec: TuneSpec, frame, default, chosen, figures: dic
     said = _statements(frame, feasible, default, chosen)
     lines = [f"# Tuning: {spec.name}", "", spec.description, "", f"Command: `{command}`", ""]
     lines += [f"- **{k}**: {v}" for k, v in _setup(spec)] + [""]
-    lines += [x for text in said["summary"] for x in (text, "")]
+    lines += _paragraphs(said["summary"])
     lines += ["## Default and tuned on the design plants", ""] + _md_table(*_comparison(spec, frame, default, chosen))
-    lines += [""] + [x for text in said["comparison"] for x in (text, "")]
+    lines += [""] + _paragraphs(said["comparison"])
     if verification:
         lines += ["## Verification over the map", "",
                   "The default and the tuned controller (both built on the first design plant) on every plant, over "
                   "the verification map and uncertainty samples: `verification/report.html`.", ""]
         lines += _md_table(*_verification_rows(verification)) + [""]
-    lines += ["## Best trials", ""] + [x for text in said["best"] for x in (text, "")]
+    lines += ["## Best trials", ""] + _paragraphs(said["best"])
     lines += (_md_table(*_top(spec, frame)) + [""]) if feasible else []
     lines += [f"![{_TITLES[name]}]({Path(path).name})" for name, path in figures.items()]
     (out / "report.md").write_text("\n".join(lines) + "\n")
