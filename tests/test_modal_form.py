@@ -44,9 +44,9 @@ def test_a_condition_under_the_limit_is_accepted_where_only_the_exact_value_clea
     assert condition < MAX_EIGENVECTOR_CONDITION / 2 < 4 * MAX_EIGENVECTOR_CONDITION < 2 * bound
     form = _form(A)
     # The form reproduces A: V·diag(λ)·W over the kept modes (all real here, weight 1); measured 3.1e-7
-    # relative, the scale of κ₂·ε = 6e-7; the bound 30× that.
+    # relative, the scale of κ₂·ε = 6e-7; the bound 10× the measurement, 5× κ₂·ε (LAPACK differs by machine).
     rebuilt = np.real((form.V * (form.weight * form.lam)) @ form.W)
-    assert np.max(np.abs(rebuilt - A)) < 1e-5 * np.max(np.abs(A))
+    assert np.max(np.abs(rebuilt - A)) < 3e-6 * np.max(np.abs(A))
 
 
 @pytest.mark.parametrize("coupling", [1e-24, 0.0])

@@ -168,8 +168,8 @@ def test_the_report_gives_the_steady_gains_of_the_full_plant_and_the_rom():
         c = report["channels"][channel]
         inp, out = channel.split("->")
         j, i = (0 if inp == "voltage" else 1), outputs.index(out)
-        assert c["steady_gain_full"] == pytest.approx(value, rel=1e-9)  # measured within 1.6e-12
-        assert c["steady_gain_rom"] == pytest.approx(steady[i, j], rel=1e-9)
+        assert c["steady_gain_full"] == pytest.approx(value, rel=1e-11)  # measured within 1.6e-12
+        assert c["steady_gain_rom"] == pytest.approx(steady[i, j], rel=1e-12)  # measured equal (round-off margin)
         scale = (kn * 10.0 if inp == "voltage" else 1e4) / (10.0 if out == "omega_bit" else 1e4)
         assert c["steady_error_per_unit"] == pytest.approx(abs(steady[i, j] - value) * scale, rel=1e-6)
 
