@@ -12,12 +12,14 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 
 from plants.sources import PlantSource
 from plants.validation import ConfigError
 from workbench.sim.scenarios import SCENARIO_KEYS, apply_scenario_overrides, get_scenario, load_scenario_file
+from workbench.study.case_warnings import recording
 from workbench.study.spec import StudySpec
 from workbench.study.uncertainty import SAMPLE_KEY, draw
 from workbench.threads import one_blas_thread
@@ -60,15 +62,23 @@ def scenario_of(name: str, overrides: dict):
 
 @lru_cache(maxsize=256)
 def _built(kind: str, name: str, phase, overrides: tuple):
-    return PlantSource(kind, name).build(phase, dict(overrides))
+    """The plant, and the warnings its building raised (kept with it: each case it serves raises them again)."""
+    with recording() as notes:
+        plant = PlantSource(kind, name).build(phase, dict(overrides))
+    return plant, tuple(notes)
 
 
 def plant_of(entry: dict, phase, overrides: dict):
-    """The plant of a recipe entry ({kind, name, overrides}) for ``phase``, with grid ``overrides`` it accepts."""
+    """The plant of a recipe entry ({kind, name, overrides}) for ``phase``, with grid ``overrides`` it accepts;
+    the warnings of its building (a ROM's steady gains) are raised on every call, built or cached."""
     source = PlantSource(entry["kind"], entry["name"])
     accepted = source.keys(phase, dict(entry["overrides"]).get("rom.of"))
     extra = {k: v for k, v in overrides.items() if k in accepted}
-    return _built(entry["kind"], entry["name"], phase, tuple(sorted({**dict(entry["overrides"]), **extra}.items())))
+    plant, notes = _built(entry["kind"], entry["name"], phase,
+                          tuple(sorted({**dict(entry["overrides"]), **extra}.items())))
+    for category, message in notes:
+        warnings.warn(message, category, stacklevel=2)
+    return plant
 
 
 def _entry(p) -> dict:
@@ -84,8 +94,8 @@ def reference_label(spec: StudySpec) -> str:
     """The study's reference plant: as given, else the plant with the most states (the highest fidelity)."""
     if spec.reference:
         return spec.reference
-    with one_blas_thread():  # plants are cached: build them as the runner's cases do
-        return _most_states(spec)
+    with one_blas_thread(), recording():  # plants are cached: build them as the runner's cases do (their
+        return _most_states(spec)         # warnings are the cases': each case records them)
 
 
 def _most_states(spec: StudySpec) -> str:
@@ -99,8 +109,9 @@ def plan(spec: StudySpec) -> list[Case]:
     """Every case of ``spec``, in a fixed order (plants, controllers, scenarios, grid, samples).
 
     Plants are built (and cached) on one BLAS thread, as :func:`workbench.study.runner.run_case`
-    builds them, so a serial run reuses bit-identical plants."""
-    with one_blas_thread():
+    builds them, so a serial run reuses bit-identical plants. Their warnings (a ROM's steady gains) are not
+    shown here: they are the cases', which record them when they run (:mod:`workbench.study.case_warnings`)."""
+    with one_blas_thread(), recording():
         return _plan(spec)
 
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from workbench.analysis.verdict import CRITERIA, PASS
 from workbench.study import report_html as web
+from workbench.study.case_warnings import reissue
 from workbench.study.findings import case_key, each_row, findings, grid_columns, judge, verdict_matrix
 from workbench.study.plan import plan
 from workbench.study.uncertainty import BANDS, SAMPLE_KEY, percentiles, rank_correlations, stick_slip_probability
@@ -54,9 +55,10 @@ _ID = ("id", "plant", "controller", "design", "scenario")
 TIMINGS = ("wall_time", "solve_time_median", "solve_time_p95", "solve_time_p99", "solve_time_max", "deadline_misses")
 
 
-def collect(out, timings: bool = False):
+def collect(out, timings: bool = False, raised: bool = False):
     """Every case result in ``out/cases`` as a pandas DataFrame, one row per case, in a fixed order;
-    with ``timings``, also the wall and solve times of :data:`TIMINGS`."""
+    with ``timings``, also the wall and solve times of :data:`TIMINGS`; with ``raised``, a ``warnings`` column:
+    the messages of the warnings each case raised (:mod:`workbench.study.case_warnings`)."""
     import pandas as pd
 
     rows = []
@@ -70,6 +72,8 @@ def collect(out, timings: bool = False):
         row.update({k: v for k, v in record.get("metrics", {}).items() if timings or k not in TIMINGS})
         if timings:
             row["wall_time"] = record.get("wall_time")
+        if raised:
+            row["warnings"] = [w["message"] for w in record.get("warnings", [])]
         rows.append(row)
     frame = pd.DataFrame(rows)
     if frame.empty:
@@ -392,6 +396,7 @@ class _Contents:
     designs: dict
     figures: dict
     uncertainty: tuple | None  # the uncertainty section's two tables (probability, metric bands), or None
+    raised: list  # the warnings section's rows: (message, cases raising it, where), or empty
 
 
 def write_report(spec, out, reference: str, command: str, cases=None) -> Path:
@@ -399,7 +404,7 @@ def write_report(spec, out, reference: str, command: str, cases=None) -> Path:
     :class:`~workbench.study.plan.Case` list; planned here if not given); returns the HTML path."""
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
-    stored = collect(out, timings=True)  # each case's file read once (a case keeps its time series there)
+    stored = collect(out, timings=True, raised=True)  # each case's file read once (it keeps its time series)
     # Only this study file's cases: results of an earlier version of it, or of another study run into the same
     # folder, stay on disk (a later run may need them again) but are counted and left out of the report.
     planned = {c.id for c in (plan(spec) if cases is None else cases)}
@@ -407,7 +412,7 @@ def write_report(spec, out, reference: str, command: str, cases=None) -> Path:
     others = len(stored) - len(timed)
     aside = (f" {others} other result(s) in {out / 'cases'} are not cases of this study file (an earlier version "
              "of it, or another study run into this folder) and are left out." if others else "")
-    frame = timed.drop(columns=[c for c in TIMINGS if c in timed.columns])
+    frame = timed.drop(columns=[c for c in (*TIMINGS, "warnings") if c in timed.columns])
     judged = judge(frame, spec.verdict) if not frame.empty else frame
     judged.to_csv(out / "cases.csv", index=False, float_format="%.10g")
     if not timed.empty:
@@ -425,16 +430,33 @@ def write_report(spec, out, reference: str, command: str, cases=None) -> Path:
         _figure_overlays(judged, out, figures)
     _figure_maps(judged, out, figures, spec.verdict.ssi, uncertain)
     n_ok = int((judged.status == "ok").sum())
+    raised = _raised(timed)
+    warned = int(timed.warnings.map(bool).sum())
     lede = (f"{len(judged)} cases ({n_ok} ran); reference plant **{reference}**; each case judged over the whole "
             f"rig (the bit, the top drive, the string, the actuator, the controller) over the last {spec.window:g} s "
-            f"of {spec.duration:g} s; ssi = (max ω_bit − min ω_bit)/(2·mean ω_bit).{aside}")
+            f"of {spec.duration:g} s; ssi = (max ω_bit − min ω_bit)/(2·mean ω_bit)."
+            + (f" {warned} case(s) raised warnings: see Warnings." if warned else "") + aside)
     contents = _Contents(spec, out, judged, reference, command, lede, controllers, scenarios, plants,
                          verdict_matrix(judged, reference, plants), findings(judged, reference, plants),
                          _mismatch_rows(judged, reference), _design_matrix(judged), figures,
-                         _uncertainty_tables(judged, spec))
+                         _uncertainty_tables(judged, spec), raised)
     (out / "report.md").write_text("\n".join(_markdown(contents)))
     (out / "report.html").write_text(_html(contents))
+    reissue(spec.name, {message: count for message, count, _ in raised}, len(timed))
     return out / "report.html"
+
+
+def _raised(timed) -> list[tuple[str, int, str]]:
+    """Each distinct warning of the cases (in the order of the cases first raising it): its message, how many
+    cases raised it, and where (plant / controller / scenario, with a count where several grid points did)."""
+    where: dict[str, dict[str, int]] = {}
+    for r in each_row(timed):
+        for message in r.warnings:
+            at = where.setdefault(message, {})
+            key = f"{r.plant} / {r.controller} / {r.scenario}"
+            at[key] = at.get(key, 0) + 1
+    return [(message, sum(at.values()), "; ".join(k + (f" ({n} cases)" if n > 1 else "") for k, n in at.items()))
+            for message, at in where.items()]
 
 
 def _markdown(c: _Contents) -> list[str]:
@@ -477,6 +499,9 @@ def _markdown(c: _Contents) -> list[str]:
     if len(failed):
         md += ["## Failed cases", ""] + [f"- {r.plant} / {r.controller} / {r.scenario}: {r.error}"
                                          for r in each_row(failed)]
+    if c.raised:
+        md += ["", "## Warnings", "", "Raised while the cases ran (each case's metrics.json keeps its own):", ""]
+        md += [f"- {message} — {count} case(s): {where}" for message, count, where in c.raised]
     md += ["", "## Provenance", ""] + _provenance(judged, c.command)
     return md
 
@@ -558,6 +583,9 @@ def _html(c: _Contents) -> str:
         body.append("<h2>Failed cases</h2>" + web.table("failed", ["plant", "controller", "scenario", "error"],
                                                         [[r.plant, r.controller, r.scenario, r.error]
                                                          for r in each_row(failed)], "Cases that did not run"))
+    if c.raised:
+        body.append("<h2>Warnings</h2>" + web.table("warnings", ["warning", "cases", "where"],
+                                                    [list(row) for row in c.raised], "Raised while the cases ran"))
     body.append("<h2>Provenance</h2>" + "".join(f"<p>{web.inline(line)}</p>"
                                                 for line in _provenance(judged, c.command) if line))
     return web.page(f"Study: {spec.name}", body)

@@ -3,7 +3,8 @@
 Each finished case is written at once to ``OUT/cases/<id>/metrics.json`` through a
 temporary file and an atomic rename, so an interrupted run leaves only whole
 results. Each result records the workbench version, the fingerprint of the code
-that computed it and the numerical stack (:mod:`workbench.provenance`). A rerun
+that computed it and the numerical stack (:mod:`workbench.provenance`), and the warnings the case raised
+(:mod:`workbench.study.case_warnings`: kept with the case, not printed by the worker that ran it). A rerun
 skips the cases whose file exists and was computed by the current code (light cases go to a worker
 in small batches, :func:`batches`; each is still written as soon as its batch returns); a case
 computed by other code (an upgrade, a fix in the kernel) is recomputed and counted
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from plants.validation import ConfigError
+from workbench.study.case_warnings import recorded, recording
 from workbench.study.plan import Case, plan, plant_of, scenario_of
 from workbench.study.spec import StudySpec
 
@@ -51,9 +53,9 @@ def run_case(recipe: dict) -> dict:
     from workbench.provenance import provenance
     from workbench.threads import one_blas_thread
 
-    with one_blas_thread():
+    with one_blas_thread(), recording() as caught:
         record = _run_case(recipe)
-    return {**record, **provenance()}  # the code that ran the case, wherever it ran
+    return {**record, "warnings": recorded(caught), **provenance()}  # the code that ran the case, wherever it ran
 
 
 def run_cases(recipes: list[dict]) -> list[dict]:

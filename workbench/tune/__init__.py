@@ -18,6 +18,7 @@ import json
 import os
 from pathlib import Path
 
+from workbench.study.case_warnings import reissue
 from workbench.study.plan import plan
 from workbench.study.runner import jsonable
 from workbench.tune.evaluate import Evaluator, controller_entry, design_study
@@ -78,6 +79,7 @@ def run(spec: TuneSpec, out, *, jobs: int | None = None, scheduler: str | None =
     finally:
         if workers is not None:
             workers.close()
+    reissue(f"{spec.name} (design)", {m: len(ids) for m, ids in evaluator.raised.items()}, len(evaluator.scored))
     chosen = best_trial(history)
     frame = history_frame(history, spec)
     figures = {"history": history_figure(history, spec, default, out / "history.png")}

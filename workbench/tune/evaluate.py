@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 
 from plants.validation import ConfigError
+from workbench.study.case_warnings import recording
 from workbench.study.plan import plan, plant_of, scenario_of
 from workbench.study.runner import Workers, case_path, run
 from workbench.study.spec import ControllerEntry, StudySpec
@@ -38,7 +39,8 @@ def design_study(spec: TuneSpec, controllers: tuple[ControllerEntry, ...]) -> St
 def _record(out: Path, case) -> dict:
     stored = json.loads(case_path(out, case.id).read_text())
     return {"plant": case.plant, "scenario": case.scenario, "grid": dict(case.grid), "status": stored["status"],
-            "error": stored.get("error", ""), "metrics": stored.get("metrics", {})}
+            "error": stored.get("error", ""), "metrics": stored.get("metrics", {}),
+            "warnings": [w["message"] for w in stored.get("warnings", [])]}
 
 
 class Evaluator:
@@ -50,6 +52,9 @@ class Evaluator:
         self.bounds = {n: b for n, b in spec.constraints if n not in MARGINS}
         self.margins = {n: b for n, b in spec.constraints if n in MARGINS}
         self.cases_run = 0
+        #: The design cases scored (their ids), and the cases raising each distinct warning (message: ids).
+        self.scored: set[str] = set()
+        self.raised: dict[str, set[str]] = {}
 
     @property
     def constraint_names(self) -> tuple[str, ...]:
@@ -72,6 +77,8 @@ class Evaluator:
 
     def _score(self, cases) -> Evaluation:
         records = [_record(self.out, c) for c in cases]
+        for case, record in zip(cases, records):
+            self._raised(case.id, record["warnings"])
         failed = [r for r in records if r["status"] != "ok"]
         details = {"cases": len(records)}
         if failed:
@@ -97,14 +104,22 @@ class Evaluator:
 
         reports = []
         with one_blas_thread():
-            for r in cases:
-                r = r.recipe
-                scenario = scenario_of(r["scenario"], r["scenario_overrides"])
-                plant = plant_of(r["plant"], scenario.phase, r["plant_overrides"])
-                base = plant_of(r["design"], scenario.phase, r["plant_overrides"])
-                at = with_reference_speed(plant, scenario)
-                reports.append(stability_report(plant, at, build_controller(r["controller"], plant, at, r["settings"], base)))
+            for case in cases:
+                r = case.recipe
+                with recording() as caught:  # (a plant's are its cases' already; anything else is added to them)
+                    scenario = scenario_of(r["scenario"], r["scenario_overrides"])
+                    plant = plant_of(r["plant"], scenario.phase, r["plant_overrides"])
+                    base = plant_of(r["design"], scenario.phase, r["plant_overrides"])
+                    at = with_reference_speed(plant, scenario)
+                    controller = build_controller(r["controller"], plant, at, r["settings"], base)
+                    reports.append(stability_report(plant, at, controller))
+                self._raised(case.id, [message for _, message in caught])
         return reports
+
+    def _raised(self, case_id: str, messages) -> None:
+        self.scored.add(case_id)
+        for message in messages:
+            self.raised.setdefault(message, set()).add(case_id)
 
 
 
