@@ -36,7 +36,7 @@ Settings (``--set controller.KEY=VALUE``; SI units):
   ipopt | sqp, up to ``max_iter`` (>= 0) iterations, to ``nlp_tolerance`` (> 0; default the solver's:
   IPOPT 1e-8, sqp 1e-6) and with IPOPT from the first barrier parameter ``ipopt_mu_init`` (> 0; default 1e-3,
   for a warm start; IPOPT's own default is 0.1)). A solver or QP solver whose plug-in the installed
-  CasADi lacks is refused. ``deadline`` [s] or none: a slower sample counts as failed (real-time
+  CasADi lacks is refused, and so is a setting of the scheme not chosen (:data:`SCHEME_SETTINGS`). ``deadline`` [s] or none: a slower sample counts as failed (real-time
   emulation, not deterministic).
 - ``estimator`` (true | ekf) and the EKF's ``ekf_sigma_*`` (speed [rad/s],
   torque [N·m], current [A], mwd [rad/s], bit and td process torques [N·m], disturbance
@@ -71,7 +71,7 @@ from plants.sources import PlantSource
 from plants.validation import ConfigError, require_integer, require_nonnegative, require_positive
 
 __all__ = ["build_nmpc", "NMPC_KEYS", "MAX_DEFAULT_MODEL_STATES", "MEASURED_SOLVE_TIME", "expected_solve_time",
-           "SlowModelWarning", "PoorModelWarning", "ROM_STEADY_GAIN_TOLERANCE"]
+           "SlowModelWarning", "PoorModelWarning", "ROM_STEADY_GAIN_TOLERANCE", "SCHEME_SETTINGS"]
 
 #: A run's plant with more states than this is predicted by default with its balanced ROM, not itself.
 MAX_DEFAULT_MODEL_STATES = 40
@@ -127,6 +127,9 @@ NMPC_KEYS = tuple(NMPC_DEFAULTS)
 _POSITIVE = ("dt", "horizon", "drive_dt", "ipopt_mu_init", "weight_bit", "weight_rate", "friction_smoothing",
              "torque_limit", "torque_rate_limit", "voltage_limit", "current_time_constant", "ekf_sigma_speed",
              "ekf_sigma_torque", "ekf_sigma_current", "ekf_sigma_mwd")
+#: The settings only one scheme reads (given for the other scheme they would do nothing, so they are refused).
+SCHEME_SETTINGS = {"rti": ("qp_solver", "rti_tolerance", "rti_iterations", "rti_globalization", "rti_start"),
+                   "converged": ("solver", "max_iter", "nlp_tolerance", "ipopt_mu_init")}
 _NONNEGATIVE = ("rti_tolerance", "weight_td", "weight_floor", "speed_floor", "ekf_sigma_bit", "ekf_sigma_td", "ekf_sigma_disturbance")
 
 
@@ -185,6 +188,12 @@ def _validated(settings: dict) -> dict:
         s["deadline"] = require_positive("controller.deadline", s["deadline"])
     else:
         s["deadline"] = None
+    for scheme, keys in SCHEME_SETTINGS.items():
+        if scheme != s["scheme"] and (given := [k for k in keys if k in settings]):
+            chosen = f"controller.scheme = {s['scheme']}" + ("" if "scheme" in settings else " (the default)")
+            raise ConfigError(f"controller.{given[0]} = {settings[given[0]]!r}: a setting of scheme {scheme}, which "
+                              f"{chosen} does not read; expected controller.scheme = {scheme}, or no "
+                              + " and no ".join(f"controller.{k}" for k in given))
     return s
 
 

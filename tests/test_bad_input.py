@@ -76,6 +76,13 @@ CASES = [
     (["--controller", "nmpc", "--set", "controller.fallback=open-loop"], ["controller.fallback", "open-loop"]),
     (["--controller", "nmpc", "--set", "controller.model=three-dof"], ["controller.model", "three-dof", "two-dof"]),
     (["--controller", "nmpc", "--set", "controller.weights=1"], ["controller.weights", "valid", "weight_bit"]),
+    # A setting of the scheme not run would do nothing: refused, naming the scheme that reads it.
+    (["--controller", "nmpc", "--set", "controller.solver=sqp"],
+     ["controller.solver = 'sqp'", "scheme converged", "controller.scheme = rti (the default)"]),
+    (["--controller", "nmpc", "--set", "controller.scheme=converged", "--set", "controller.rti_start=held",
+      "--set", "controller.qp_solver=osqp"],
+     ["controller.qp_solver = 'osqp'", "controller.scheme = converged does", "no controller.qp_solver and no "
+      "controller.rti_start"]),
 ]
 
 
