@@ -1,4 +1,4 @@
-"""Ctrl-C during a CasADi NLP solve: delivered to the caller, not swallowed by the solver.
+"""Ctrl-C during compiled work: a CasADi NLP solve, a compiled closed loop.
 
 CasADi's IPOPT interface polls Python's signals during a solve; a KeyboardInterrupt raised there is
 caught inside CasADi, which prints a ``KeyboardInterruptException`` warning and ends the solve with the
@@ -6,6 +6,10 @@ status ``NonIpopt_Exception_Thrown``. The NMPC then counts a failed solve, appli
 run goes on: the user's Ctrl-C is lost and the sample it hit is spoiled. :func:`delivered_after` wraps a
 solve so that an interrupt that arrives during it still stops the solve early (as before) and is then
 delivered again, to the handler that was in place, once the solver has returned.
+
+A compiled closed loop (numba, :mod:`workbench.sim.compiled_loop`) does not look at signals: an interrupt that
+arrives during it takes effect when the whole run has been computed, and raised then it would throw that run
+away. :func:`noted_during` notes it instead, so that the caller keeps the run and then stops.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import signal
 import threading
 from contextlib import contextmanager
 
-__all__ = ["delivered_after"]
+__all__ = ["delivered_after", "noted_during"]
 
 
 @contextmanager
@@ -44,3 +48,21 @@ def delivered_after():
         signal.signal(signal.SIGINT, previous)
         if received:
             signal.raise_signal(signal.SIGINT)
+
+
+@contextmanager
+def noted_during():
+    """Around compiled code that runs to its end whatever the signals: yields a list to which a SIGINT received
+    inside is appended instead of raising KeyboardInterrupt, so that the caller can keep what the block computed
+    and then stop (the handler that was installed before is put back after the block). Off the main thread, or
+    with SIGINT ignored or handled outside Python, nothing is noted and nothing changes."""
+    previous = signal.getsignal(signal.SIGINT)
+    received: list = []
+    if threading.current_thread() is not threading.main_thread() or not callable(previous):
+        yield received
+        return
+    signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
+    try:
+        yield received
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -1,5 +1,6 @@
-"""Ctrl-C during an NMPC solve stops the run (controllers/interrupts.py): CasADi's IPOPT interface catches the
-KeyboardInterrupt itself and reports a failed solve, which the NMPC would cover by its fallback and go on."""
+"""Ctrl-C during compiled work (controllers/interrupts.py): during an NMPC solve it stops the run (CasADi's IPOPT
+interface catches the KeyboardInterrupt itself and reports a failed solve, which the NMPC would cover by its
+fallback and go on); during the compiled closed loop, which runs whole, the whole run is kept."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import signal
 import threading
 
 import casadi as ca
+import numpy as np
 import pytest
 
 import plants
@@ -15,7 +17,7 @@ from controllers import build_controller
 from controllers.interrupts import delivered_after
 from workbench.errors import SimulationInterrupted
 from workbench.sim.loop import simulate
-from workbench.sim.scenarios import get_scenario
+from workbench.sim.scenarios import get_scenario, with_reference_speed
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -111,3 +113,37 @@ def test_a_ctrl_c_during_a_converged_nmpc_run_stops_the_run():
         timer.cancel()
     assert isinstance(stopped.value, SimulationInterrupted)  # stopped at the interrupt, not at the end of the run
     assert 0.0 < stopped.value.result.config["simulation"]["duration"] < 60.0
+
+
+def test_a_ctrl_c_during_the_compiled_loop_keeps_the_whole_run():
+    """The compiled loop (numba) does not look at signals, so a Ctrl-C during it took effect after the whole run
+    had been computed, and threw it away (measured: `workbench simulate --plant multi-dof --controller soft-speed
+    --duration 15000`, SIGINT 12 s in: 9.5 s more, then "interrupted" and nothing written). Here the SIGINT is sent
+    as the compiled loop starts: the run is computed to its end, kept whole in SimulationInterrupted, and equal
+    to the same run uninterrupted."""
+    scenario = get_scenario("phase2-stick-slip")
+    plant = plants.build_plant("two-dof", scenario.phase)
+    whole = simulate(plant, scenario, build_controller("soft-speed", plant, scenario, {}), duration=30.0)
+    assert whole.config["simulation"]["loop"] == "compiled"
+    from workbench.sim.engine import engine_for
+
+    engine = engine_for(plant, with_reference_speed(plant, scenario), 1e-3)
+    run_compiled = engine.run_compiled
+
+    def interrupted_as_it_starts(*args):
+        signal.raise_signal(signal.SIGINT)  # Python's handler runs now, as for a Ctrl-C at the loop's start
+        return run_compiled(*args)
+
+    engine.run_compiled = interrupted_as_it_starts
+    try:
+        simulate(plant, scenario, build_controller("soft-speed", plant, scenario, {}), duration=30.0, engine=engine)
+    except KeyboardInterrupt as stop:  # (caught: one escaping would stop pytest itself)
+        stopped = stop
+    else:
+        pytest.fail("the run ended without the interrupt")
+    assert isinstance(stopped, SimulationInterrupted), "a plain KeyboardInterrupt: the computed run was thrown away"
+    kept = stopped.result
+    assert kept.config["simulation"]["duration"] == kept.config["simulation"]["interrupted_of"] == 30.0
+    for name in ("omega_bit", "omega_td", "torque_surface"):
+        assert np.array_equal(kept[name], whole[name]), name
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is put back

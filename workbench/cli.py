@@ -102,9 +102,12 @@ def _cmd_simulate(args) -> int:
         if scenario["omega_d_source"] != "given":
             print(f"{name}: omega_d = {scenario['omega_d']:.6g} rad/s, {scenario['omega_d_source']}")
         simulated = result.config["simulation"]
-        if "interrupted_of" in simulated:
+        if "interrupted_of" in simulated and simulated["duration"] < simulated["interrupted_of"]:
             print(f"{name}: interrupted at t = {simulated['duration']:g} s of {simulated['interrupted_of']:g} s; "
                   "the run so far is written and measured")
+        elif "interrupted_of" in simulated:
+            print(f"{name}: interrupted during the compiled loop, which runs whole: the whole run "
+                  f"({simulated['duration']:g} s) is written and measured; the command stops here")
         print(f"{name}: {summary}")
         print(f"{name}: verdict {verdict(metrics)} (the whole rig at the default thresholds, docs/metrics.md)")
         print(f"{name}: written to {Path(args.out) / name}/", flush=True)

@@ -12,8 +12,9 @@ class SimulationError(RuntimeError):
 class SimulationInterrupted(KeyboardInterrupt):
     """Ctrl-C stopped a run in the sampled-data loop; ``result`` holds what was simulated until then (a
     :class:`workbench.sim.result.SimResult` whose ``config["simulation"]`` gives ``duration``, the time
-    reached [s], and ``interrupted_of``, the duration asked for [s]). Handled as any KeyboardInterrupt where
-    the partial run is not wanted."""
+    reached [s], and ``interrupted_of``, the duration asked for [s]; the two are equal when the Ctrl-C came
+    during the compiled loop, which runs whole). Handled as any KeyboardInterrupt where the partial run is
+    not wanted."""
 
     def __init__(self, result):
         super().__init__(f"interrupted at t = {result.config['simulation']['duration']:g} s")

@@ -16,6 +16,7 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from controllers.base import Controller
+from controllers.interrupts import noted_during
 from controllers.linear import LinearController
 from controllers.open_loop import OpenLoop
 from plants.drive import LIMIT_FLAGS, Drive, DriveLimits
@@ -74,8 +75,10 @@ def simulate(
 
     Ctrl-C (KeyboardInterrupt) in the Python loop raises :class:`~workbench.errors.SimulationInterrupted`
     holding the run as far as it got, the records up to the last whole sample (``config["simulation"]``:
-    ``duration`` reached and ``interrupted_of``, the duration asked for); before the first sample, and in
-    the compiled loop, which runs whole, it stays a plain KeyboardInterrupt.
+    ``duration`` reached and ``interrupted_of``, the duration asked for); before the first sample it stays a
+    plain KeyboardInterrupt. The compiled loop does not look at signals and runs whole: a Ctrl-C during it
+    raises :class:`~workbench.errors.SimulationInterrupted` holding the whole run (``duration`` reached =
+    ``interrupted_of``) once it has ended.
     """
     if loop not in LOOPS:
         raise ConfigError(f"loop = {loop!r}: expected one of {', '.join(LOOPS)}")
@@ -121,9 +124,13 @@ def simulate(
         rig = (Drive(plant, ctrl_every * dt, limits), Measurements(measurement or MeasurementSpec(), controller.dt))
     kind = _loop_kind(loop, controller, engine, rig)
     if kind == "compiled":
-        run = _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_records, record_states,
-                            initial_state, reference, scenario.omega_d)
-        return _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_records, kind, *run)
+        *run, stopped = _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_records,
+                                      record_states, initial_state, reference, scenario.omega_d)
+        result = _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_records, kind, *run)
+        if stopped:  # Ctrl-C during the compiled loop, which ran whole: the whole run is kept, then the stop
+            result.config["simulation"]["interrupted_of"] = n_steps * dt
+            raise SimulationInterrupted(result)
+        return result
     *run, done = _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_every, record_states,
                       initial_state, rig, reference or (lambda t: scenario.omega_d))
     if done is None:
@@ -281,18 +288,20 @@ def _run(engine, controller, n_steps, rec_every, n_records, ctrl_every, drive_ev
 def _run_compiled(engine, controller, rig, n_steps, ctrl_every, rec_every, n_records, record_states, initial_state,
                   reference, omega_d) -> tuple:
     """The compiled loop (:mod:`workbench.sim.compiled_loop`): (the engine's record, the controller's log and
-    the drive's limit record, as the Python loop's). ``reference`` None: the constant ``omega_d`` [rad/s]."""
+    the drive's limit record, as the Python loop's, and whether a Ctrl-C came during it: the loop runs whole).
+    ``reference`` None: the constant ``omega_d`` [rad/s]."""
     drive, measure = rig
     engine.start(n_records, rec_every, record_states, initial_state)
     n_samples = -(-n_steps // ctrl_every)
     times = np.arange(n_samples) * ctrl_every * engine.dt
     speeds = np.full(n_samples, float(omega_d)) if reference is None else np.array([float(reference(t)) for t in times])
     program = program_for(controller, drive, measure, engine.output_names, n_samples, speeds)
-    engine.run_compiled(n_steps, ctrl_every, program)
+    with noted_during() as interrupts:
+        engine.run_compiled(n_steps, ctrl_every, program)
     log = {"t": times, "success": np.ones(n_samples), "saturated": program.saturated,
            "integrator": program.integrator}
     limits = {"t": times, **{name: program.limits[:, j] for j, name in enumerate(LIMIT_FLAGS)}}
-    return engine.finish(), log, limits
+    return engine.finish(), log, limits, bool(interrupts)
 
 
 def _result(plant, scenario, controller, engine, rig, n_steps, rec_every, n_records, kind, record, log,
