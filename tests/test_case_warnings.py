@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from plants.sources import PlantSource
-from workbench import study
+from workbench import study, tune
 from workbench.cli import main
 from workbench.study.case_warnings import CaseWarning, recording
 
@@ -109,6 +109,58 @@ def test_the_command_line_prints_the_warning_once_after_the_report(expected, tmp
     assert main(["study", "run", str(path), "--out", str(tmp_path / "out"), "--jobs", "1"]) == 0
     err = [line for line in capsys.readouterr().err.splitlines() if "workbench: warning" in line]
     assert err == [f"workbench: warning: 4 of 8 cases of 'warned': {expected[0]}"], err
+
+
+TUNING = """
+name = "warned-tuning"
+description = "soft-speed tuned on a ROM whose steady gain misses its plant's, and on that plant"
+controller = "soft-speed"
+duration = 6.0
+window = 5.0
+scenarios = ["phase2-stick-slip"]
+
+[[design]]
+name = "rom"
+label = "rom2"
+set = { "rom.order" = 2, "rom.of" = "multi-dof", "n_dof" = 10 }
+
+[[design]]
+name = "multi-dof"
+label = "full"
+set = { "n_dof" = 10 }
+
+[search]
+k = { low = 1.0, high = 12.0, log = true }
+
+[optimiser]
+trials = 2
+batch = 2
+seed = 0
+
+[objective]
+weigh = ["tracking_rms_relative"]
+
+[constraints]
+gain_margin = 1.5
+"""
+
+
+@pytest.mark.timeout(240)
+def test_a_tuning_lists_its_design_cases_warnings_and_reissues_them_once(expected, tmp_path):
+    """Every design case records the ROM's warning: the controller is built on the ROM (the first design plant)
+    and run on each; the tuning report lists it with their count and the run re-issues it once (the margins'
+    linearisation, which builds the plants again, adds nothing)."""
+    path = tmp_path / "tune.toml"
+    path.write_text(TUNING)
+    with warnings.catch_warnings(record=True) as after:
+        warnings.simplefilter("always")
+        tune.run(tune.load(path), tmp_path / "out", jobs=1, progress=False, verify=False)
+    stored = _stored(tmp_path / "out")
+    cases = sum(len(v) for v in stored.values())
+    assert cases >= 2 and stored == {"rom2": [expected] * (cases // 2), "full": [expected] * (cases // 2)}, stored
+    assert f"{cases} of the {cases} design cases: {expected[0]}" in (tmp_path / "out" / "report.md").read_text()
+    assert [str(w.message) for w in after] == [f"{cases} of {cases} cases of 'warned-tuning (design)': "
+                                                f"{expected[0]}"], [str(w.message) for w in after]
 
 
 def _warn(text: str, category=UserWarning) -> None:

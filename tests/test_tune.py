@@ -183,9 +183,11 @@ def test_a_report_with_no_feasible_trial_says_so_in_both_formats(tmp_path):
     chosen = best_trial(history)
     assert chosen["trial"] == 1  # the least violation
     frame = history_frame(history, spec)
-    write_report(tmp_path, spec, frame, history[0]["evaluation"], chosen, {}, [], "workbench tune t.toml")
+    write_report(tmp_path, spec, frame, history[0]["evaluation"], chosen, {}, [], "workbench tune t.toml",
+                 {"a warning of a case": 3}, 8)
     md, page = (tmp_path / "report.md").read_text(), (tmp_path / "report.html").read_text()
     for text in (md, page):
+        assert "3 of the 8 design cases: a warning of a case" in text
         assert "3 trials, 0 meeting every constraint, 1 failed (first: the bit never slipped)." in text
         assert "No trial met every constraint" in text and "those of the least total violation" in text
         assert "No trial met every constraint, so none is ranked here" in text

@@ -18,7 +18,7 @@ import json
 import os
 from pathlib import Path
 
-from workbench.study.case_warnings import reissue
+from workbench.study.case_warnings import recording, reissue
 from workbench.study.plan import plan
 from workbench.study.runner import jsonable
 from workbench.tune.evaluate import Evaluator, controller_entry, design_study
@@ -42,7 +42,7 @@ def default_start(spec: TuneSpec) -> dict | None:
     from workbench.threads import one_blas_thread
 
     p = spec.design[0]
-    with one_blas_thread():
+    with one_blas_thread(), recording():  # (what building it raises, the default trial's design cases record)
         scenario = scenario_of(spec.scenarios[0], {})
         plant = plant_of({"kind": p.kind, "name": p.name, "overrides": list(p.overrides)}, scenario.phase, {})
         scenario = with_reference_speed(plant, scenario)
@@ -79,7 +79,7 @@ def run(spec: TuneSpec, out, *, jobs: int | None = None, scheduler: str | None =
     finally:
         if workers is not None:
             workers.close()
-    reissue(f"{spec.name} (design)", {m: len(ids) for m, ids in evaluator.raised.items()}, len(evaluator.scored))
+    raised = {message: len(ids) for message, ids in evaluator.raised.items()}
     chosen = best_trial(history)
     frame = history_frame(history, spec)
     figures = {"history": history_figure(history, spec, default, out / "history.png")}
@@ -111,5 +111,6 @@ def run(spec: TuneSpec, out, *, jobs: int | None = None, scheduler: str | None =
                "verification": verification}
     (out / "tune.json").write_text(json.dumps(summary, indent=1, default=jsonable))
     write_report(out, spec, frame, default, chosen, figures, verification,
-                 command or f"workbench tune {spec.path} --out {out}")
+                 command or f"workbench tune {spec.path} --out {out}", raised, len(evaluator.scored))
+    reissue(f"{spec.name} (design)", raised, len(evaluator.scored))
     return frame

@@ -112,9 +112,17 @@ def _paragraphs(texts: list[str]) -> list[str]:
     return [line for text in texts for line in (text, "")]
 
 
-def write_report(out: Path, spec: TuneSpec, frame, default, chosen, figures: dict, verification, command: str) -> Path:
-    """Write ``OUT/report.md`` and ``OUT/report.html``; returns the HTML's path."""
+def _raised_lines(raised: dict[str, int], cases: int) -> list[str]:
+    """The warnings section's lines: each distinct warning of the design cases, with how many raised it."""
+    return [f"{count} of the {cases} design cases: {message}" for message, count in raised.items()]
+
+
+def write_report(out: Path, spec: TuneSpec, frame, default, chosen, figures: dict, verification, command: str,
+                 raised: dict[str, int], cases: int) -> Path:
+    """Write ``OUT/report.md`` and ``OUT/report.html``; returns the HTML's path. ``raised``: each distinct warning
+    of the trials' ``cases`` design cases, with how many raised it (:mod:`workbench.study.case_warnings`)."""
     out = Path(out)
+    warned = _raised_lines(raised, cases)
     feasible = int(frame["feasible"].sum()) if len(frame) else 0
     said = _statements(frame, feasible, default, chosen)
     lines = [f"# Tuning: {spec.name}", "", spec.description, "", f"Command: `{command}`", ""]
@@ -130,6 +138,9 @@ def write_report(out: Path, spec: TuneSpec, frame, default, chosen, figures: dic
     lines += ["## Best trials", ""] + _paragraphs(said["best"])
     lines += (_md_table(*_top(spec, frame)) + [""]) if feasible else []
     lines += [f"![{_TITLES[name]}]({Path(path).name})" for name, path in figures.items()]
+    if warned:
+        lines += ["", "## Warnings", "", "Raised while the design cases ran (each case's metrics.json in "
+                  "`cases/` keeps its own):", ""] + [f"- {line}" for line in warned]
     (out / "report.md").write_text("\n".join(lines) + "\n")
 
     body = [f"<h1>Tuning: {H.inline(spec.name)}</h1>", f"<p>{H.inline(spec.description)}</p>",
@@ -147,6 +158,8 @@ def write_report(out: Path, spec: TuneSpec, frame, default, chosen, figures: dic
     body += ["<h2>Best trials</h2>", *[f"<p>{H.inline(text)}</p>" for text in said["best"]]]
     body += [H.table("best", *_top(spec, frame))] if feasible else []
     body += [H.figure(_TITLES[name], f"fig-{name}", path) for name, path in figures.items()]
+    if warned:
+        body += ["<h2>Warnings</h2>", "<ul>" + "".join(f"<li>{H.inline(line)}</li>" for line in warned) + "</ul>"]
     path = out / "report.html"
     path.write_text(H.page(f"Tuning: {spec.name}", body))
     return path
