@@ -57,7 +57,8 @@ def cost_table() -> None:
     print("| N | states | Hankel singular values [s] | truncation [s] | H∞ norm, a tolerance only [s] |")
     print("|---|---|---|---|---|")
     for n_dof in (50, 100, 200, 400):
-        for cached in (rom_module._balanced_linear, rom_module._reduced_linear, rom_module._hinf_norm):
+        for cached in (rom_module._unit_linear, rom_module._hankel_values, rom_module._reduced_linear,
+                       rom_module._hinf_norm):
             cached.cache_clear()
         full = plants.build_plant("multi-dof", 2, {"n_dof": n_dof})
         start = time.perf_counter()

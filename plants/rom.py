@@ -127,29 +127,42 @@ def _friction_free(plant):
 
 
 def _balanced(plant, channels: str = "command"):
-    return _balanced_linear(_friction_free(plant), channels)
+    """(linear part in ``channels``, its per-unit scales, the per-unit system, its Hankel singular values, the
+    current loop closed for ``torque`` or None), of ``plant`` without its friction law."""
+    sys, scales, unit, loop = _unit_linear(_friction_free(plant), channels)
+    return sys, scales, unit, _hankel_values(_friction_free(plant), channels), loop
 
 
 @lru_cache(maxsize=8)
-def _balanced_linear(plant, channels: str = "command"):
+def _unit_linear(plant, channels: str = "command"):
     sys, scales, loop = _in_channels(plant, channels)
-    unit = per_unit(sys, *scales)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # a negative Gramian eigenvalue: checked below
-        hsv = np.real(control.hsvd(unit))
+    return sys, scales, per_unit(sys, *scales), loop
+
+
+def _finite_hankel_values(plant, hsv: np.ndarray) -> np.ndarray:
+    """``hsv``, refused if any is not a number (python-control's, or those slycot's truncation computes)."""
     if not np.all(np.isfinite(hsv)):
         raise ConfigError(
             f"plant {plant.name!r}: {int(np.sum(~np.isfinite(hsv)))} of {len(hsv)} Hankel singular values are not "
             "computable to working accuracy (its Gramians are not positive definite in floating point: modes "
             "barely damped or many orders of magnitude apart); expected a plant whose modes are all well damped")
-    return sys, scales, unit, hsv, loop
+    return hsv
+
+
+@lru_cache(maxsize=8)
+def _hankel_values(plant, channels: str = "command") -> np.ndarray:
+    """The Hankel singular values of the per-unit system (python-control's ``hsvd``): only the values themselves
+    and a tolerance need them (a truncation to an order does not: at 1000 states they took 41 s of 56)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a negative Gramian eigenvalue: checked below
+        return _finite_hankel_values(plant, np.real(control.hsvd(_unit_linear(plant, channels)[2])))
 
 
 @lru_cache(maxsize=8)
 def _hinf_norm(plant, channels: str = "command") -> float:
     """‖G‖∞ of the per-unit system balanced truncation sees (only a tolerance needs it: at 1000 states it
     takes three times as long as the Hankel singular values)."""
-    return float(control.norm(_balanced_linear(plant, channels)[2], p="inf"))
+    return float(control.norm(_unit_linear(plant, channels)[2], p="inf"))
 
 
 def balanced_channels(plant, channels: str = "command") -> control.StateSpace:
@@ -157,7 +170,7 @@ def balanced_channels(plant, channels: str = "command") -> control.StateSpace:
     ``torque``, with the drive's current loop closed), in the full plant's scales for a ROM too."""
     full = plant.full if isinstance(plant, RomPlant) else plant
     sys = _in_channels(plant, channels)[0]
-    return per_unit(sys, *_balanced(full, channels)[1])
+    return per_unit(sys, *_unit_linear(_friction_free(full), channels)[1])
 
 
 def hankel_singular_values(plant, channels: str = "command") -> np.ndarray:
@@ -186,7 +199,9 @@ def _truncated(plant, unit: control.StateSpace, order: int, channels: str) -> co
     A, B, C = (np.asarray(m, dtype=float) for m in (unit.A, unit.B, unit.C))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SlycotResultWarning)  # the order it cut to: checked here
-        minimal, Ar, Br, Cr, _ = ab09ad("C", "B", "N", A.shape[0], B.shape[1], C.shape[0], A, B, C, nr=order, tol=0.0)
+        minimal, Ar, Br, Cr, hsv = ab09ad("C", "B", "N", A.shape[0], B.shape[1], C.shape[0], A, B, C, nr=order,
+                                          tol=0.0)
+    _finite_hankel_values(plant, hsv)
     if minimal < order:
         raise ConfigError(
             f"balanced truncation (slycot ab09ad) finds the realisation of plant {plant.name!r} ({channels} "
@@ -200,7 +215,7 @@ def _reduced(plant, order: int, channels: str = "command") -> control.StateSpace
 
 @lru_cache(maxsize=16)
 def _reduced_linear(plant, order: int, channels: str = "command") -> control.StateSpace:
-    _, scales, unit, _, loop = _balanced(plant, channels)
+    _, scales, unit, loop = _unit_linear(plant, channels)
     sys = plant.linear_part()
     rom = per_unit(_truncated(plant, unit, order, channels), *scales, inverse=True)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (rom.A, rom.B, rom.C, rom.D))

@@ -96,6 +96,40 @@ def test_an_order_past_the_minimal_realisation_is_refused_and_the_minimal_one_is
     assert error <= 1e-8 * control.norm(unit, p="inf")
 
 
+def test_a_reduction_to_an_order_does_not_compute_the_hankel_values_twice(monkeypatch):
+    """slycot's truncation computes the Hankel values itself; python-control's hsvd (the slower part at 1000
+    states: 41 s of 56) is called only for the values or a tolerance. The ROM is the same either way: its
+    matrices equal those of a reduction made after the values were computed."""
+    import control
+
+    from plants import rom
+
+    full = plants.build_plant("multi-dof", 2, {"n_dof": 13})  # (a chain no other test reduces: nothing cached)
+    computed = []
+    real = control.hsvd
+    monkeypatch.setattr(control, "hsvd", lambda sys: computed.append(sys.nstates) or real(sys))
+    first = reduce_plant(full, 6).linear_part()
+    assert computed == []
+    hankel_singular_values(full)
+    assert computed == [26]
+    rom._reduced_linear.cache_clear()
+    again = reduce_plant(full, 6).linear_part()
+    assert all(np.array_equal(getattr(first, m), getattr(again, m)) for m in "ABCD")
+    reduce_plant(full, tolerance=0.05)
+    assert computed == [26]  # (kept: one computation serves the tolerance too)
+
+
+def test_hankel_values_of_the_truncation_that_are_not_numbers_are_refused(monkeypatch):
+    """As python-control's (tests/test_small_defects.py), slycot's own, checked where it truncates."""
+    from plants import rom
+
+    full = plants.build_plant("multi-dof", 2, {"n_dof": 11})
+    real = rom.ab09ad
+    monkeypatch.setattr(rom, "ab09ad", lambda *a, **k: (*real(*a, **k)[:4], np.array([1.0, np.nan])))
+    with pytest.raises(ConfigError, match="1 of 2 Hankel singular values are not computable"):
+        reduce_plant(full, 4)
+
+
 def test_a_tolerance_no_reduction_meets_is_refused_with_the_smallest_bound():
     """The 2-DOF's four states: the bound with three is 2·σ_4, above 1e-12 of ‖G‖∞; refused saying so
     (before: "rom.order = 4", an order the user never asked for)."""

@@ -123,8 +123,8 @@ def test_hankel_singular_values_that_are_not_numbers_are_refused(monkeypatch):
     from workbench.analysis.linear import linear_report
 
     plant = plants.build_plant("multi-dof", 2, {"n_dof": 12})
-    rom._balanced_linear.cache_clear()  # computed afresh, with the injected NaN, and not kept for other tests
-    monkeypatch.setattr(rom, "_balanced_linear", rom._balanced_linear.__wrapped__)
+    rom._hankel_values.cache_clear()  # computed afresh, with the injected NaN, and not kept for other tests
+    monkeypatch.setattr(rom, "_hankel_values", rom._hankel_values.__wrapped__)
     real = control.hsvd
     monkeypatch.setattr(control, "hsvd", lambda sys: np.concatenate([real(sys)[:-1], [np.nan]]))
     with pytest.raises(ConfigError, match="1 of 24 Hankel singular values are not computable"):
