@@ -107,8 +107,10 @@ def test_the_command_line_prints_the_warning_once_after_the_report(expected, tmp
     path = tmp_path / "warned.toml"
     path.write_text(STUDY)
     assert main(["study", "run", str(path), "--out", str(tmp_path / "out"), "--jobs", "1"]) == 0
-    err = [line for line in capsys.readouterr().err.splitlines() if "workbench: warning" in line]
+    printed = capsys.readouterr()
+    err = [line for line in printed.err.splitlines() if "workbench: warning" in line]
     assert err == [f"workbench: warning: 4 of 8 cases of 'warned': {expected[0]}"], err
+    assert "8 cases: 8 run, 0 failed, 0 already done, 4 of those run with warnings (below)" in printed.out
 
 
 TUNING = """

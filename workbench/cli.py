@@ -313,8 +313,9 @@ def _cmd_study_run(args) -> int:
     counts = study.run(spec, args.out, jobs=args.jobs, scheduler=args.scheduler, force=args.force,
                        command="workbench study run " + " ".join(args.raw))
     stale = f" (of them {counts['stale']} recomputed: computed by other code)" if counts["stale"] else ""
+    warned = f", {counts['warned']} of those run with warnings (below)" if counts["warned"] else ""
     print(f"{counts['planned']} cases: {counts['ok']} run, {counts['failed']} failed, {counts['skipped']} already done"
-          f"{stale}")
+          f"{stale}{warned}")
     print(f"report: {counts['report']}")
     return 0
 

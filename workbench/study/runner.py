@@ -168,7 +168,8 @@ class Workers:
 
 def run(spec: StudySpec, out, *, jobs: int | None = None, scheduler: str | None = None, force: bool = False,
         progress: bool = True, cases: list[Case] | None = None, workers: Workers | None = None) -> dict:
-    """Run the study's cases not yet done into ``out``; returns counts {planned, skipped, ok, failed}.
+    """Run the study's cases not yet done into ``out``; returns counts {planned, skipped, stale, ok, failed, warned}
+    (warned: the cases run now that raised warnings, :mod:`workbench.study.case_warnings`).
     ``workers``: open :class:`Workers` to run them on (default: opened for this run, unless ``jobs`` is 1)."""
     from tqdm import tqdm
 
@@ -182,18 +183,20 @@ def run(spec: StudySpec, out, *, jobs: int | None = None, scheduler: str | None 
     by = {c.id: _computed_by(out, c.id) for c in cases}
     stale = [c for c in cases if not force and by[c.id] not in (None, current)]
     todo = [c for c in cases if force or by[c.id] != current]
-    counts = {"planned": len(cases), "skipped": len(cases) - len(todo), "stale": len(stale), "ok": 0, "failed": 0}
+    counts = {"planned": len(cases), "skipped": len(cases) - len(todo), "stale": len(stale), "ok": 0, "failed": 0,
+              "warned": 0}
     jobs = workers.jobs if workers is not None else jobs or os.cpu_count() or 1
     own = workers is None and bool(todo) and (jobs > 1 or bool(scheduler))
     if own:  # before the progress bar: a scheduler that does not answer is an error of the command's input
         workers = Workers(jobs, scheduler)
     bar = tqdm(total=len(todo), desc=spec.name, unit="case", disable=not progress)
-    bar.set_postfix(failed=0, skipped=counts["skipped"])
+    bar.set_postfix(failed=0, warned=0, skipped=counts["skipped"])
 
     def finished(case, record):
         _write(out, case, record)
         counts["ok" if record["status"] == "ok" else "failed"] += 1
-        bar.set_postfix(failed=counts["failed"], skipped=counts["skipped"])
+        counts["warned"] += bool(record["warnings"])
+        bar.set_postfix(failed=counts["failed"], warned=counts["warned"], skipped=counts["skipped"])
         bar.update()
 
     try:
