@@ -129,8 +129,9 @@ def _friction_free(plant):
 def _balanced(plant, channels: str = "command"):
     """(linear part in ``channels``, its per-unit scales, the per-unit system, its Hankel singular values, the
     current loop closed for ``torque`` or None), of ``plant`` without its friction law."""
-    sys, scales, unit, loop = _unit_linear(_friction_free(plant), channels)
-    return sys, scales, unit, _hankel_values(_friction_free(plant), channels), loop
+    free = _friction_free(plant)
+    sys, scales, unit, loop = _unit_linear(free, channels)
+    return sys, scales, unit, _hankel_values(free, channels), loop
 
 
 @lru_cache(maxsize=8)

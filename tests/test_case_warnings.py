@@ -18,6 +18,18 @@ from workbench.study.case_warnings import CaseWarning, recording
 
 # A ROM of order 2 of a 10-DOF chain balanced in the voltage channel: its steady gain misses the chain's
 # (plants.rom.SteadyGainWarning), one plant of two, two controllers, two grid points: 4 of 8 cases warn.
+# (The two plants, as a study's [[plants]] or a tuning's [[design]] tables.)
+PLANTS = """
+[[{table}]]
+name = "rom"
+label = "rom2"
+set = {{ "rom.order" = 2, "rom.of" = "multi-dof", "n_dof" = 10 }}
+
+[[{table}]]
+name = "multi-dof"
+label = "full"
+set = {{ "n_dof" = 10 }}
+"""
 STUDY = """
 name = "warned"
 description = "a ROM whose steady gain misses its plant's"
@@ -25,17 +37,7 @@ duration = 6.0
 window = 5.0
 reference = "full"
 scenarios = ["phase2-stick-slip"]
-
-[[plants]]
-name = "rom"
-label = "rom2"
-set = { "rom.order" = 2, "rom.of" = "multi-dof", "n_dof" = 10 }
-
-[[plants]]
-name = "multi-dof"
-label = "full"
-set = { "n_dof" = 10 }
-
+""" + PLANTS.format(table="plants") + """
 [[controllers]]
 name = "open-loop"
 
@@ -120,17 +122,7 @@ controller = "soft-speed"
 duration = 6.0
 window = 5.0
 scenarios = ["phase2-stick-slip"]
-
-[[design]]
-name = "rom"
-label = "rom2"
-set = { "rom.order" = 2, "rom.of" = "multi-dof", "n_dof" = 10 }
-
-[[design]]
-name = "multi-dof"
-label = "full"
-set = { "n_dof" = 10 }
-
+""" + PLANTS.format(table="design") + """
 [search]
 k = { low = 1.0, high = 12.0, log = true }
 
