@@ -107,6 +107,21 @@ def test_constant_signals_and_runs_without_drive_or_solver():
     assert "top-drive oscillation" in failures(metrics.all_metrics(swinging, WINDOW))
 
 
+def test_a_top_drive_at_rest_does_not_oscillate():
+    """A stalled string (the NMPC with a 2-DOF model on Well B held 5.7 kN·m against the string's wellbore
+    friction, ω_td decaying to 1e-13 rad/s): the ratio of round-off gave 20.1 and the verdict 'top-drive
+    oscillation'. At rest below the bit's stuck speed throughout: 0; a swing about a zero mean that reaches
+    the stuck speed, or a slow turn, is still measured."""
+    rng = np.random.default_rng(1)
+    stalled = _result(omega_bit=np.zeros_like(T), omega_td=1e-13 * rng.random(T.shape))
+    assert metrics.omega_td_oscillation(stalled, WINDOW) == 0.0
+    assert failures(metrics.all_metrics(stalled, WINDOW)) == ("stick-slip", "poor tracking")
+    assert metrics.omega_td_oscillation(_result(omega_td=0.0099 * WAVE), WINDOW) == 0.0
+    assert metrics.omega_td_oscillation(_result(omega_td=0.0101 * WAVE), WINDOW) > 1e6
+    creeping = _result(omega_td=0.02 * (1.0 + 0.25 * WAVE))  # 0.02 rad/s ± 25 %: the ratio as for any speed
+    assert metrics.omega_td_oscillation(creeping, WINDOW) == pytest.approx(0.25, rel=1e-12)
+
+
 #: For each criterion, a run that breaks only what it judges (values chosen clear of every threshold:
 #: ssi 0.2 gives a tracking RMS of 0.2/√2 ≈ 0.14 < 0.20).
 TICKS = np.arange(0.0, DURATION, DT)

@@ -107,9 +107,11 @@ def _half_range_over_mean(w: np.ndarray) -> float:
 
 def omega_td_oscillation(result, window: float = DEFAULT_WINDOW) -> float:
     """The top drive's speed oscillation (max ω_td − min ω_td)/(2·|mean ω_td|) over the window: the bit's
-    ``ssi`` formula on the surface speed (dimensionless; 0 for a constant speed; inf if it swings about a
-    zero mean); ``window`` in seconds."""
-    return _half_range_over_mean(result["omega_td"][window_mask(result, window)])
+    ``ssi`` formula on the surface speed (dimensionless; 0 for a constant speed, and for a top drive at rest,
+    |ω_td| below the bit's stuck speed :data:`STICK_SPEED` throughout, where the ratio would be one of
+    round-off; inf if it swings about a zero mean); ``window`` in seconds."""
+    w = result["omega_td"][window_mask(result, window)]
+    return 0.0 if np.max(np.abs(w)) < STICK_SPEED else _half_range_over_mean(w)
 
 
 def torque_oscillation(result, window: float = DEFAULT_WINDOW) -> float:
