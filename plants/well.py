@@ -1,8 +1,8 @@
 """The well path and the friction it puts along the string (MODEL.md §8).
 
 A :class:`Survey` is the well's path: measured depths [m] with their inclinations [deg] (azimuth
-optional, read and kept but not used: the soft-string normal force here is the buoyed weight's
-component across the hole, g·ρ_pipe·A·(1 − ρ_mud/ρ_pipe)·sin(inclination); the curvature–tension
+optional, read and kept but not used: the soft-string normal force here is the size of the buoyed
+weight's component across the hole, g·ρ_pipe·A·|1 − ρ_mud/ρ_pipe|·|sin(inclination)|; the curvature–tension
 term of a full soft-string model is left out, which is exact in the straight and constant-angle parts
 of the hole and ignores the extra side force where the build section bends the pipe under tension).
 :class:`StringFriction` is the Aarsnes–Shor friction law of a string cell: a cell slower than the speed
@@ -95,9 +95,11 @@ class StringFriction:
 
 
 def static_torque_per_metre(survey: Survey, friction: StringFriction, md, area, outer_radius, density) -> np.ndarray:
-    """f_s = μ·g·ρ·A·(1 − ρ_mud/ρ)·sin(inclination)·r_o [N·m/m] at measured depths ``md`` [m] (area [m²],
-    outer radius [m], pipe density [kg/m³], each a scalar or one per depth)."""
-    weight = GRAVITY * np.asarray(density) * np.asarray(area) * survey.buoyancy(density)
+    """f_s = μ·g·ρ·A·|1 − ρ_mud/ρ|·|sin(inclination)|·r_o [N·m/m] at measured depths ``md`` [m] (area [m²],
+    outer radius [m], pipe density [kg/m³], each a scalar or one per depth): the normal force is the size of
+    the buoyed weight's component across the hole — a pipe lighter than the mud (a composite string in heavy
+    mud) floats against the high side and rubs there as hard."""
+    weight = GRAVITY * np.asarray(density) * np.asarray(area) * np.abs(survey.buoyancy(density))
     return friction.mu_static * weight * np.abs(np.sin(survey.inclination_at(md))) * np.asarray(outer_radius)
 
 

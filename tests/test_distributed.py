@@ -260,6 +260,23 @@ def test_steady_rotation_feels_the_cells_kinetic_law(decay):
     assert surface.mean() == pytest.approx(expected, rel=1e-3)
 
 
+@pytest.mark.parametrize("mud_density", [0.0, 1200.0, 2000.0, 3200.0])
+def test_the_strings_wellbore_friction_is_that_of_its_buoyed_weight(mud_density):
+    """A 1600 kg/m³ composite pipe lying in a horizontal hole: τ_max = μ·g·ρ·A·|1 − ρ_mud/ρ|·r_o·L by hand. In
+    2000 kg/m³ mud it floats against the high side as hard as it lies in 1200 kg/m³ (|1 − ρ_mud/ρ| = 0.25 both);
+    the signed buoyancy factor gave −0.25 and a friction that drove the string (−2861 N·m for Well B's steel
+    in 9000 kg/m³ mud, with energy_in < 0)."""
+    from plants.well import GRAVITY, StringFriction, Survey
+
+    section = StringSection.tube(2000.0, 0.127, 0.1086, 20e9, 1600.0, damping=2.0)
+    plant = DistributedPlant("horizontal", TopDrive("speed", 25.0, 0.0), (section,), Bit(50.0, 40.0, 0.1),
+                             well=Survey((0.0, 3000.0), (90.0, 90.0), mud_density=mud_density),
+                             string_friction=StringFriction(mu_static=0.3), cells=400)
+    by_hand = 0.3 * GRAVITY * 1600.0 * section.area * abs(1.0 - mud_density / 1600.0) * 0.127 / 2 * 2000.0
+    assert plant.static_friction_torque() == pytest.approx(by_hand, rel=1e-12)
+    assert plant.static_friction_torque() > 0.0
+
+
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("dt", [1e-3, 5e-4])
 def test_the_run_reports_the_grid_it_rounded_to(tmp_path, dt):
