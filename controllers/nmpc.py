@@ -45,6 +45,7 @@ from controllers.interrupts import delivered_after
 from controllers.prediction import PredictionModel
 from controllers.rti import VOLTAGE_SLACK_COST, RealTimeIteration
 from plants.drive import DRIVE_KEYS, DriveLimits
+from plants.validation import one_line
 
 __all__ = ["Nmpc", "NMPC_DEFAULTS", "SCHEMES", "SOLVERS"]
 
@@ -313,7 +314,7 @@ class Nmpc:
                                   self.lam_x0, self.lam_g0)
             stats = self.solver.stats()
         except RuntimeError as error:  # CasADi raises on evaluation errors; the loop must go on
-            info.update(status=f"error: {error}".splitlines()[0][:120], solve_time=time.perf_counter() - start)
+            info.update(status=f"error: {one_line(error)}", solve_time=time.perf_counter() - start)
             return None, False
         elapsed = time.perf_counter() - start
         wv = np.array(sol["x"]).ravel()

@@ -507,7 +507,7 @@ def compile_export(out) -> Path:
     done = subprocess.run(["make", "-s", f"CC={require_tools()}"], cwd=out, capture_output=True, text=True)
     if done.returncode != 0:
         lines = [line for line in (done.stderr + done.stdout).splitlines() if "error" in line] or [done.stderr.strip()]
-        raise ConfigError(f"controller.backend = c: the exported NMPC in {out} did not compile: {lines[0][:200]}")
+        raise ConfigError(f"controller.backend = c: the exported NMPC in {out} did not compile: {lines[0].strip()}")
     return out / "libnmpc.so"
 
 

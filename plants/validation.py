@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 __all__ = ["ConfigError", "AfterRunWarning", "require_positive", "require_nonnegative", "require_finite", "require_integer", "check_keys", "read_toml",
-           "require_memory", "require_dense_states", "memory_budget"]
+           "require_memory", "require_dense_states", "memory_budget", "one_line"]
 
 
 #: The largest magnitude of any configuration number in SI units: seven orders above the largest
@@ -22,6 +22,13 @@ MIN_MAGNITUDE = 1.0 / MAX_MAGNITUDE
 
 class ConfigError(ValueError):
     """A configuration value is missing, unknown or out of range."""
+
+
+def one_line(message) -> str:
+    """``message`` (an error's text) on one line, whole: its lines stripped and joined by spaces, blank ones
+    dropped. Its first line alone can say nothing: CasADi's errors begin with where in CasADi they were
+    raised ("Error in Function::call for 'f' [MXFunction] at .../function.cpp:514:"), the reason after."""
+    return " ".join(line.strip() for line in str(message).splitlines() if line.strip())
 
 
 class AfterRunWarning(UserWarning):

@@ -30,6 +30,24 @@ def test_an_unexpected_exception_is_one_line_and_status_1(monkeypatch, capsys):
         cli.main([*argv, "--debug"])
 
 
+def test_an_unexpected_error_of_several_lines_is_one_line_whole(monkeypatch, capsys):
+    """A RuntimeError worded as CasADi words them: the location on the first line, the reason on the next. The
+    line printed was the first alone, which says nothing of what went wrong."""
+    import workbench.runs
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("Error in Function::call for 'f' [MXFunction] at .../casadi/core/function.cpp:514:\n"
+                           ".../casadi/core/function_internal.hpp:1794: Input 0 (i0) has mismatching shape.\n\n"
+                           " - The input dimension N-by-M (here 2-by-1)")
+
+    monkeypatch.setattr(workbench.runs, "simulate_and_write", broken)
+    assert cli.main(["simulate", "--plant", "two-dof", "--scenario", "phase2-smooth", "--out", "unused"]) == 1
+    assert capsys.readouterr().err == (
+        "workbench: internal error in simulate: RuntimeError: Error in Function::call for 'f' [MXFunction] at "
+        ".../casadi/core/function.cpp:514: .../casadi/core/function_internal.hpp:1794: Input 0 (i0) has mismatching "
+        "shape. - The input dimension N-by-M (here 2-by-1) (rerun with --debug for the traceback)\n")
+
+
 def test_an_interrupted_simulate_keeps_and_reports_the_plants_it_finished(monkeypatch, capsys, tmp_path):
     """Ctrl-C during the second plant: the first plant's files are on disk and its lines were printed."""
     import workbench.runs

@@ -175,6 +175,39 @@ def test_iteration_limit_zero_runs_on_the_fallback():
     assert np.all(np.isfinite(result["omega_td"]))
 
 
+def _casadi_error():
+    """CasADi's own RuntimeError (a Function called with an input of the wrong shape): its first line says only
+    where in CasADi it was raised, the reason follows."""
+    import casadi as ca
+
+    x = ca.MX.sym("x", 2)
+    try:
+        ca.Function("f", [x], [2 * x])(ca.DM([1.0, 2.0, 3.0]))
+    except RuntimeError as error:
+        return error
+    raise AssertionError("CasADi accepted an input of the wrong shape")
+
+
+def test_a_solve_that_raises_keeps_casadis_reason_in_the_status(monkeypatch):
+    """The status of a sample whose solve raised was the message's first line cut to 120 characters: for a
+    CasADi error, "error: Error in Function::call for 'f' [MXFunction] at .../function.cpp:514:", no reason."""
+    scenario = get_scenario("phase2-stick-slip")
+    plant = plants.build_plant("two-dof", 2)
+    controller = build_controller("nmpc", plant, scenario, {"scheme": "converged"})
+    error = _casadi_error()
+    assert "mismatching shape" not in str(error).splitlines()[0]
+
+    def raising(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(controller, "solve_from", raising)
+    result = simulate(plant, scenario, controller, duration=0.2)
+    status = result.log["status"][0]
+    assert status.startswith("error: Error in Function::call for 'f'") and "\n" not in status
+    assert "Input 0 (i0) has mismatching shape. Got 3-by-1." in status
+    assert status.endswith("(P must be a multiple of 1 for consistency with previous inputs)")
+
+
 class _NaNMeasurements:
     """Wraps a controller; replaces the measured top-drive speed by NaN for samples in [t0, t1)."""
 

@@ -255,6 +255,27 @@ name = "soft-speed"
     assert "Failed cases" in report and "speed-driven" in report
 
 
+
+def test_a_failed_cases_error_of_several_lines_is_recorded_whole(monkeypatch, tmp_path):
+    """A case failing with an error of several lines (CasADi's: where in CasADi first, the reason after) kept
+    only the first line in cases.csv and the report; now all of it on one line (the traceback stays in the
+    case's record)."""
+    import workbench.sim.loop
+
+    def failing(*args, **kwargs):
+        raise RuntimeError("Error in Function::call for 'solver' [IpoptInterface] at .../function.cpp:1458:\n"
+                           ".../nlpsol.cpp:620: Assertion \"x0.size1()==nx_\" failed")
+
+    monkeypatch.setattr(workbench.sim.loop, "simulate", failing)
+    path = tmp_path / "fails.toml"
+    path.write_text('name = "fails"\nduration = 5.0\nwindow = 2.0\nscenarios = ["phase2-smooth"]\n'
+                    '[[plants]]\nname = "two-dof"\n[[controllers]]\nname = "pi"\n')
+    assert study.run(study.load(path), tmp_path / "out", jobs=1, progress=False)["failed"] == 1
+    whole = ('RuntimeError: Error in Function::call for \'solver\' [IpoptInterface] at .../function.cpp:1458: '
+             '.../nlpsol.cpp:620: Assertion "x0.size1()==nx_" failed')
+    assert study.collect(tmp_path / "out").iloc[0].error == whole
+    assert f"- two-dof / pi / phase2-smooth: {whole}" in (tmp_path / "out" / "report.md").read_text()
+
 BAD = [
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\nspeed = 3\n',
      ["speed", "unknown key", "allowed"]),

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from controllers import CONTROLLERS
 from plants import PLANTS
-from plants.validation import AfterRunWarning, ConfigError
+from plants.validation import AfterRunWarning, ConfigError, one_line
 from workbench.errors import SimulationError
 from workbench.overrides import parse_assignments, settings_file_overrides
 from workbench.sim.scenarios import SCENARIOS
@@ -519,7 +519,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - anything unexpected is one line, the traceback on --debug
         if args.debug:
             raise
-        message = str(exc).splitlines()[0] if str(exc) else ""
+        message = one_line(exc)
         print(f"workbench: internal error in {command}: {type(exc).__name__}: {message} "
               "(rerun with --debug for the traceback)", file=sys.stderr)
         return 1

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from plants.validation import ConfigError
+from plants.validation import ConfigError, one_line
 from workbench.study.case_warnings import recorded, recording
 from workbench.study.plan import Case, plan, plant_of, scenario_of
 from workbench.study.spec import StudySpec
@@ -101,7 +101,7 @@ def _run_case(recipe: dict) -> dict:
                 "omega_d_source": scenario.omega_d_source, "series": series,
                 "wall_time": time.perf_counter() - start}
     except Exception as error:  # noqa: BLE001 - a failed case is recorded and the study goes on
-        return {"status": "failed", "error": f"{type(error).__name__}: {error}".splitlines()[0],
+        return {"status": "failed", "error": f"{type(error).__name__}: {one_line(error)}",
                 "traceback": traceback.format_exc(), "wall_time": time.perf_counter() - start}
 
 
