@@ -48,6 +48,10 @@ CASES = [
     (["--controller", "pi", "--set", "drive.voltage_limit=-5"], ["drive.voltage_limit", "-5", "> 0"]),
     (["--controller", "pi", "--set", "drive.slew=5"], ["drive.slew", "drive.torque_rate_limit"]),
     (["--duration", "-1"], ["duration", "-1", "> 0"]),
+    # A remainder after the last record was simulated and not recorded; under half a step, nothing was run.
+    (["--duration", "12.345"], ["duration", "12.345", "whole multiple of the record interval 0.01 s"]),
+    (["--duration", "0.0004"], ["duration", "0.0004", "whole multiple of the record interval 0.01 s"]),
+    (["--duration", "1.5", "--record-interval", "1"], ["duration", "1.5", "record interval 1 s"]),
     # The bit turns forward: the metrics (ssi, peak ratio, settling band) are relative to a positive ω_D.
     (["--set", "omega_rpm=-60"], ["omega_rpm", "-60", "> 0"]),
     (["--set", "omega_d=0"], ["omega_d", "0", "> 0"]),

@@ -276,6 +276,7 @@ def test_a_failed_cases_error_of_several_lines_is_recorded_whole(monkeypatch, tm
     assert study.collect(tmp_path / "out").iloc[0].error == whole
     assert f"- two-dof / pi / phase2-smooth: {whole}" in (tmp_path / "out" / "report.md").read_text()
 
+
 BAD = [
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\nspeed = 3\n',
      ["speed", "unknown key", "allowed"]),
@@ -293,6 +294,8 @@ BAD = [
      '[grid]\nbogus = [1, 2]\n', ["grid.bogus", "scenario key"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
      'duration = 10.0\nwindow = 20.0\n', ["window", "20", "duration"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
+     'duration = 60.005\nwindow = 20.0\n', ["duration", "60.005", "whole multiple of the record interval 0.01 s"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
      '[verdict]\nssi_max = 0.2\n', ["verdict", "ssi_max", "unknown key", "omega_td_oscillation"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'

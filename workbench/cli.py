@@ -386,7 +386,8 @@ def _parser() -> argparse.ArgumentParser:
     _plant_arguments(sim, many=True)
     sim.add_argument("--controller", default="open-loop", choices=list(CONTROLLERS), metavar="NAME",
                      help="top-drive controller, one of: " + ", ".join(CONTROLLERS) + " (default open-loop)")
-    sim.add_argument("--duration", type=float, help="simulated time [s] (default: the scenario's)")
+    sim.add_argument("--duration", type=float,
+                     help="simulated time [s], a multiple of --record-interval (default: the scenario's)")
     sim.add_argument("--dt", type=float, default=1e-3, help="simulation step [s] (default 0.001)")
     sim.add_argument("--record-interval", type=float, default=0.01,
                      help="sampling interval of the written signals [s], a multiple of --dt (default 0.01)")

@@ -20,8 +20,8 @@ from workbench.errors import SimulationInterrupted
 from workbench.plotting import fatigue_figure, paper_figures, profile_figure
 from workbench.sim.loop import simulate
 from workbench.sim.measurements import NOISY_CHANNELS, MeasurementSpec
-from workbench.sim.scenarios import (SCENARIO_KEYS, apply_scenario_overrides, get_scenario, load_scenario_file,
-                                     with_reference_speed)
+from workbench.sim.scenarios import (RECORD_INTERVAL, SCENARIO_KEYS, apply_scenario_overrides, get_scenario,
+                                     load_scenario_file, with_reference_speed)
 from workbench.sim.wave_engine import DistributedEngine
 
 __all__ = ["resolve", "split_controller_settings", "split_drive_limits", "split_measurement", "simulate_and_write", "ShortRunWarning",
@@ -108,7 +108,7 @@ def simulate_and_write(
     scenario_file: str | None = None,
     controller: str = "open-loop",
     dt: float = 1e-3,
-    record_interval: float = 0.01,
+    record_interval: float = RECORD_INTERVAL,
     duration: float | None = None,
     plots: bool = True,
     profiles: tuple[float, ...] = (),

@@ -26,7 +26,7 @@ from workbench.sim.compiled_loop import program_for
 from workbench.sim.engine import Engine, engine_for
 from workbench.sim.measurements import Measurements, MeasurementSpec
 from workbench.sim.result import SimResult
-from workbench.sim.scenarios import setpoint, with_reference_speed
+from workbench.sim.scenarios import RECORD_INTERVAL, setpoint, with_reference_speed
 
 __all__ = ["simulate", "SimulationError", "LOOPS"]
 
@@ -37,7 +37,7 @@ def simulate(
     controller: Controller | None = None,
     *,
     dt: float = 1e-3,
-    record_interval: float = 0.01,
+    record_interval: float = RECORD_INTERVAL,
     duration: float | None = None,
     record_states: bool = False,
     initial_state: np.ndarray | None = None,
@@ -50,8 +50,8 @@ def simulate(
     """Simulate ``plant`` from rest with the bit stuck, under ``scenario``.
 
     ``controller`` defaults to the paper's open-loop drive. ``dt`` is the
-    plant step [s], ``record_interval`` [s] a multiple of it, ``duration`` [s]
-    defaults to the scenario's. With ``record_states`` the full state of the
+    plant step [s], ``record_interval`` [s] a multiple of it, ``duration`` [s] (a multiple of
+    ``record_interval``: the run is recorded to its end) defaults to the scenario's. With ``record_states`` the full state of the
     plant is kept too (``result.states``, one row per sample, labelled ``result.state_labels``;
     costly for large N). ``initial_state`` (in the linear part's state coordinates, with the bit
     slipping: |ω_b| > D_v) replaces the start from rest with the bit stuck.
@@ -111,8 +111,13 @@ def simulate(
         if abs(drive_every * drive_dt - controller.dt) > 1e-9 * controller.dt or drive_every < 1:
             raise ConfigError(f"controller.dt = {controller.dt!r}: expected a whole multiple of "
                               f"controller.drive_dt = {drive_dt!r} s")
-    n_steps = round(duration / dt)
-    n_records = n_steps // rec_every + 1
+    interval = rec_every * dt
+    n_intervals = round(duration / interval)
+    if n_intervals < 1 or abs(n_intervals * interval - duration) > 1e-9 * duration:
+        raise ConfigError(f"duration = {duration!r}: expected a whole multiple of the record interval {interval:g} s "
+                          "(the run is recorded to its end; a remainder would be simulated and not recorded)")
+    n_steps = n_intervals * rec_every
+    n_records = n_intervals + 1
     stations = 0 if engine.stations is None else len(engine.stations)
     columns = len(engine.output_names) + 3 + stations + (engine.n_states if record_states else 0)
     require_memory(f"duration = {duration:g} s recorded every {rec_every * dt:g} s ({n_records} samples)",

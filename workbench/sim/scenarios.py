@@ -15,7 +15,7 @@ from plants.equilibria import equilibria
 from plants.validation import ConfigError, read_toml, require_finite, require_nonnegative, require_positive
 
 __all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "get_scenario", "SCENARIO_KEYS", "apply_scenario_overrides",
-           "setting_of", "same_field", "RPM", "with_reference_speed", "setpoint"]
+           "setting_of", "same_field", "RPM", "with_reference_speed", "setpoint", "RECORD_INTERVAL"]
 
 #: One revolution per minute in rad/s.
 RPM = 2.0 * math.pi / 60.0
@@ -24,6 +24,9 @@ RPM = 2.0 * math.pi / 60.0
 MAX_SPEED = 1e3  # rad/s
 MAX_WOB = 1e8  # N
 MAX_TORQUE = 1e8  # N·m
+#: The interval [s] at which a run is recorded unless told otherwise (:func:`workbench.sim.loop.simulate`'s
+#: ``record_interval``; every case of a study): a run's duration is a whole multiple of its record interval.
+RECORD_INTERVAL = 0.01
 
 
 @dataclass(frozen=True)

@@ -47,7 +47,7 @@ from controllers import CONTROLLERS, controller_keys
 from plants.validation import ConfigError, check_keys, read_toml, require_positive
 from workbench.analysis.metrics import DEFAULT_WINDOW
 from workbench.analysis.verdict import Thresholds
-from workbench.sim.scenarios import setting_of
+from workbench.sim.scenarios import RECORD_INTERVAL, setting_of
 from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
 __all__ = ["PlantEntry", "ControllerEntry", "StudySpec", "load_study", "parse_plant", "parse_scenario", "parse_grid",
@@ -197,7 +197,8 @@ def check_axes(path: Path, grid: tuple, uncertainty: Uncertainty | None, where: 
 
 
 def parse_durations(path: Path, table: dict, duration: float, window: float) -> tuple[float, float]:
-    """The file's ``duration`` and ``window`` [s] (defaults given), each > 0, the window no longer than a run."""
+    """The file's ``duration`` and ``window`` [s] (defaults given), each > 0, the window no longer than a run, the
+    duration a whole multiple of the record interval :data:`~workbench.sim.scenarios.RECORD_INTERVAL`."""
     try:
         duration = require_positive("duration", table.get("duration", duration))
         window = require_positive("window", table.get("window", window))
@@ -205,6 +206,9 @@ def parse_durations(path: Path, table: dict, duration: float, window: float) -> 
         raise ConfigError(f"{path}: {exc}") from None
     if window > duration:
         raise ConfigError(f"{path}: window = {window!r}: expected <= duration = {duration!r} s")
+    if abs(round(duration / RECORD_INTERVAL) * RECORD_INTERVAL - duration) > 1e-9 * duration:
+        raise ConfigError(f"{path}: duration = {duration!r}: expected a whole multiple of the record interval "
+                          f"{RECORD_INTERVAL:g} s (each case is recorded to its end)")
     return duration, window
 
 
