@@ -13,8 +13,12 @@ not usable (non-finite), in which case the estimate is only propagated.
   and the torque command — the model's best account of what the rig does.
 - :class:`ExtendedKalman` (``estimator = "ekf"``) uses only what a rig
   measures: top-drive speed, surface torque, motor current (dc-motor) and,
-  when present, the MWD bit speed (fused when a new sample arrives, as if
-  current; its delay is not modelled). Process noise enters where the model
+  when present, the MWD bit speed, fused at the sample it was taken (a late
+  one arrives after ``mwd_delay``: the filter goes back to that sample's
+  prediction, corrects it with the bit speed and that sample's other
+  measurements, and runs forward again over the samples since, each corrected
+  with its own measurements — the estimate a filter would have had with the
+  sample on time). Process noise enters where the model
   is uncertain: a torque at the bit (σ_bit, the friction) and at the top
   drive (σ_td), Q = σ²·b·bᵀ·dt for each. The state is augmented with a
   constant bit-torque disturbance d [N·m] (a random walk, σ_d [N·m/√s]) that
@@ -110,49 +114,93 @@ class ExtendedKalman:
         return self.z[:-1]
 
     def reset(self) -> None:
-        """Back to rest: the state and the bit-torque disturbance estimate zero, the covariance the process noise Q."""
+        """Back to rest: the state and the bit-torque disturbance estimate zero, the covariance the process noise Q,
+        no sample seen."""
         self.z = np.zeros(self.n)
         self.P = self.Q.copy()
         self.started = False
         self.last_mwd = None
+        self.samples = 0
+        #: With an MWD channel, the samples since the last MWD sample fused: (index, predicted z, P, the torque,
+        #: the channels' values), to fuse a late one at its own sample.
+        self.recent: list[tuple] = []
 
-    def _rows(self, y: dict, torque: float):
-        """Measurement rows H, values z, predictions h and variances r for the usable channels."""
-        m = self.model
-        H, z, h, r = [], [], [], []
-        for name, sigma in self.channels:
-            row, d = m.outputs[name]
-            H.append(row)
-            z.append(y[name])
-            h.append(float(row @ self.x) + d * torque)
-            r.append(sigma**2)
+    def new_mwd(self, y: dict) -> tuple[float, int] | None:
+        """The MWD bit speed [rad/s] in ``y`` and the index of the sample it was taken at (its time over the
+        interval), if it is a sample not fused yet (each once, by its time: a stuck bit's repeated 0.0 too);
+        else None."""
         mwd, taken = y.get("omega_bit_mwd"), y.get("omega_bit_mwd_time", math.nan)
-        if mwd is not None and math.isfinite(taken) and taken != self.last_mwd:  # each sample once, by its time
-            row, d = m.outputs["omega_bit"]
-            H.append(row)
-            z.append(mwd)
-            h.append(float(row @ self.x) + d * torque)
+        if mwd is None or not math.isfinite(taken) or taken == self.last_mwd:
+            return None
+        self.last_mwd = taken
+        return float(mwd), round(taken / self.model.dt)
+
+    def _predicted(self, z: np.ndarray, P: np.ndarray, torque: float) -> tuple[np.ndarray, np.ndarray]:
+        """(z, P) propagated over one interval with the applied ``torque`` [N·m]."""
+        x_next, jac, jac_d = self.model.step(z[:-1], torque, float(z[-1]))
+        J = np.eye(self.n)
+        J[:-1, :-1], J[:-1, -1] = jac, jac_d
+        return np.concatenate([x_next, [z[-1]]]), J @ P @ J.T + self.Q
+
+    def _corrected(self, z: np.ndarray, P: np.ndarray, values: list, torque: float,
+                   mwd: float | None) -> tuple[np.ndarray, np.ndarray] | None:
+        """(z, P) corrected with the channels' measured ``values`` (SI) and, unless None, the MWD bit speed; None
+        if a measurement is not finite."""
+        m = self.model
+        used = [m.outputs[name] for name, _ in self.channels]
+        r = [sigma**2 for _, sigma in self.channels]
+        values = list(values)
+        if mwd is not None:
+            used.append(m.outputs["omega_bit"])
             r.append(self.sigma_mwd**2)
-            self.last_mwd = taken
-        return np.array(H), np.array(z, dtype=float), np.array(h), np.array(r)
+            values.append(mwd)
+        measured = np.array(values, dtype=float)
+        if not np.all(np.isfinite(measured)):
+            return None
+        predicted = np.array([float(row @ z[:-1]) + d * torque for row, d in used])
+        H = np.hstack([np.array([row for row, _ in used]), np.zeros((len(used), 1))])
+        S = H @ P @ H.T + np.diag(r)
+        K = np.linalg.solve(S, H @ P).T
+        I_KH = np.eye(self.n) - K @ H
+        return z + K @ (measured - predicted), I_KH @ P @ I_KH.T + K @ np.diag(r) @ K.T  # Joseph form
 
     def update(self, y: dict, torque: float) -> tuple[np.ndarray, bool]:
         """One predict–correct step: propagate with the applied torque [N·m] over one NMPC interval, then correct
-        with the measurements in ``y`` (SI); returns (state estimate, whether the measurements were finite)."""
-        if self.started:
-            x_next, jac, jac_d = self.model.step(self.x, torque, self.disturbance)
-            J = np.eye(self.n)
-            J[:-1, :-1], J[:-1, -1] = jac, jac_d
-            self.z = np.concatenate([x_next, [self.disturbance]])
-            self.P = J @ self.P @ J.T + self.Q
+        with the measurements in ``y`` (SI; a late MWD sample at its own sample, the samples since run again);
+        returns (state estimate, whether this sample's measurements were finite)."""
+        z, P = self._predicted(self.z, self.P, torque) if self.started else (self.z, self.P)
         self.started = True
-        H, z, h, r = self._rows(y, torque)
-        if not np.all(np.isfinite(z)):
-            return self.x.copy(), False
-        H = np.hstack([H, np.zeros((H.shape[0], 1))])
-        S = H @ self.P @ H.T + np.diag(r)
-        K = np.linalg.solve(S, H @ self.P).T
-        self.z = self.z + K @ (z - h)
-        I_KH = np.eye(self.n) - K @ H
-        self.P = I_KH @ self.P @ I_KH.T + K @ np.diag(r) @ K.T  # Joseph form: stays symmetric positive
-        return self.x.copy(), bool(np.all(np.isfinite(self.z)) and math.isfinite(float(np.trace(self.P))))
+        k, self.samples = self.samples, self.samples + 1
+        values = [y[name] for name, _ in self.channels]
+        new = self.new_mwd(y)
+        if "omega_bit_mwd" in y:
+            self.recent.append((k, z, P, torque, values))
+        if new is None or new[1] == k:
+            corrected = self._corrected(z, P, values, torque, None if new is None else new[0])
+            if new is not None:
+                self.recent = []
+            ok = corrected is not None
+            self.z, self.P = corrected if ok else (z, P)
+        else:
+            self.z, self.P, ok = self._refiltered(*new)
+        return self.x.copy(), ok and bool(np.all(np.isfinite(self.z)) and math.isfinite(float(np.trace(self.P))))
+
+    def _refiltered(self, mwd: float, taken: int) -> tuple[np.ndarray, np.ndarray, bool]:
+        """(z, P, whether the newest sample's measurements were finite) at the newest sample kept, with the MWD
+        bit speed ``mwd`` [rad/s] fused at sample ``taken`` (among :attr:`recent`); the predictions kept after it
+        are replaced by the new ones, those up to it dropped."""
+        first = next((i for i, sample in enumerate(self.recent) if sample[0] == taken), None)
+        if first is None:
+            raise ValueError(f"an MWD sample taken at sample {taken}, outside the samples the filter keeps "
+                             f"({self.recent[0][0] if self.recent else 'none'} to {self.samples - 1})")
+        _, z, P, torque, values = self.recent[first]
+        corrected = self._corrected(z, P, values, torque, mwd)
+        for i in range(first + 1, len(self.recent)):
+            if corrected is not None:
+                z, P = corrected
+            k, _, _, torque, values = self.recent[i]
+            z, P = self._predicted(z, P, torque)
+            self.recent[i] = (k, z, P, torque, values)
+            corrected = self._corrected(z, P, values, torque, None)
+        del self.recent[:first + 1]
+        return (*corrected, True) if corrected is not None else (z, P, False)

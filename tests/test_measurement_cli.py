@@ -42,8 +42,9 @@ def test_noise_is_seeded_and_reaches_the_loop(tmp_path, capsys):
 def test_nmpc_with_ekf_noise_and_delayed_mwd_still_mitigates(tmp_path):
     """NMPC + EKF on the 2-DOF in phase-2 stick–slip with noisy top-drive speed, surface torque and
     current and an MWD bit speed every 0.5 s, 1 s late, noisy: no stick–slip in the last 40 s of 60
-    (measured ssi 0.0152, bound 0.05) and the bit-speed estimate within 0.5 rad/s RMS after 20 s
-    (measured 0.24; 0.0004 without noise)."""
+    (measured ssi 0.01505, bound 0.05) and the bit-speed estimate within 0.5 rad/s RMS after 20 s
+    (measured 0.39, the late samples fused at their time; 0.46 with no MWD channel; 0.24 when they were fused
+    as if current, which the bit's nearly steady speed here forgives; 0.0004 without noise)."""
     record = _run(tmp_path, "nmpc", NOISE + [
         "--set", "controller.estimator=ekf", "--set", "measurement.noise.current=20",
         "--set", "measurement.mwd_period=0.5", "--set", "measurement.mwd_delay=1.0",

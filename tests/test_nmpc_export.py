@@ -198,3 +198,24 @@ def test_a_bad_backend_on_the_command_line_is_one_line(tmp_path, backend, messag
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert message in lines[0]
+
+
+@pytest.mark.timeout(300)
+def test_the_compiled_ekf_refuses_a_late_mwd_sample_and_takes_one_on_time(tmp_path, monkeypatch):
+    """The exported EKF fuses an MWD sample at the sample it arrives at; the Python EKF fuses a late one at its own
+    sample. A late one under ``backend = c`` is refused in one line at its arrival (the sample at 1.5 s of one
+    taken at 0.5 s); one on time runs, with the Python backend's drive torque (measured 2.0e-13
+    relative over 5 s; bound 1e-12, as the EKF test above)."""
+    from workbench.sim.measurements import MeasurementSpec
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    plant, scenario = _setup()
+    settings = {"backend": "c", "estimator": "ekf"}
+    with pytest.raises(ConfigError, match=r"^controller.backend = c: the exported EKF fuses an MWD sample at the "
+                                          r"sample it arrives at, and this one was taken 1 s before"):
+        simulate(plant, scenario, build_nmpc(plant, scenario, settings), duration=5.0,
+                 measurement=MeasurementSpec(mwd_period=0.5, mwd_delay=1.0))
+    on_time = MeasurementSpec(mwd_period=0.5)
+    runs = {b: simulate(plant, scenario, build_nmpc(plant, scenario, {**settings, "backend": b}), duration=5.0,
+                        measurement=on_time)["torque_td"] for b in ("python", "c")}
+    assert np.max(np.abs(runs["c"] - runs["python"])) <= 1e-12 * np.max(np.abs(runs["python"]))

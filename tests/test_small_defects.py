@@ -32,8 +32,7 @@ def test_ekf_fuses_every_new_mwd_sample_even_a_repeated_value():
     fused = []
     for k in range(40):  # 2 s: MWD samples at 0, 0.5, 1.0, 1.5 s, the bit stuck throughout
         y = m(k, {"omega_bit": 0.0, "omega_td": 0.0, "torque_surface": 0.0, "current": 0.0, "torque_td": 0.0})
-        H, *_ = ekf._rows(y, 0.0)
-        fused.append(len(H) > len(ekf.channels))
+        fused.append(ekf.new_mwd(y) is not None)
     assert [k for k, f in enumerate(fused) if f] == [0, 10, 20, 30]
 
 
