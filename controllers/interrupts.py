@@ -10,6 +10,11 @@ delivered again, to the handler that was in place, once the solver has returned.
 A compiled closed loop (numba, :mod:`workbench.sim.compiled_loop`) does not look at signals: an interrupt that
 arrives during it takes effect when the whole run has been computed, and raised then it would throw that run
 away. :func:`noted_during` notes it instead, so that the caller keeps the run and then stops.
+
+Reading CasADi's results into numpy (a ``DM`` through its ``__array__``, a solver's ``stats()``) calls into
+CasADi's bindings; an interrupt whose handler runs inside such a call surfaced once as ``SystemError: <function
+DM.__array__> returned a result with an exception set`` (a converged-scheme run in fresh-clone CI), not as the
+KeyboardInterrupt the loop stops on. :func:`deferred` holds it until the stretch of such calls has ended.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import signal
 import threading
 from contextlib import contextmanager
 
-__all__ = ["delivered_after", "noted_during"]
+__all__ = ["delivered_after", "noted_during", "deferred"]
 
 
 @contextmanager
@@ -66,3 +71,20 @@ def noted_during():
         yield received
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
+def deferred():
+    """Around a short stretch of calls into CasADi's bindings (its results read into numpy): a SIGINT received
+    inside raises KeyboardInterrupt once the stretch has ended, in Python's own code, not inside one of those
+    calls (and instead of an error the stretch raised meanwhile). Off the main thread, or with SIGINT ignored or
+    handled outside Python, nothing changes."""
+    with noted_during() as received:
+        try:
+            yield
+        except Exception:
+            if received:
+                raise KeyboardInterrupt from None
+            raise
+    if received:
+        raise KeyboardInterrupt

@@ -41,7 +41,7 @@ import casadi as ca
 import numpy as np
 
 from controllers.estimators import ExtendedKalman, TrueState
-from controllers.interrupts import delivered_after
+from controllers.interrupts import deferred, delivered_after
 from controllers.prediction import PredictionModel
 from controllers.rti import VOLTAGE_SLACK_COST, RealTimeIteration
 from plants.drive import DRIVE_KEYS, DriveLimits
@@ -319,18 +319,19 @@ class Nmpc:
         try:
             sol = self.solve_from(self.solver, x_hat, r, self.applied, self.estimator.disturbance, w0,
                                   self.lam_x0, self.lam_g0)
-            stats = self.solver.stats()
+            with deferred():  # CasADi's results read: a Ctrl-C stops the run once they are
+                stats = self.solver.stats()
+                wv, lam_x, lam_g = (np.array(sol[key]).ravel() for key in ("x", "lam_x", "lam_g"))
         except RuntimeError as error:  # CasADi raises on evaluation errors; the loop must go on
             info.update(status=f"error: {one_line(error)}", solve_time=time.perf_counter() - start)
             return None, False
         elapsed = time.perf_counter() - start
-        wv = np.array(sol["x"]).ravel()
         ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(wv)))
         info.update(status=str(stats.get("return_status", "")), iterations=int(stats.get("iter_count", 0)),
                     solve_time=elapsed)
         late = self._late(info)
         if not late:  # converged or stopped at the iteration limit in time: the next solve starts from here
-            self._keep_iterate(wv, sol)
+            self._keep_iterate(wv, lam_x, lam_g)
         if not ok or late:
             return None, False
         self.solution = wv
@@ -359,9 +360,8 @@ class Nmpc:
             info["status"] += " (late)"
         return late
 
-    def _keep_iterate(self, wv: np.ndarray, sol) -> None:
-        """Warm-start the next solve from this one's iterate, shifted one interval (if it is finite)."""
-        lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
+    def _keep_iterate(self, wv: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray) -> None:
+        """Warm-start the next solve from this one's iterate and multipliers, shifted one interval (if finite)."""
         if np.all(np.isfinite(wv)) and np.all(np.isfinite(lam_x)) and np.all(np.isfinite(lam_g)):
             self.w0, self.lam_x0, self.lam_g0, self.warm = self._shifted(wv), lam_x, lam_g, True
 

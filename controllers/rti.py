@@ -66,6 +66,7 @@ import casadi as ca
 import numpy as np
 from numba import njit
 
+from controllers.interrupts import deferred
 from controllers.prediction import PredictionModel
 from plants.validation import ConfigError
 
@@ -490,11 +491,13 @@ class RealTimeIteration:
         kernels and the QP's CasADi interface, or by :attr:`function` (the same iteration as one CasADi Function,
         :func:`controllers.rti_codegen.iteration_function`, evaluated by CasADi's virtual machine) if it is set."""
         if self.function is not None:
-            out = self.function(x_hat, r, u_last, disturbance, guess, self.z0, self.lam_x0, self.lam_a0, radius)
-            self.z[:], self.lam_x[:], self.lam_a[:] = (np.asarray(v).ravel() for v in out[:3])
-            self.predicted = float(out[7])
-            ok = bool(float(out[5]))
-            return np.asarray(out[3]).ravel(), float(out[4]), ok, "vm: " + ("solved" if ok else "failed"), int(float(out[6]))
+            with deferred():  # (a Ctrl-C inside CasADi's bindings: once the results are read)
+                out = self.function(x_hat, r, u_last, disturbance, guess, self.z0, self.lam_x0, self.lam_a0, radius)
+                self.z[:], self.lam_x[:], self.lam_a[:] = (np.asarray(v).ravel() for v in out[:3])
+                self.predicted = float(out[7])
+                ok = bool(float(out[5]))
+                plan, change, unconverged = np.asarray(out[3]).ravel(), float(out[4]), int(float(out[6]))
+            return plan, change, ok, "vm: " + ("solved" if ok else "failed"), unconverged
         bad = self._prepare_data(self.free_parts(x_hat, disturbance) if free is None else free, r, u_last, guess,
                                  path)
         if radius < math.inf:
@@ -545,7 +548,8 @@ class RealTimeIteration:
         def objective(U: np.ndarray) -> tuple:
             """The NLP's objective at U and the rollout along U (the next iteration's, if U is accepted)."""
             if self.merit_function is not None:
-                return float(self.merit_function(x_hat, r, u_last, disturbance, U)), None
+                with deferred():
+                    return float(self.merit_function(x_hat, r, u_last, disturbance, U)), None
             path = self.trajectory(free[0], U)
             return self._merit_along(free, r, u_last, U, path), path
 

@@ -14,7 +14,7 @@ import pytest
 
 import plants
 from controllers import build_controller
-from controllers.interrupts import delivered_after
+from controllers.interrupts import deferred, delivered_after
 from workbench.errors import SimulationInterrupted
 from workbench.sim.loop import simulate
 from workbench.sim.scenarios import get_scenario, with_reference_speed
@@ -147,3 +147,27 @@ def test_a_ctrl_c_during_the_compiled_loop_keeps_the_whole_run():
     for name in ("omega_bit", "omega_td", "torque_surface"):
         assert np.array_equal(kept[name], whole[name]), name
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is put back
+
+
+def test_a_ctrl_c_while_casadis_results_are_read_stops_after_them():
+    """Fresh-clone CI once had a SIGINT land while the converged scheme read IPOPT's result into numpy, inside
+    CasADi's bindings: ``SystemError: <function DM.__array__> returned a result with an exception set`` instead
+    of the interrupt. :func:`deferred` holds it to the end of such a stretch: the stretch completes, then
+    KeyboardInterrupt (also instead of an error the stretch raised after it), the handler put back; without a
+    SIGINT nothing changes. (The race itself is not reproducible on demand.)"""
+    x = ca.MX.sym("x", 3)
+    f = ca.Function("f", [x], [2 * x])
+    read = []
+    with pytest.raises(KeyboardInterrupt):
+        with deferred():
+            signal.raise_signal(signal.SIGINT)
+            read.append(np.array(f(ca.DM([1.0, 2.0, 3.0]))).ravel())
+    assert np.array_equal(read[0], [2.0, 4.0, 6.0])
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with pytest.raises(KeyboardInterrupt):
+        with deferred():
+            signal.raise_signal(signal.SIGINT)
+            f(ca.DM([1.0, 2.0]))  # CasADi's RuntimeError: a wrong shape
+    with deferred():
+        read.append(np.array(f(ca.DM([1.0, 1.0, 1.0]))).ravel())
+    assert np.array_equal(read[1], [2.0, 2.0, 2.0])
