@@ -45,7 +45,7 @@ from controllers.interrupts import deferred, delivered_after
 from controllers.prediction import PredictionModel
 from controllers.rti import VOLTAGE_SLACK_COST, RealTimeIteration
 from plants.drive import DRIVE_KEYS, DriveLimits
-from plants.validation import ConfigError, one_line
+from plants.validation import one_line
 
 __all__ = ["Nmpc", "NMPC_DEFAULTS", "SCHEMES", "SOLVERS"]
 
@@ -283,16 +283,9 @@ class Nmpc:
     def _step_compiled(self, t: float, y: dict, r: float, finite: bool) -> tuple[float, dict]:
         """One sample by the exported C library (estimator, iterations, recovery and limits in ``nmpc_step``);
         the fallback controller runs here, its command passed in."""
-        taken = y.get("omega_bit_mwd_time", math.nan)
-        if self.settings["estimator"] == "ekf" and math.isfinite(taken) and taken != self.compiled.last_mwd \
-                and t - taken > 0.5 * self.dt:
-            raise ConfigError(f"controller.backend = c: the exported EKF fuses an MWD sample at the sample it arrives "
-                              f"at, and this one was taken {t - taken:.3g} s before (measurement.mwd_delay); expected "
-                              "measurement.mwd_delay = 0, or controller.backend = python or casadi (which fuse it at "
-                              "its time)")
         fallback_u = self.fallback.step(t, y, r)[0] if self.fallback is not None and finite else None
         start = time.perf_counter()
-        command, ok, iterations, unconverged, source, bit, d = self.compiled.step(y, r, finite, fallback_u)
+        command, ok, iterations, unconverged, source, bit, d = self.compiled.step(t, y, r, finite, fallback_u)
         elapsed = time.perf_counter() - start
         if source == "fallback":
             source = f"fallback {self.fallback.name}"

@@ -515,7 +515,7 @@ class CompiledNmpc:
     """The compiled library of an export in the loop, through ctypes: :meth:`step` is ``nmpc_step``; ``estimator``
     (true | ekf) says which signals it takes (:data:`TRUTH` or :data:`MEASURED`)."""
 
-    def __init__(self, library: Path, estimator: str):
+    def __init__(self, library: Path, estimator: str, dt: float):
         self.handle = None
         self.lib = ctypes.CDLL(str(library))
         self.lib.nmpc_create.restype = ctypes.c_void_p
@@ -527,7 +527,7 @@ class CompiledNmpc:
         self.handle = self.lib.nmpc_create()
         if not self.handle:
             raise MemoryError("nmpc_create: out of memory")
-        self.ekf = estimator == "ekf"
+        self.ekf, self.dt = estimator == "ekf", dt
         self.y, self.out = (ctypes.c_double * 5)(), (ctypes.c_double * 7)()
         self.last_mwd = None
 
@@ -536,21 +536,26 @@ class CompiledNmpc:
         self.lib.nmpc_reset(self.handle)
         self.last_mwd = None
 
-    def _inputs(self, y: dict) -> list[float]:
+    def _inputs(self, t: float, y: dict) -> list[float]:
         if not self.ekf:
             truth = y["truth"]
             return [float(truth.get(name, math.nan)) for name in TRUTH]
         mwd, taken = y.get("omega_bit_mwd"), y.get("omega_bit_mwd_time", math.nan)
         new = mwd is not None and math.isfinite(taken) and taken != self.last_mwd  # each sample once, by its time
+        if new and t - taken > 0.5 * self.dt:
+            raise ConfigError(f"controller.backend = c: the exported EKF fuses an MWD sample at the sample it arrives "
+                              f"at, and this one was taken {t - taken:.3g} s before (measurement.mwd_delay); expected "
+                              "measurement.mwd_delay = 0, or controller.backend = python or casadi (which fuse it at "
+                              "its time)")
         if new:
             self.last_mwd = taken
         return [float(y["omega_td"]), float(y["torque_surface"]), float(y.get("current", math.nan)),
                 float(mwd) if new else math.nan, 1.0 if new else 0.0]
 
-    def step(self, y: dict, r: float, finite: bool, fallback: float | None) -> tuple:
-        """``nmpc_step`` on this sample's measurements ``y`` (the loop's dict): (command [N·m], ok, iterations,
-        unconverged nodes, source, estimated bit speed [rad/s], estimated disturbance [N·m])."""
-        for i, value in enumerate(self._inputs(y)):
+    def step(self, t: float, y: dict, r: float, finite: bool, fallback: float | None) -> tuple:
+        """``nmpc_step`` on the measurements ``y`` (the loop's dict) of the sample at ``t`` [s]: (command [N·m], ok,
+        iterations, unconverged nodes, source, estimated bit speed [rad/s], estimated disturbance [N·m])."""
+        for i, value in enumerate(self._inputs(t, y)):
             self.y[i] = value
         self.lib.nmpc_step(self.handle, self.y, float(r), int(finite),
                            math.nan if fallback is None else float(fallback), self.out)
@@ -586,4 +591,4 @@ def compiled_nmpc(nmpc) -> CompiledNmpc:
         except OSError:  # another process got there first with the same sources
             pass
     shutil.rmtree(staging, ignore_errors=True)
-    return CompiledNmpc(target / "libnmpc.so", nmpc.settings["estimator"])
+    return CompiledNmpc(target / "libnmpc.so", nmpc.settings["estimator"], nmpc.dt)

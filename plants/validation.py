@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 __all__ = ["ConfigError", "AfterRunWarning", "require_positive", "require_nonnegative", "require_finite", "require_integer", "check_keys", "read_toml",
-           "require_memory", "require_dense_states", "memory_budget", "one_line"]
+           "require_memory", "require_dense_states", "memory_budget", "one_line", "whole_multiple"]
 
 
 #: The largest magnitude of any configuration number in SI units: seven orders above the largest
@@ -29,6 +29,13 @@ def one_line(message) -> str:
     dropped. Its first line alone can say nothing: CasADi's errors begin with where in CasADi they were
     raised ("Error in Function::call for 'f' [MXFunction] at .../function.cpp:514:"), the reason after."""
     return " ".join(line.strip() for line in str(message).splitlines() if line.strip())
+
+
+def whole_multiple(value: float, step: float) -> int:
+    """How many ``step``s make ``value`` (both > 0, in one unit) if it is a whole number of them, at least one,
+    to 1e-9 of ``value``; else 0."""
+    n = round(value / step)
+    return n if n >= 1 and abs(n * step - value) <= 1e-9 * value else 0
 
 
 class AfterRunWarning(UserWarning):

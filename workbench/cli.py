@@ -15,7 +15,7 @@ from plants import PLANTS
 from plants.validation import AfterRunWarning, ConfigError, one_line
 from workbench.errors import SimulationError
 from workbench.overrides import parse_assignments, settings_file_overrides
-from workbench.sim.scenarios import SCENARIOS
+from workbench.sim.scenarios import RECORD_INTERVAL, SCENARIOS
 
 __all__ = ["main", "command_help", "output_folder", "HELP_WIDTH"]
 
@@ -389,8 +389,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=float,
                      help="simulated time [s], a multiple of --record-interval (default: the scenario's)")
     sim.add_argument("--dt", type=float, default=1e-3, help="simulation step [s] (default 0.001)")
-    sim.add_argument("--record-interval", type=float, default=0.01,
-                     help="sampling interval of the written signals [s], a multiple of --dt (default 0.01)")
+    sim.add_argument("--record-interval", type=float, default=RECORD_INTERVAL,
+                     help="sampling interval of the written signals [s], a multiple of --dt "
+                          f"(default {RECORD_INTERVAL:g})")
     sim.add_argument("--out", required=True, type=output_folder, help="output directory")
     sim.add_argument("--no-plots", action="store_true", help="write the signals and metrics only, no figures")
     sim.add_argument("--profiles", metavar="T1,T2,...",

@@ -20,7 +20,7 @@ from controllers.interrupts import noted_during
 from controllers.linear import LinearController
 from controllers.open_loop import OpenLoop
 from plants.drive import LIMIT_FLAGS, Drive, DriveLimits
-from plants.validation import ConfigError, require_memory, require_positive
+from plants.validation import ConfigError, require_memory, require_positive, whole_multiple
 from workbench.errors import SimulationError, SimulationInterrupted
 from workbench.sim.compiled_loop import program_for
 from workbench.sim.engine import Engine, engine_for
@@ -94,26 +94,26 @@ def simulate(
     require_positive("record_interval", record_interval)
     duration = scenario.duration if duration is None else require_positive("duration", duration)
     engine = engine or engine_for(plant, scenario, dt)
-    rec_every = round(record_interval / dt)
-    if rec_every < 1 or abs(rec_every * dt - record_interval) > 1e-9 * record_interval:
+    rec_every = whole_multiple(record_interval, dt)
+    if not rec_every:
         raise ConfigError(f"record_interval = {record_interval!r}: expected a whole multiple of dt = {dt!r} s")
     ctrl_every, drive_every = None, 1
     if controller.dt is not None:
         # A controller may run its drive (the current loop) faster than itself: every drive_dt [s].
         drive_dt = controller.drive_dt
-        ctrl_every = round(drive_dt / dt)
-        if ctrl_every < 1 or abs(ctrl_every * dt - drive_dt) > 1e-9 * drive_dt:
+        ctrl_every = whole_multiple(drive_dt, dt)
+        if not ctrl_every:
             name = "controller.dt" if drive_dt == controller.dt else "controller.drive_dt"
             raise ConfigError(
                 f"{name} = {drive_dt!r}: expected a positive whole multiple of the simulation step dt = {dt!r} s"
             )
-        drive_every = round(controller.dt / drive_dt)
-        if abs(drive_every * drive_dt - controller.dt) > 1e-9 * controller.dt or drive_every < 1:
+        drive_every = whole_multiple(controller.dt, drive_dt)
+        if not drive_every:
             raise ConfigError(f"controller.dt = {controller.dt!r}: expected a whole multiple of "
                               f"controller.drive_dt = {drive_dt!r} s")
     interval = rec_every * dt
-    n_intervals = round(duration / interval)
-    if n_intervals < 1 or abs(n_intervals * interval - duration) > 1e-9 * duration:
+    n_intervals = whole_multiple(duration, interval)
+    if not n_intervals:
         raise ConfigError(f"duration = {duration!r}: expected a whole multiple of the record interval {interval:g} s "
                           "(the run is recorded to its end; a remainder would be simulated and not recorded)")
     n_steps = n_intervals * rec_every

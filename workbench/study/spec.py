@@ -44,7 +44,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from controllers import CONTROLLERS, controller_keys
-from plants.validation import ConfigError, check_keys, read_toml, require_positive
+from plants.validation import ConfigError, check_keys, read_toml, require_positive, whole_multiple
 from workbench.analysis.metrics import DEFAULT_WINDOW
 from workbench.analysis.verdict import Thresholds
 from workbench.sim.scenarios import RECORD_INTERVAL, setting_of
@@ -206,7 +206,7 @@ def parse_durations(path: Path, table: dict, duration: float, window: float) -> 
         raise ConfigError(f"{path}: {exc}") from None
     if window > duration:
         raise ConfigError(f"{path}: window = {window!r}: expected <= duration = {duration!r} s")
-    if abs(round(duration / RECORD_INTERVAL) * RECORD_INTERVAL - duration) > 1e-9 * duration:
+    if not whole_multiple(duration, RECORD_INTERVAL):
         raise ConfigError(f"{path}: duration = {duration!r}: expected a whole multiple of the record interval "
                           f"{RECORD_INTERVAL:g} s (each case is recorded to its end)")
     return duration, window
