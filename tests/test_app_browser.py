@@ -56,9 +56,43 @@ def app(tmp_path_factory):
         server.wait(timeout=30)
 
 
-def _metrics_texts(driver) -> list[str]:
-    return driver.execute_script(
-        "return Array.from(document.querySelectorAll('.jp-OutputArea-output pre')).map(p => p.textContent)")
+#: What the test reads, in one script: voila's widget manager can replace a view's nodes after the page shows
+#: it (fresh-clone CI: the figure's ``img``, found by one WebDriver call, was gone by the next, a stale element),
+#: so no element is kept between calls.
+_STATE = """
+const k = Array.from(document.querySelectorAll('.widget-slider'))
+    .find(s => (s.querySelector('.widget-label')?.textContent || '').startsWith('k ='));
+const image = document.querySelector('.jp-OutputArea-output img');
+return {k: k ? k.querySelector('.widget-readout')?.textContent.trim() : null, image: image ? image.src : null,
+        metrics: Array.from(document.querySelectorAll('.jp-OutputArea-output pre')).map(p => p.textContent)};
+"""
+#: Focuses the k slider's handle (the keys the test sends then go to it); false where there is none.
+_FOCUS_K = """
+const k = Array.from(document.querySelectorAll('.widget-slider'))
+    .find(s => (s.querySelector('.widget-label')?.textContent || '').startsWith('k ='));
+const handle = k && k.querySelector('.noUi-handle');
+if (!handle) return false;
+handle.focus();
+return document.activeElement === handle;
+"""
+
+
+def _state(driver) -> dict:
+    """The k slider's readout, the first figure's ``src`` and the texts under the figures, read at once."""
+    return driver.execute_script(_STATE)
+
+
+def _settled(driver, seconds: float) -> dict:
+    """The page's state once two looks a second apart agree and it shows the k readout, a figure and its
+    metrics (the widget views may be drawn again just after they first appear); fails after ``seconds``."""
+    deadline, last = time.monotonic() + seconds, None
+    while time.monotonic() < deadline:
+        state = _state(driver)
+        if state == last and state["k"] and state["image"] and state["metrics"]:
+            return state
+        last = state
+        time.sleep(1.0)
+    pytest.fail(f"the app's page did not settle in {seconds} s: last state {last}")
 
 
 def _wait(predicate, seconds: float, what: str):
@@ -151,19 +185,18 @@ def test_a_slider_change_redraws_the_plot_and_the_metrics(app, tmp_path):
     try:
         _open_app(driver, f"{app}/voila/render/tune_soft_speed.ipynb", log)
         assert not driver.find_elements(By.CSS_SELECTOR, ".jp-CodeCell .jp-InputArea-editor"), "code cells shown"
-        sliders = driver.find_elements(By.CSS_SELECTOR, ".widget-slider")
-        k = next(s for s in sliders if s.find_element(By.CSS_SELECTOR, ".widget-label").text.startswith("k ="))
-        assert k.find_element(By.CSS_SELECTOR, ".widget-readout").text == "4.00"
-        image = driver.find_element(By.CSS_SELECTOR, ".jp-OutputArea-output img").get_attribute("src")
-        before = _metrics_texts(driver)[0]
-        assert f"two-dof: ssi {expected_before:.3f}" in before and "k = 4, f_t = 0.214 Hz" in before, before
+        before = _settled(driver, 60)
+        assert before["k"] == "4.00", before["k"]
+        assert f"two-dof: ssi {expected_before:.3f}" in before["metrics"][0], before["metrics"]
+        assert "k = 4, f_t = 0.214 Hz" in before["metrics"][0], before["metrics"]
 
-        k.find_element(By.CSS_SELECTOR, ".noUi-handle").send_keys(Keys.ARROW_RIGHT)  # one step: 2**2 -> 2**2.25
-        _wait(lambda: k.find_element(By.CSS_SELECTOR, ".widget-readout").text == "4.76", 30, "the slider to move")
-        after = _wait(lambda: (t := _metrics_texts(driver)) and f"k = {2 ** 2.25:g}," in t[0] and t[0], 120,
-                      "the figure and metrics of k = 2**2.25")
-        assert driver.find_element(By.CSS_SELECTOR, ".jp-OutputArea-output img").get_attribute("src") != image
-        assert f"two-dof: ssi {expected:.3f}" in after, (after, expected)
+        assert driver.execute_script(_FOCUS_K), "the k slider's handle could not take the keyboard"
+        driver.switch_to.active_element.send_keys(Keys.ARROW_RIGHT)  # one step: 2**2 -> 2**2.25
+        _wait(lambda: _state(driver)["k"] == "4.76", 30, "the slider to move")
+        after = _wait(lambda: (state := _state(driver))["metrics"] and f"k = {2 ** 2.25:g}," in state["metrics"][0]
+                      and state, 120, "the figure and metrics of k = 2**2.25")
+        assert after["image"] and after["image"] != before["image"], "the figure was not redrawn"
+        assert f"two-dof: ssi {expected:.3f}" in after["metrics"][0], (after["metrics"], expected)
         driver.save_screenshot(str(tmp_path / "after.png"))
     finally:
         driver.quit()
