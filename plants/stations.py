@@ -21,8 +21,9 @@ from plants.plant import LumpedPlant
 
 __all__ = ["Stations", "MAX_STATIONS", "lumped_stations", "distributed_stations"]
 
-#: At most this many stations per plant (a longer chain or grid is sampled evenly, the springs or
-#: cells at each section's ends always kept).
+#: The stations of a longer chain or grid: the springs or cells at each section's ends, and the others evenly
+#: spread to make this many; a string with more section ends than this has those alone (where the cross-section
+#: changes, so does the stress).
 MAX_STATIONS = 64
 
 
@@ -40,11 +41,23 @@ class Stations:
 
 
 def _pick(n: int, keep: set[int]) -> np.ndarray:
-    """Up to :data:`MAX_STATIONS` of ``n`` elements, evenly spread, with ``keep`` among them."""
+    """The indices, ascending, of the stations among ``n`` elements: all of them where ``n`` is at most
+    :data:`MAX_STATIONS`; else ``keep``, the first and the last, and as many others as make
+    :data:`MAX_STATIONS` (``keep`` alone where it is more), shared among the gaps between kept ones by their
+    lengths (largest remainders) and evenly spaced inside each."""
     if n <= MAX_STATIONS:
         return np.arange(n)
-    spread = max(2, MAX_STATIONS - len(keep))
-    return np.unique(np.concatenate([np.round(np.linspace(0, n - 1, spread)).astype(int), sorted(keep)]))
+    kept = np.array(sorted(keep | {0, n - 1}), dtype=np.int64)
+    room = MAX_STATIONS - len(kept)
+    if room <= 0:
+        return kept
+    inside = np.diff(kept) - 1  # the elements strictly between two kept ones; their sum n - len(kept) >= room
+    share = room * inside / inside.sum()
+    count = np.floor(share).astype(np.int64)
+    count[np.argsort(count - share, kind="stable")[:room - count.sum()]] += 1  # each still <= its gap's inside
+    added = [start + np.round(np.arange(1, c + 1) * (stop - start) / (c + 1)).astype(np.int64)
+             for start, stop, c in zip(kept[:-1], kept[1:], count) if c]
+    return np.union1d(kept, np.concatenate(added)) if added else kept
 
 
 def lumped_stations(plant) -> Stations | None:

@@ -5,6 +5,7 @@ torsion formula, and the engines' own torque outputs and profiles at the station
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -13,7 +14,8 @@ import rainflow
 
 from controllers import build_controller
 from plants.catalog import build_plant
-from plants.stations import lumped_stations
+from plants.sections import chain_from_sections
+from plants.stations import MAX_STATIONS, lumped_stations
 from workbench.analysis.fatigue import DNV_B1_AIR, damage_rates, miner_damage
 from workbench.analysis.metrics import all_metrics
 from workbench.runs import simulate_and_write
@@ -126,6 +128,46 @@ def test_stations_read_the_tube_formula_and_the_engines_torques():
     profile = engine.profiles()
     np.testing.assert_allclose(result.stations["torque"][-1], profile["torque"][0][cells], rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(result.stations["torque"][:, 0], result["torque_surface"], rtol=1e-12, atol=1e-9)
+
+
+def _check_stations_around_joints(stations, sections):
+    """Each station reads its own section's r_o/I_p (by its depth), and every joint between sections has a
+    station on each side within one element length of it."""
+    tops = np.concatenate([[0.0], np.cumsum([s.length for s in sections])])
+    within = np.minimum(np.searchsorted(tops, stations.depth, side="right") - 1, len(sections) - 1)
+    np.testing.assert_allclose(stations.stress_per_torque,
+                               [sections[i].outer_radius / sections[i].polar_moment for i in within], rtol=1e-12)
+    for j, joint in enumerate(tops[1:-1]):
+        above = joint - stations.depth[stations.depth <= joint].max()
+        below = stations.depth[stations.depth > joint].min() - joint
+        # one element's length at most (the spring a disk above the joint's is that far; 1e-9 for rounding)
+        assert above <= sections[j].length / sections[j].elements * (1 + 1e-9), (j, above)
+        assert below <= sections[j + 1].length / sections[j + 1].elements * (1 + 1e-9), (j, below)
+
+
+@pytest.mark.timeout(60)
+def test_a_long_chains_stations_are_its_section_ends_and_the_rest_evenly_spread():
+    """Well B's lumped chain (199 springs, two sections): exactly MAX_STATIONS stations, the first and the last
+    spring and both sides of the joint among them, the others evenly spread (no two more than ceil(198/63) + 1
+    springs apart; measured 4). Forty sections of 3 elements (121 springs, 39 joints: more section ends than
+    MAX_STATIONS): the top and bottom springs and the two at each joint alone, 2 + 2·39 = 80."""
+    plant = build_plant("aarsnes-shor-well-b", None, {})
+    lumped = plant.lumped()
+    stations = lumped_stations(lumped)
+    n = len(lumped.chain.stiffness)
+    assert len(stations) == MAX_STATIONS and n > MAX_STATIONS
+    assert stations.index[0] == 0 and stations.index[-1] == n - 1 and np.all(np.diff(stations.index) > 0)
+    assert np.diff(stations.index).max() <= math.ceil((n - 1) / (MAX_STATIONS - 1)) + 1
+    _check_stations_around_joints(stations, lumped.sections)
+
+    dp, bha = lumped.sections
+    sections = [dataclasses.replace(template, length=template.length / 20, elements=3)
+                for _ in range(20) for template in (dp, bha)]
+    many = dataclasses.replace(lumped, chain=chain_from_sections(sections), sections=sections)
+    stations = lumped_stations(many)
+    assert len(stations) == 2 + 2 * 39
+    assert stations.index[0] == 0 and stations.index[-1] == 120 and np.all(np.diff(stations.index) > 0)
+    _check_stations_around_joints(stations, many.sections)
 
 
 @pytest.mark.timeout(120)
