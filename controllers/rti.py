@@ -182,7 +182,9 @@ class Condensed:
                    m.voltage is not None)
 
 
-@njit(cache=True)
+# fastmath=False stated on every compiled function: unstated, a function inherits the flags of the first caller
+# compiled with it, and numba's cache keeps those (workbench.sim.kernel says what that did to results).
+@njit(cache=True, fastmath=False)
 def _friction(w, ts, tc, gamma, eps):
     root = math.sqrt(w * w + eps * eps)
     decay = math.exp(-gamma * (root - eps))
@@ -191,7 +193,7 @@ def _friction(w, ts, tc, gamma, eps):
     return th * level, (1.0 - th * th) / eps * level - th * (ts - tc) * decay * gamma * w / root
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _rollout(q, u_map, f_map, beta, U, ts, tc, gamma, eps, phi, fr, slope):
     """φ_k, T̃_f(φ_k) and its slope for k = 1..N along the nonlinear prediction with commands U (in place);
     ``q`` the free part of φ (x̂, T̃_f,0 and d). Returns the number of nodes whose Newton solve hit its limit."""
@@ -230,7 +232,7 @@ def _rollout(q, u_map, f_map, beta, U, ts, tc, gamma, eps, phi, fr, slope):
     return unconverged
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _condense(q, y_free, u_maps, f_maps, phi, fr, slope, y0, Y):
     """Outputs y_i = y0[i] + Y[i]·U (i = ω_bit, ω_td, voltage) with the friction linearised at the rollout
     (φ̄, T̃_f(φ̄), s) (in place). ``q`` and ``y_free`` the free parts of φ and of the outputs (x̂, T̃_f,0, d)."""
@@ -259,7 +261,7 @@ def _condense(q, y_free, u_maps, f_maps, phi, fr, slope, y0, Y):
         Y[i] = u_maps[i + 1] + f_maps[i + 1] @ sW
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _qp_data(y0, Y, guess, r, u_last, tn, weights, limits, has_voltage, H, g, At, lba, uba):
     """The parts of the QP in z_k = (T*_k − T*_k−1)/T_n that change from one iteration to the next (in place):
     ``H`` (N × N), ``g``, the voltage columns of ``At`` (N × rows: A transposed, i.e. A column-major) and the
@@ -301,7 +303,7 @@ def _qp_data(y0, Y, guess, r, u_last, tn, weights, limits, has_voltage, H, g, At
             lba[n + k], uba[n + k] = (-vmax - base[2, k]) / vmax, (vmax - base[2, k]) / vmax
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _merit(y_free, u_maps, f_maps, U, fr, r, u_last, tn, weights, limits, has_voltage):
     """The NLP's objective (:meth:`controllers.nmpc.Nmpc._build_nlp`) as a function of the commands U [N·m] alone,
     its states, floor slacks and voltage slack at their best for U: the outputs y_i = y_free[i] + u_maps[i+1]·U +

@@ -32,7 +32,8 @@ __all__ = ["LoopProgram", "program_for", "sample", "MEASURED"]
 #: channel no linear controller or drive reads, such as ``omega_bit_mwd``).
 MEASURED = ("omega_td", "torque_surface", "torque_td", "current")
 # fastmath=False stated: a compiled function that does not state its flags inherits those of the first
-# caller that compiles it (the kernel fuses multiply-adds), and then would not do CPython's arithmetic.
+# caller that compiles it, and numba's cache keeps them (workbench.sim.kernel says what that did to results);
+# stated, it does CPython's arithmetic wherever it is compiled.
 _law_step = njit(cache=True, fastmath=False)(linear_step)
 _limited = njit(cache=True, fastmath=False)(limited_torque)
 _volts = njit(cache=True, fastmath=False)(drive_voltage)

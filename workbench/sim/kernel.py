@@ -51,14 +51,18 @@ EVENT_SLIP = 2.0
 LIMITS = (20, 100, 8)
 #: Largest γ·|Δω_b| over a step for the closed-form end friction (see ``advance``).
 _QUICK_SPAN = 1e-4
-#: Fused multiply-add only. Reassociation would let LLVM vectorise the modal sums, but its
-#: code differed between a kernel compiled in the process and one loaded from numba's cache
-#: (a study case's ssi 5.7101622449e-6 against 5.7101622438e-6), so results would depend on
-#: the cache's state; the sums are split into four partial sums in a fixed order instead.
-_FAST = {"contract"}
+# Every compiled function states fastmath=False: IEEE arithmetic, so a result does not depend on how LLVM
+# compiled the kernel. With fused multiply-adds (fastmath={"contract"} on the hot functions, until 2026-12-24)
+# it did: a function that states no flags inherits those of the first caller compiled with it, and numba's
+# cache keeps whichever it got, so which process compiled what first (two study workers filling an empty
+# cache) changed the code: a fresh clone's `make demo` compiled advance_in with 146 fused multiply-adds, a
+# later compile of the same source 115, and the 200-DOF's NMPC case in phase 1 gave ssi 0.0845 against
+# 0.0835 (the same code on the same machine). Reassociation did too (a study case's ssi 5.7101622449e-6
+# against 5.7101622438e-6, compiled in the process and loaded from the cache). Without either, the modal
+# sums are split into four partial sums in a fixed order; the loops ran as fast (2026-12-24, measured).
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def phi12(x):
     """exp(x), φ1(x) = (eˣ−1)/x and φ2(x) = (eˣ−1−x)/x² for complex x, accurate near 0."""
     ex = np.exp(x)
@@ -76,7 +80,7 @@ def phi12(x):
     return ex, (ex - 1.0) / x, (ex - 1.0 - x) / (x * x)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def phi_coefficients(lam, tau, b, e, ad, pb, pe, pr):
     """Fill the step coefficients for duration ``tau`` [s].
 
@@ -92,7 +96,7 @@ def phi_coefficients(lam, tau, b, e, ad, pb, pe, pr):
         pr[i] = tau * phi2 * e[i]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _sliding(speed_along, ts, tc, decay):
     """T_c at speed σω (negative treated as 0), its slope dT_c/d(σω) and exp(−γ·σω).
 
@@ -105,7 +109,7 @@ def _sliding(speed_along, ts, tc, decay):
     return tc + (ts - tc) * e, slope, e
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _sliding_near(speed_along, speed_ref, e_ref, ts, tc, decay):
     """As :func:`_sliding`, reusing e_ref = exp(−γ·speed_ref) when the speed has moved little:
     exp(−γ·s) = e_ref·exp(−γ·(s − s_ref)), the second factor by its Taylor series (to 1e-18)."""
@@ -116,7 +120,7 @@ def _sliding_near(speed_along, speed_ref, e_ref, ts, tc, decay):
     return tc + (ts - tc) * e, -(ts - tc) * decay * e, e
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _propagate(z, tau, u, f0, f1, lam, b, e, out):
     """out = z(τ) for a held command u and friction ramping from f0 to f1 over [0, τ]."""
     for i in range(z.shape[0]):
@@ -125,7 +129,7 @@ def _propagate(z, tau, u, f0, f1, lam, b, e, out):
         out[i] = ex * z[i] + tau * phi1 * (b[i] * u + e[i] * f0) + tau * phi2 * e[i] * (f1 - f0)
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def _re_dot(q, z):
     """Re Σ q·z in four interleaved partial sums (independent chains, a fixed order)."""
     m = z.shape[0]
@@ -141,7 +145,7 @@ def _re_dot(q, z):
     return (s0 + s1) + (s2 + s3)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=False)
 def _sum4(terms, m):
     """Σ terms[:m] in four interleaved partial sums, the order of :func:`_re_dot`."""
     n4 = m - m % 4
@@ -156,7 +160,7 @@ def _sum4(terms, m):
     return (s0 + s1) + (s2 + s3)
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def _re_dot_split(qr, qi, zr, zi):
     """:func:`_re_dot` of q and z held as real and imaginary parts."""
     m = zr.shape[0]
@@ -172,7 +176,7 @@ def _re_dot_split(qr, qi, zr, zi):
     return (s0 + s1) + (s2 + s3)
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def _slip_update(z, hot, f0, f1, terms):
     """z ← a∘z + bu + pep·f0 + pr·f1 (one slipping step); returns Re Σ qa·z of the new z without
     its f1 term (Re Σ qa·pr·f1, added by the caller), in four partial sums as :func:`_re_dot`.
@@ -195,7 +199,7 @@ def _slip_update(z, hot, f0, f1, terms):
     return _sum4(terms, m)
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def _stick_update(z, hot, terms):
     """z ← a∘z + bu (one stuck step); returns Re Σ qa·z of the new z, in four partial sums (the layout of
     :func:`_slip_update`, ``hot`` = (Re a, Im a, Re bu, Im bu, Re qa, Im qa))."""
@@ -213,7 +217,7 @@ def _stick_update(z, hot, terms):
     return _sum4(terms, m)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _split(z, parts):
     """parts = (Re z, Im z)."""
     for i in range(z.shape[0]):
@@ -221,14 +225,14 @@ def _split(z, parts):
         parts[1, i] = z[i].imag
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _join(parts, z):
     """z = parts[0] + i·parts[1]."""
     for i in range(z.shape[0]):
         z[i] = complex(parts[0, i], parts[1, i])
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _join_live(state, zs_split, zk_split):
     """The current mode's complex modal state from the hot loop's split one (every other function reads
     the complex state)."""
@@ -239,7 +243,7 @@ def _join_live(state, zs_split, zk_split):
         _join(zs_split, zs)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _root(z, tau_hi, u, f0, f1_fixed, lam, b, e, q, offset, sign, g_lo, g_hi, tmp, max_iter, diag):
     """τ in (0, τ_hi] where sign·(q·z(τ) + offset) crosses 0, g_lo < 0 <= g_hi given.
 
@@ -274,7 +278,7 @@ def _root(z, tau_hi, u, f0, f1_fixed, lam, b, e, q, offset, sign, g_lo, g_hi, tm
     return hi
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _to_state(V, w, z, x):
     n, m = V.shape
     for r in range(n):
@@ -284,7 +288,7 @@ def _to_state(V, w, z, x):
         x[r] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _from_state(W, x, z):
     m, n = W.shape
     for i in range(m):
@@ -294,7 +298,7 @@ def _from_state(W, x, z):
         z[i] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _project(x, cb, bf, cbe):
     """Hold the bit: remove c_b·x along B_f (exactly zero bit speed)."""
     s = 0.0
@@ -305,7 +309,7 @@ def _project(x, cb, bf, cbe):
         x[r] -= bf[r] * s
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def _prepare(a, pb, pe, pr, q, qa, hot):
     """The hot loop's coefficients that do not depend on the command (:func:`_slip_update`'s ``hot``: a,
     pep = pe − pr, pr, qa = q∘a) and the scalars Re Σ q·pb (times the command: its share of the row q
@@ -329,7 +333,7 @@ def _prepare(a, pb, pe, pr, q, qa, hot):
     return _re_dot(q, pb), _re_dot(q, pe), _re_dot(q, pr), _re_dot(qa, pr)
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def _hold(pb, u, bu, hot):
     """bu = pb·u: the held command's input over a step, also into the hot rows 2 and 3 (recomputed at each
     new command)."""
@@ -339,7 +343,7 @@ def _hold(pb, u, bu, hot):
         hot[3, i] = bu[i].imag
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def _prepare_forms(u, forms):
     """:func:`_prepare` and :func:`_hold` for both forms, ``forms`` = ((a, p_b, p_e, p_r, q_b, qa, hot, bu) of
     the slipping form, (a, p_b, zero, q_te, qa, hot, bu) of the stuck one): returns Re Σ q_b·p_b, Re Σ q_b·p_e,
@@ -353,7 +357,7 @@ def _prepare_forms(u, forms):
     return c_pb, c_pe, s2, c_qpr, c_pb_k
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _log_event(events, n_events, time, kind):
     if n_events[0] < events.shape[0]:
         events[n_events[0], 0] = time
@@ -361,7 +365,7 @@ def _log_event(events, n_events, time, kind):
         n_events[0] += 1
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def _outputs(CT, z, d_out, u, stuck, bit_out, out):
     """out = Re(C·z) + d·u for the split state z = (Re z, Im z) and the output rows C as CT = (Re Cᵀ, Im Cᵀ)
     (modes × outputs: each mode's contribution to every output is one vector operation, every output's
@@ -385,7 +389,7 @@ def _outputs(CT, z, d_out, u, stuck, bit_out, out):
     return total
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def _outputs_now(recorded, sc, zs_split, zk_split, slip, stick, bit, u, rec, out):
     """The outputs now, at the held command ``u``, into ``out``: copied from the record row the last step
     wrote if it did (the same numbers), else computed from the split state of the current mode."""
@@ -399,7 +403,7 @@ def _outputs_now(recorded, sc, zs_split, zk_split, slip, stick, bit, u, rec, out
         _outputs(slip[12], zs_split, bit[0], u, False, bit[1], out)
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def record_start(u, state, slip, stick, bit, rec):
     """Write record 0 seeing the first command ``u`` through the feedthrough: from rest (the bit stuck) the
     feedthrough alone with ω_b = 0, else the outputs of the slipping state; (``advance``'s tuples)."""
@@ -418,7 +422,7 @@ def record_start(u, state, slip, stick, bit, rec):
         F[0] = sc[2]
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def _end_friction_newton(wf, w1, f1, f0, sigma, s2, e_ref, fric, max_newton, diag):
     """The implicit end friction by Newton on the exact law, from the estimate (w1, f1): returns (ω_b, T_f)
     at the end of the interval; an unconverged solve keeps its last iterate and counts diag[DIAG_NEWTON]."""
@@ -435,7 +439,7 @@ def _end_friction_newton(wf, w1, f1, f0, sigma, s2, e_ref, fric, max_newton, dia
     return w1, f1
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def _slip_into_band(remaining, t_here, u, f0, f1, a_s, bu_s, p_e, p_r, state, slip, stick, bit, fric, work, log):
     """A slipping interval whose end speed falls into the stick band |ω_b| <= D_v: the bit sticks again
     (just broken away, or reaching the band inside the interval, located by regula falsi) or keeps slipping.
@@ -495,7 +499,7 @@ def _slip_into_band(remaining, t_here, u, f0, f1, a_s, bu_s, p_e, p_r, state, sl
     return remaining - tau
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def _break_away(remaining, t_here, u, te, state, slip, stick, bit, fric, work, log):
     """A stuck interval whose end constraint torque exceeds T_s: locate the break-away inside it
     (regula falsi) and switch to slipping there. Returns the time [s] of the interval that remains."""
@@ -521,7 +525,7 @@ def _break_away(remaining, t_here, u, te, state, slip, stick, bit, fric, work, l
     return remaining - tau
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, diag):
     """Advance ``n_steps`` steps of ``h`` [s] from time ``t0`` with command ``u`` held.
 
@@ -549,7 +553,7 @@ def advance(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, 
     return status, t_status
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def work_for(state, slip, stick):
     """The scratch arrays of :func:`advance_in` for these modal forms: the step coefficients the loop reads
     (copies of the step's, replaced after a transition for the rest of the step and restored at its end),
@@ -565,7 +569,7 @@ def work_for(state, slip, stick):
             np.empty(max(ms, mk)))
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=False)
 def advance_in(n_steps, h, t0, u, state, slip, stick, bit, fric, rec, log, limits, diag, program):
     """:func:`advance` with a compiled controller: ``program`` None holds ``u``; else
     (:meth:`workbench.sim.compiled_loop.LoopProgram.args`) every ``program[0]`` steps from step 0 the

@@ -52,13 +52,13 @@ EVENT_STICK = 1.0
 EVENT_SLIP = 2.0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _sliding(speed, ts, tc, decay):
     """T_c(|ω|) = T_c∞ + (T_s − T_c∞)·exp(−γ|ω|) [N·m]."""
     return tc + (ts - tc) * math.exp(-decay * abs(speed))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _bit_slip(w0, a0, a1, sigma, bitp, fr, diag):
     """The bit's end speed after slipping in direction ``sigma`` over the step, its friction torque
     linear between T_c(w0) and T_c(w1) (implicit in w1); returns (w1, friction at the end).
@@ -98,7 +98,7 @@ def _bit_slip(w0, a0, a1, sigma, bitp, fr, diag):
     return sigma * u, sigma * _sliding(u, ts, tc, decay)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _bit_step(st, a0, a1, bitp, fr, on_bottom, t, h, events, n_events, diag):
     """Advance the bit (st[0] speed, st[1] stuck flag, st[2] friction) over one step; returns the energy
     its friction dissipated [J] (trapezoid), or −1 if the event buffer is full."""
@@ -148,7 +148,7 @@ def _bit_step(st, a0, a1, bitp, fr, on_bottom, t, h, events, n_events, diag):
     return 0.5 * (f_start * w0 + st[2] * w1) * h
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _bit_coefficients(a, inv_j, h, out):
     """ETD coefficients of ω̇ = −a·ω + g/J over ``h`` with g linear: e^{−ah}, (h/J)·φ1(−ah), (h/J)·φ2(−ah)."""
     x = -a * h
@@ -164,7 +164,9 @@ def _bit_coefficients(a, inv_j, h, out):
     out[2] = h * inv_j * phi2
 
 
-@njit(cache=True, fastmath=True)
+# fastmath=False on every compiled function, as in workbench.sim.kernel (which says why): IEEE arithmetic, a
+# result independent of how and where the kernel was compiled (this loop was fastmath=True until 2026-12-24).
+@njit(cache=True, fastmath=False)
 def _interior(n, wp, wm, om, stat, kin, node, law, keep):
     """One step of the interior nodes 1 … n−1 (:func:`_sweep`), with the friction law ``law`` = (speed band
     [rad/s], Stribeck decay γ [s/rad]): Aarsnes & Shor's step to the kinetic torque at γ = 0, the
@@ -176,7 +178,7 @@ def _interior(n, wp, wm, om, stat, kin, node, law, keep):
     return _sweep(n, wp, wm, om, stat, kin, node, law[0], 0.0, keep, False)
 
 
-@njit(inline="always", fastmath=True)
+@njit(inline="always", fastmath=False)
 def _sweep(n, wp, wm, om, stat, kin, node, band, decay, keep, stribeck):
     """The interior nodes in place, without branches but on the loop-invariant ``stribeck`` (inlined where it
     is a literal, so that each law has its own loop) and ``keep``. Node j reads A = w⁺[j−1] and B = w⁻[j] of the last step and
@@ -213,7 +215,7 @@ def _sweep(n, wp, wm, om, stat, kin, node, band, decay, keep, stribeck):
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _td_power(kind, u, x, tau0, w_td, tdp):
     """The power the top drive's torque delivers to the main shaft, T_td·ω_td [W]."""
     if kind == 0:
@@ -223,7 +225,7 @@ def _td_power(kind, u, x, tau0, w_td, tdp):
     return (tau0 + tdp[2] * w_td) * w_td
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def record(k, u, st, td, grid, Y, F, S, cells, T):
     """Write record row ``k`` from the current state at command ``u`` (output columns: omega_td,
     omega_bit, torque_td, torque_surface, torque_bit, twist, then current and voltage for a dc-motor), and
@@ -260,7 +262,7 @@ def record(k, u, st, td, grid, Y, F, S, cells, T):
         T[k, i] = wp[j] - imp[j] * om[j]
 
 
-@njit(cache=True, fastmath={"contract"})
+@njit(cache=True, fastmath=False)
 def advance(n_steps, h, t0, u, st, grid, td, bitp, fr, on_bottom, law, rec, log, diag, energy, keep, prof):
     """Advance ``n_steps`` steps of ``h`` [s] from ``t0`` at the held command ``u``.
 
@@ -346,7 +348,7 @@ def advance(n_steps, h, t0, u, st, grid, td, bitp, fr, on_bottom, law, rec, log,
     return 0, t0 + n_steps * h
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def advance_in(n_steps, substeps, h, st, grid, td, bitp, fr, on_bottom, law, rec, log, diag, energy, keep, prof, program,
                y_now, f_now, s_now):
     """:func:`advance` under a compiled controller (:mod:`workbench.sim.compiled_loop`): every ``program[0]``
