@@ -6,7 +6,7 @@ cases an older code produced (:mod:`workbench.study.runner`).
 
 The code fingerprint is the SHA-256 of the package's source files (``plants``,
 ``controllers``, ``workbench``: every ``.py``, by relative path and content) and of the
-compiled kernel's options (fast-math flags, iteration limits); the numerical stack is
+compiled kernel's iteration limits; the numerical stack is
 recorded apart, by version.
 """
 
@@ -36,7 +36,7 @@ def workbench_version() -> str:
 
 @lru_cache(maxsize=1)
 def code_fingerprint() -> str:
-    """SHA-256 (first 16 hex digits) of the packages' source and the kernel's compile options."""
+    """SHA-256 (first 16 hex digits) of the packages' source and the kernel's limits."""
     from workbench.sim import kernel
 
     root = Path(__file__).resolve().parent.parent
@@ -47,7 +47,7 @@ def code_fingerprint() -> str:
             digest.update(b"\0")
             digest.update(path.read_bytes())
             digest.update(b"\0")
-    digest.update(repr((sorted(kernel._FAST), kernel.LIMITS, kernel._QUICK_SPAN)).encode())
+    digest.update(repr((kernel.LIMITS, kernel._QUICK_SPAN)).encode())
     return digest.hexdigest()[:16]
 
 
