@@ -115,11 +115,16 @@ def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(glob
     and 4.9e-13 after 997 iterations against 698; it grows to ~1e-9 by 20 s, where this closed loop's stick–slip
     amplifies round-off, so the bound is 12× the largest measured, and a wrong start in the C gave 4.8e-2), the
     same iterations, and no failed sample. Before the generated code was freed of CasADi's early return on a failed QP, the C failed the
-    samples the softened QP serves."""
+    samples the softened QP serves. With the trust region the count may differ by one trial at a sample whose
+    iteration ended in rejected steps (restored: the plan kept is the last accepted one): since the plant's
+    kernel does IEEE arithmetic (2026-12-24) sample 7 takes 7 trials in Python and 6 in the VM and in C, the
+    last four of Python's rejected, the torque the same within the bound."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    rejected = []
-    restore = RealTimeIteration._restore
-    monkeypatch.setattr(RealTimeIteration, "_restore", lambda self: (rejected.append(1), restore(self)))
+    samples, rejected = [0], []  # the samples the Python iteration stepped; those where it rejected a step
+    step, restore = RealTimeIteration.step, RealTimeIteration._restore
+    monkeypatch.setattr(RealTimeIteration, "step",
+                        lambda self, *args: (samples.__setitem__(0, samples[0] + 1), step(self, *args))[1])
+    monkeypatch.setattr(RealTimeIteration, "_restore", lambda self: (rejected.append(samples[0] - 1), restore(self)))
     scenario = get_scenario("phase2-stick-slip")
     plant = plants.build_plant("multi-dof", scenario.phase)
     scenario = with_reference_speed(plant, scenario)
@@ -130,13 +135,17 @@ def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(glob
                                  duration=10.0)
         if backend == "python":
             assert (len(rejected) > 0) == (globalization == "trust-region")
+            assert samples[0] == len(runs["python"].log["iterations"])
+            judged = set(rejected)
     python = runs["python"]
     assert sum("voltage limit softened" in str(s) for s in python.log["status"]) >= 2
     scale = np.max(np.abs(python["torque_td"]))
     for backend in ("casadi", "c"):
         assert np.max(np.abs(runs[backend]["torque_td"] - python["torque_td"])) <= 1e-10 * scale
         assert np.all(np.asarray(runs[backend].log["success"], dtype=bool))
-        assert np.array_equal(runs[backend].log["iterations"], python.log["iterations"])
+        theirs, ours = np.asarray(runs[backend].log["iterations"]), np.asarray(python.log["iterations"])
+        apart = np.flatnonzero(theirs != ours)
+        assert set(apart.tolist()) <= judged and np.all(np.abs(theirs - ours)[apart] <= 1), (backend, apart, judged)
 
 
 @pytest.mark.timeout(300)
