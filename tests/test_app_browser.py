@@ -56,20 +56,21 @@ def app(tmp_path_factory):
         server.wait(timeout=30)
 
 
+#: The k slider (null where there is none), the start of both scripts below.
+_FIND_K = """
+const k = Array.from(document.querySelectorAll('.widget-slider'))
+    .find(s => (s.querySelector('.widget-label')?.textContent || '').startsWith('k ='));
+"""
 #: What the test reads, in one script: voila's widget manager can replace a view's nodes after the page shows
 #: it (fresh-clone CI: the figure's ``img``, found by one WebDriver call, was gone by the next, a stale element),
 #: so no element is kept between calls.
-_STATE = """
-const k = Array.from(document.querySelectorAll('.widget-slider'))
-    .find(s => (s.querySelector('.widget-label')?.textContent || '').startsWith('k ='));
+_STATE = _FIND_K + """
 const image = document.querySelector('.jp-OutputArea-output img');
 return {k: k ? k.querySelector('.widget-readout')?.textContent.trim() : null, image: image ? image.src : null,
         metrics: Array.from(document.querySelectorAll('.jp-OutputArea-output pre')).map(p => p.textContent)};
 """
 #: Focuses the k slider's handle (the keys the test sends then go to it); false where there is none.
-_FOCUS_K = """
-const k = Array.from(document.querySelectorAll('.widget-slider'))
-    .find(s => (s.querySelector('.widget-label')?.textContent || '').startsWith('k ='));
+_FOCUS_K = _FIND_K + """
 const handle = k && k.querySelector('.noUi-handle');
 if (!handle) return false;
 handle.focus();

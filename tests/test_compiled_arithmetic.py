@@ -23,9 +23,8 @@ def _compiler_calls(tree: ast.AST):
     for node in ast.walk(tree):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
             for decorator in node.decorator_list:
-                name = decorator.func if isinstance(decorator, ast.Call) else decorator
-                if isinstance(name, ast.Name) and name.id in COMPILERS and not isinstance(decorator, ast.Call):
-                    yield decorator.lineno, None  # bare @njit: no flags
+                if isinstance(decorator, ast.Name) and decorator.id in COMPILERS:
+                    yield decorator.lineno, None  # bare @njit: no flags (a called one is a Call, below)
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in COMPILERS:
             yield node.lineno, node
 
