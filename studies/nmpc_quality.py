@@ -1,7 +1,7 @@
 """The real-time iteration against the converged scheme on every NMPC case of ``studies/fidelity.toml``.
 
     python studies/nmpc_quality.py --out reports/nmpc_quality [--jobs 2] [--globalization trust-region]
-        [--ensemble 32] [--case DESIGN/PLANT/SCENARIO ... [--mu-init MU] [--rti-start held]]
+        [--ensemble 32] [--case DESIGN/PLANT/SCENARIO ... [--mu-init MU] [--rti-start held]] [--single]
 
 Writes two copies of the fidelity study's plants and scenarios with its NMPC controllers only, one with
 ``controller.scheme = converged`` and one with ``rti`` (each controller's other settings at their
@@ -48,6 +48,9 @@ IPOPT reaches at a sample can depend on that start, and this measures how far th
 With ``--rti-start held`` it also runs those cases with the iteration started every sample from the last command
 held (``controller.rti_start = held``, no warm start) into ``OUT/screen-start-held`` and compares it with the
 iteration and with the reference: how far the iteration's own start moves its closed loop.
+
+``--single`` runs the first stage alone: the one run of each scheme on every case, its table in
+``OUT/nmpc_quality-single.md`` (a later full run in the same folder reuses those runs).
 
 Every run is a case of a study: interrupted, the script resumes where it stopped. The Sobol draws of a larger
 ensemble begin with those of a smaller one, so ``--ensemble 32`` after a run at 16 reuses its runs (and the
@@ -323,7 +326,12 @@ def main() -> None:
     parser.add_argument("--rti-start", choices=[s for s in STARTS if s != NMPC_DEFAULTS["rti_start"]], default=None,
                         help="with --case: also the iteration with controller.rti_start = START (its runs in "
                              "OUT/screen-start-START), against the iteration and the reference")
+    parser.add_argument("--single", action="store_true",
+                        help="only the one run of each scheme on every case and their table (the first stage; "
+                             "into OUT/nmpc_quality-single.md)")
     args = parser.parse_args()
+    if args.single and (args.case or args.ensemble != ENSEMBLE_SAMPLES):
+        parser.error("--single: expected without --case and --ensemble (it runs no ensemble)")
     if args.rti_start is not None and not args.case:
         parser.error(f"--rti-start {args.rti_start}: expected with --case")
     if args.mu_init is not None and not (args.case and args.mu_init > 0
@@ -345,6 +353,7 @@ def main() -> None:
     tag = "" if glob is None else f"-{glob}"
     folder = {"converged": out / "converged", "rti": out / f"rti{tag}"}
     command = (f"python studies/nmpc_quality.py --out {args.out}" + ("" if glob is None else f" --globalization {glob}")
+               + (" --single" if args.single else "")
                + ("" if samples == ENSEMBLE_SAMPLES else f" --ensemble {samples}")
                + "".join(f" --case {'/'.join(k)}" for k in chosen)
                + ("" if args.mu_init is None else f" --mu-init {args.mu_init:g}")
@@ -386,6 +395,14 @@ def main() -> None:
         results[scheme] = _rows(folder[scheme])
     if any(math.isnan(r["ssi"]) for rows in results.values() for r in rows.values()):
         raise SystemExit(f"a case failed: see {out}/*/report.md")
+    if args.single:
+        text = (f"# The real-time iteration against the converged scheme: one run of each\n\nEvery NMPC case of "
+                f"{FIDELITY.name} (`{command}`; converged / rti in each cell).\n\n"
+                f"{table(results['converged'], results['rti'])}")
+        (out / f"nmpc_quality-single{tag}.md").write_text(text)
+        print(text, end="")
+        print(f"table in {out / f'nmpc_quality-single{tag}.md'}")
+        return
     keys = sorted(results["rti"])
     screened = _ensembles(screen, "rti", keys, SCREEN_SAMPLES, args.jobs, globalization=glob)
     screening, sensitive = screen_table(results["rti"], screened)

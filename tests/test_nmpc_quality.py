@@ -174,3 +174,9 @@ def test_an_unknown_case_is_refused_with_exit_2_before_anything_is_written(tmp_p
 def test_a_barrier_start_without_a_case_or_not_another_than_the_references_is_refused_with_exit_2(tmp_path, options):
     last = _refusal(tmp_path, *options)
     assert f"--mu-init {float(options[1]):g}: expected with --case a value > 0 other than the reference's 0.001" in last
+
+
+@pytest.mark.parametrize("options", [("--case", "two-dof/rom16/phase2-stick-slip"), ("--ensemble", "32")])
+def test_the_single_runs_alone_refuse_an_ensemble_option_with_exit_2(tmp_path, options):
+    last = _refusal(tmp_path, "--single", *options)
+    assert "--single: expected without --case and --ensemble" in last
