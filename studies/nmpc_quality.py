@@ -1,7 +1,8 @@
 """The real-time iteration against the converged scheme on every NMPC case of ``studies/fidelity.toml``.
 
     python studies/nmpc_quality.py --out reports/nmpc_quality [--jobs 2] [--globalization trust-region]
-        [--ensemble 32] [--case DESIGN/PLANT/SCENARIO ... [--mu-init MU] [--rti-start held]] [--single]
+        [--ensemble 32] [--case DESIGN/PLANT/SCENARIO ... [--mu-init MU] [--rti-start held]]
+        [--stop-after single|screening]
 
 Writes two copies of the fidelity study's plants and scenarios with its NMPC controllers only, one with
 ``controller.scheme = converged`` and one with ``rti`` (each controller's other settings at their
@@ -49,8 +50,9 @@ With ``--rti-start held`` it also runs those cases with the iteration started ev
 held (``controller.rti_start = held``, no warm start) into ``OUT/screen-start-held`` and compares it with the
 iteration and with the reference: how far the iteration's own start moves its closed loop.
 
-``--single`` runs the first stage alone: the one run of each scheme on every case, its table in
-``OUT/nmpc_quality-single.md`` (a later full run in the same folder reuses those runs).
+``--stop-after single`` runs the single runs alone (one run of each scheme on every case), ``--stop-after
+screening`` those and the screening; their tables go to ``OUT/nmpc_quality-single.md`` or
+``OUT/nmpc_quality-screening.md`` (a later full run in the same folder reuses the runs).
 
 Every run is a case of a study: interrupted, the script resumes where it stopped. The Sobol draws of a larger
 ensemble begin with those of a smaller one, so ``--ensemble 32`` after a run at 16 reuses its runs (and the
@@ -79,6 +81,8 @@ from workbench.study.runner import run as run_cases
 
 FIDELITY = Path(__file__).with_name("fidelity.toml")
 SCHEMES = ("converged", "rti")
+#: The stages a run may stop after (``--stop-after``): the single runs, or those and the screening.
+STAGES = ("single", "screening")
 #: Tracking RMS [rad/s] below which two runs count as tracking alike whatever their ratio: solver noise,
 #: under 1e-5 of the smallest set-point (13 rad/s). The converged scheme on its own 2-DOF model tracks within
 #: 5.5e-7–7.9e-6 rad/s, the iteration within 6.5e-9–7.1e-6 (measured 2026-12-17).
@@ -306,6 +310,13 @@ def _known_cases() -> list[tuple]:
         return [(c.design, c.plant, c.scenario) for c in study.plan(study.load(path))]
 
 
+def _write(path: Path, text: str) -> None:
+    """Write the tables ``text`` to ``path``, print them and say where they are."""
+    path.write_text(text)
+    print(text, end="")
+    print(f"table in {path}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="reports/nmpc_quality", type=output_folder)
@@ -326,12 +337,12 @@ def main() -> None:
     parser.add_argument("--rti-start", choices=[s for s in STARTS if s != NMPC_DEFAULTS["rti_start"]], default=None,
                         help="with --case: also the iteration with controller.rti_start = START (its runs in "
                              "OUT/screen-start-START), against the iteration and the reference")
-    parser.add_argument("--single", action="store_true",
-                        help="only the one run of each scheme on every case and their table (the first stage; "
-                             "into OUT/nmpc_quality-single.md)")
+    parser.add_argument("--stop-after", choices=STAGES, default=None,
+                        help="only the single runs (one of each scheme on every case), or those and the "
+                             "screening, and their tables (OUT/nmpc_quality-STAGE.md)")
     args = parser.parse_args()
-    if args.single and (args.case or args.ensemble != ENSEMBLE_SAMPLES):
-        parser.error("--single: expected without --case and --ensemble (it runs no ensemble)")
+    if args.stop_after is not None and (args.case or args.ensemble != ENSEMBLE_SAMPLES):
+        parser.error(f"--stop-after {args.stop_after}: expected without --case and --ensemble (it runs no ensemble)")
     if args.rti_start is not None and not args.case:
         parser.error(f"--rti-start {args.rti_start}: expected with --case")
     if args.mu_init is not None and not (args.case and args.mu_init > 0
@@ -353,7 +364,7 @@ def main() -> None:
     tag = "" if glob is None else f"-{glob}"
     folder = {"converged": out / "converged", "rti": out / f"rti{tag}"}
     command = (f"python studies/nmpc_quality.py --out {args.out}" + ("" if glob is None else f" --globalization {glob}")
-               + (" --single" if args.single else "")
+               + ("" if args.stop_after is None else f" --stop-after {args.stop_after}")
                + ("" if samples == ENSEMBLE_SAMPLES else f" --ensemble {samples}")
                + "".join(f" --case {'/'.join(k)}" for k in chosen)
                + ("" if args.mu_init is None else f" --mu-init {args.mu_init:g}")
@@ -383,10 +394,7 @@ def main() -> None:
                      f"default {NMPC_DEFAULTS['rti_start']})\n\n" + ensemble_table(mine, started, ("rti", start_name))
                      + f"\n## The iteration started from the {args.rti_start} command against the reference\n\n"
                      + ensemble_table(tight, started, (tight_name, start_name)))
-        (out / f"nmpc_quality-cases{tag}.md").write_text(text)
-        print(text, end="")
-        print(f"table in {out / f'nmpc_quality-cases{tag}.md'}")
-        return
+        return _write(out / f"nmpc_quality-cases{tag}.md", text)
     results = {}
     for scheme in SCHEMES:
         path = folder[scheme].with_suffix(".toml")
@@ -395,35 +403,30 @@ def main() -> None:
         results[scheme] = _rows(folder[scheme])
     if any(math.isnan(r["ssi"]) for rows in results.values() for r in rows.values()):
         raise SystemExit(f"a case failed: see {out}/*/report.md")
-    if args.single:
-        text = (f"# The real-time iteration against the converged scheme: one run of each\n\nEvery NMPC case of "
-                f"{FIDELITY.name} (`{command}`; converged / rti in each cell).\n\n"
-                f"{table(results['converged'], results['rti'])}")
-        (out / f"nmpc_quality-single{tag}.md").write_text(text)
-        print(text, end="")
-        print(f"table in {out / f'nmpc_quality-single{tag}.md'}")
-        return
+    tables = (f"# The real-time iteration against the converged scheme\n\nEvery NMPC case of {FIDELITY.name} "
+              f"(`{command}`).\n\n## One run of each scheme "
+              f"(converged / rti in each cell)\n\n{table(results['converged'], results['rti'])}\n")
+    if args.stop_after == "single":
+        return _write(out / f"nmpc_quality-single{tag}.md", tables)
     keys = sorted(results["rti"])
     screened = _ensembles(screen, "rti", keys, SCREEN_SAMPLES, args.jobs, globalization=glob)
     screening, sensitive = screen_table(results["rti"], screened)
+    tables += (f"## Screening: {SCREEN_SAMPLES} more runs of the iteration, the WOB within ±{PERTURBATION:g}\n\n"
+               f"{screening}")
+    if args.stop_after == "screening":
+        return _write(out / f"nmpc_quality-screening{tag}.md", tables)
     # the iteration's ensembles extend its screening runs (the same first draws), in the same folder
     ensembles = {"converged": _ensembles(out / "ensemble-converged", "converged", sensitive, samples, args.jobs),
                  "rti": _ensembles(screen, "rti", sensitive, samples, args.jobs, globalization=glob)}
     tight = _ensembles(reference, "converged", sensitive, samples, args.jobs, tolerance=REFERENCE_TOLERANCE)
-    text = (f"# The real-time iteration against the converged scheme\n\nEvery NMPC case of {FIDELITY.name} "
-            f"(`{command}`).\n\n## One run of each scheme "
-            f"(converged / rti in each cell)\n\n{table(results['converged'], results['rti'])}\n"
-            f"## Screening: {SCREEN_SAMPLES} more runs of the iteration, the WOB within ±{PERTURBATION:g}\n\n"
-            f"{screening}\n## The sensitive cases by ensembles of {samples} runs of each scheme\n\n"
+    text = (f"{tables}\n## The sensitive cases by ensembles of {samples} runs of each scheme\n\n"
             + (ensemble_table(ensembles["converged"], ensembles["rti"]) if sensitive else "None.\n")
             + f"\n## The reference converged further: the converged scheme at IPOPT {REFERENCE_TOLERANCE:g} against its "
             f"default, on the same draws\n\n"
             + (ensemble_table(ensembles["converged"], tight, ("converged", tight_name)) if sensitive else "None.\n")
             + f"\n## The iteration against the reference at IPOPT {REFERENCE_TOLERANCE:g}\n\n"
             + (ensemble_table(tight, ensembles["rti"], (tight_name, "rti")) if sensitive else "None.\n"))
-    (out / f"nmpc_quality{tag}.md").write_text(text)
-    print(text, end="")
-    print(f"table in {out / f'nmpc_quality{tag}.md'}")
+    _write(out / f"nmpc_quality{tag}.md", text)
 
 
 if __name__ == "__main__":

@@ -176,7 +176,8 @@ def test_a_barrier_start_without_a_case_or_not_another_than_the_references_is_re
     assert f"--mu-init {float(options[1]):g}: expected with --case a value > 0 other than the reference's 0.001" in last
 
 
+@pytest.mark.parametrize("stage", ["single", "screening"])
 @pytest.mark.parametrize("options", [("--case", "two-dof/rom16/phase2-stick-slip"), ("--ensemble", "32")])
-def test_the_single_runs_alone_refuse_an_ensemble_option_with_exit_2(tmp_path, options):
-    last = _refusal(tmp_path, "--single", *options)
-    assert "--single: expected without --case and --ensemble" in last
+def test_stopping_before_the_ensembles_refuses_an_ensemble_option_with_exit_2(tmp_path, stage, options):
+    last = _refusal(tmp_path, "--stop-after", stage, *options)
+    assert f"--stop-after {stage}: expected without --case and --ensemble" in last
