@@ -190,8 +190,9 @@ def _sweep(n, wp, wm, om, stat, kin, node, band, decay, keep, stribeck):
     Z_b + c). ``node``: (1/(Z_a + Z_b + c), 2·Z_a, 2·Z_b, c, friction power sums, viscous power sums), per
     node; the sums are kept only with ``keep`` (a loop-invariant flag, which the compiler unswitches: the loop
     measured about 40 % faster without them). (A select of the limit, or per-section scalars in place of these
-    arrays, measured 2–3× slower; fast math here, where nothing can become non-finite that the step's check
-    would not catch, measured ~10 % faster.)"""
+    arrays, measured 2–3× slower. Fast math here, which this loop had until 2026-12-24, measured ~10 % faster,
+    about 8 % at 983 cells on 2026-12-24; it is off for IEEE arithmetic, and ``nnan``/``ninf`` alone, which
+    would keep the values, measured no faster.)"""
     iz, z2a, z2b, visc, pf, pv = node[0], node[1], node[2], node[3], node[4], node[5]
     a = wp[0]
     for j in range(1, n):
