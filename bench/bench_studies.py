@@ -1,6 +1,7 @@
 """Study benchmarks: wall time of the shipped studies with --jobs 1 and --jobs 2, per-case cost by plant.
 
-``python bench/bench_studies.py [STUDY.toml ...]`` runs the named ones only.
+``python bench/bench_studies.py [STUDY.toml ...]`` runs the named ones only (a file name in ``studies/`` or a
+path to a study file; each is loaded before any runs, and one that cannot be is refused in one line, exit 2).
 Each study runs into a fresh temporary directory (nothing skipped), through
 the same code as ``workbench study run``. Prints a Markdown table; the
 parallel speed-up is the --jobs 1 wall time over the --jobs 2 one.
@@ -8,11 +9,13 @@ parallel speed-up is the --jobs 1 wall time over the --jobs 2 one.
 
 from __future__ import annotations
 
+import argparse
 import json
 import tempfile
 import time
 from pathlib import Path
 
+from plants.validation import ConfigError
 from workbench import study
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -34,12 +37,18 @@ def _per_plant(out: Path) -> dict:
     return {plant: (sum(v) / len(v), len(v)) for plant, v in sorted(costs.items())}
 
 
-def main(names=STUDIES) -> None:
+def _study_path(name: str) -> Path:
+    """A study file given as a path, or by its name in ``studies/``."""
+    path = Path(name)
+    return path if path.is_file() else ROOT / "studies" / name
+
+
+def main(specs: dict) -> None:
+    """Time each study of ``specs`` ({name: loaded study}) and print the tables."""
     print("| study | cases | --jobs 1 [s] | --jobs 2 [s] | speed-up | failed |")
     print("|---|---:|---:|---:|---:|---:|")
     per_plant, kept = {}, []
-    for name in names:
-        spec = study.load(ROOT / "studies" / name)
+    for name, spec in specs.items():
         t1, out1, counts = _timed(spec, 1)
         t2, out2, _ = _timed(spec, 2)
         kept.append(f"{name}: {out2}")
@@ -56,6 +65,13 @@ def main(names=STUDIES) -> None:
 
 
 if __name__ == "__main__":
-    import sys
-
-    main(tuple(a for a in sys.argv[1:] if a.endswith(".toml")) or STUDIES)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("studies", nargs="*", metavar="STUDY.toml",
+                        help=f"a study file, or its name in studies/ (default: {', '.join(STUDIES)})")
+    specs = {}
+    for name in parser.parse_args().studies or STUDIES:
+        try:
+            specs[name] = study.load(_study_path(name))
+        except ConfigError as error:
+            parser.error(str(error))  # one line, exit 2, before anything runs
+    main(specs)

@@ -254,3 +254,16 @@ def test_the_study_scripts_check_their_output_folder_first(script, tmp_path):
     assert proc.stderr.strip().splitlines()[-1].endswith(
         f"error: argument --out: {blocker / 'run'}: {blocker} is a file; expected a folder, or a path to create one at")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.csv"]
+
+
+@pytest.mark.timeout(60)
+def test_the_study_benchmark_refuses_a_study_it_cannot_load_before_it_runs_any(tmp_path):
+    """`bench/bench_studies.py` with a study that does not load: status 2, one error line naming the file, no
+    traceback, no table (before: a study given by its path, `studies/stick_slip_map.toml`, was looked for in
+    `studies/studies/` and ended in a ConfigError traceback)."""
+    missing = tmp_path / "missing.toml"
+    proc = subprocess.run([sys.executable, "bench/bench_studies.py", "stick_slip_map.toml", str(missing)],
+                          capture_output=True, text=True, timeout=50, cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == f"bench_studies.py: error: {missing}: no such study file"
+    assert proc.stdout == ""  # refused before the first study ran
