@@ -7,6 +7,7 @@ with those values. Any cell that raises fails the test.
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import nbformat
@@ -58,11 +59,17 @@ assert LAST["metrics"]["solve_time_median"] > 0.0
 }
 
 
-def _execute(name: str, study_dir: Path, monkeypatch) -> None:
+#: notebook → the prefix of the temporary folder it writes its results to when it is given none.
+OUTPUT_PREFIX = {"fidelity_explorer.ipynb": "fidelity_explorer_", "robust_tuning.ipynb": "robust_tuning_"}
+
+
+def _execute(name: str, study_dir: Path, scratch: Path, monkeypatch) -> None:
     book = nbformat.read(NOTEBOOKS / name, as_version=4)
     assert all(not c.get("outputs") for c in book.cells if c.cell_type == "code"), "commit notebooks without outputs"
     book.cells.append(nbformat.v4.new_code_cell(EXERCISE[name]))
-    for key, value in {"WORKBENCH_NOTEBOOK_SHORT": "1", "MPLBACKEND": "Agg", "STUDY_DIR": str(study_dir)}.items():
+    environment = {"WORKBENCH_NOTEBOOK_SHORT": "1", "MPLBACKEND": "Agg", "STUDY_DIR": str(study_dir),
+                   "TMPDIR": str(scratch)}  # the kernel's temporary folders go to the test's, removed by pytest
+    for key, value in environment.items():
         monkeypatch.setenv(key, value)  # the kernel inherits the environment
     NotebookClient(book, timeout=240, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
 
@@ -70,7 +77,15 @@ def _execute(name: str, study_dir: Path, monkeypatch) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(EXERCISE))
 def test_notebook_runs_and_its_widgets_work(name, tmp_path, monkeypatch):
-    _execute(name, tmp_path / "study", monkeypatch)  # no study there: fidelity_explorer runs studies/paper.toml (short)
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    machine_tmp = Path(tempfile.gettempdir())
+    prefix = OUTPUT_PREFIX.get(name)
+    before = set(machine_tmp.glob(f"{prefix}*")) if prefix else set()
+    _execute(name, tmp_path / "study", scratch, monkeypatch)  # no study there: fidelity_explorer runs studies/paper.toml (short)
+    if prefix:  # its results went to the test's folder, none left in the machine's
+        assert len(list(scratch.glob(f"{prefix}*"))) == 1
+        assert set(machine_tmp.glob(f"{prefix}*")) == before
 
 
 def test_every_notebook_is_exercised():

@@ -13,6 +13,7 @@ times, and every retry is printed, so a real hang still fails the build.
 from __future__ import annotations
 
 import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -37,6 +38,21 @@ def execute_tutorials(app) -> None:
     target = Path(app.confdir, "tutorials")
     os.environ["WORKBENCH_NOTEBOOK_SHORT"] = "1"  # the kernels inherit it
     os.environ.pop("MPLBACKEND", None)  # the kernels draw inline; a non-interactive backend draws nothing
+    # The notebooks given no study write their results to a new temporary folder: here one of the
+    # build's own, removed when the tutorials have run (this process keeps the temporary folder it had).
+    with tempfile.TemporaryDirectory(prefix="tutorials_") as scratch:
+        machine_tmp = os.environ.get("TMPDIR")
+        os.environ["TMPDIR"] = scratch
+        try:
+            _execute_all(app, source, target)
+        finally:
+            if machine_tmp is None:
+                os.environ.pop("TMPDIR")
+            else:
+                os.environ["TMPDIR"] = machine_tmp
+
+
+def _execute_all(app, source: Path, target: Path) -> None:
     for notebook in sorted(source.glob("*.ipynb")):
         for attempt in range(app.config.tutorials_retries + 1):
             start = time.monotonic()
