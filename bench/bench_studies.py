@@ -1,9 +1,10 @@
 """Study benchmarks: wall time of the shipped studies with --jobs 1 and --jobs 2, per-case cost by plant.
 
 ``python bench/bench_studies.py [STUDY.toml ...]`` runs the named ones only (a file name in ``studies/`` or a
-path to a study file; each is loaded before any runs, and one that cannot be is refused in one line, exit 2).
+path to a study file, relative to the working folder; each is loaded before any runs, and one that cannot be is refused in one line, exit 2).
 Each study runs into a fresh temporary directory (nothing skipped), through
-the same code as ``workbench study run``. Prints a Markdown table; the
+the same code as ``workbench study run``; the --jobs 2 run's is kept and named, the --jobs 1 run's
+removed once its per-case costs are read. Prints a Markdown table; the
 parallel speed-up is the --jobs 1 wall time over the --jobs 2 one.
 """
 
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -38,9 +40,9 @@ def _per_plant(out: Path) -> dict:
 
 
 def _study_path(name: str) -> Path:
-    """A study file given as a path, or by its name in ``studies/``."""
+    """A study file given as a path (any name with a folder in it), or by its name in ``studies/``."""
     path = Path(name)
-    return path if path.is_file() else ROOT / "studies" / name
+    return path if path.is_file() or path.parent != Path(".") else ROOT / "studies" / name
 
 
 def main(specs: dict) -> None:
@@ -53,6 +55,7 @@ def main(specs: dict) -> None:
         t2, out2, _ = _timed(spec, 2)
         kept.append(f"{name}: {out2}")
         per_plant[name] = _per_plant(out1)
+        shutil.rmtree(out1)  # its costs are read; the --jobs 2 run's report is the one kept
         print(f"| {name} | {counts['planned']} | {t1:.0f} | {t2:.0f} | {t1 / t2:.2f} | {counts['failed']} |", flush=True)
     print("\nPer-case cost by plant (--jobs 1, wall time of simulate + controller set-up):\n")
     print("| study | plant | cases | mean per case [s] |")

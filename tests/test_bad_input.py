@@ -262,8 +262,10 @@ def test_the_study_benchmark_refuses_a_study_it_cannot_load_before_it_runs_any(t
     traceback, no table (before: a study given by its path, `studies/stick_slip_map.toml`, was looked for in
     `studies/studies/` and ended in a ConfigError traceback)."""
     missing = tmp_path / "missing.toml"
-    proc = subprocess.run([sys.executable, "bench/bench_studies.py", "stick_slip_map.toml", str(missing)],
-                          capture_output=True, text=True, timeout=50, cwd=Path(__file__).resolve().parents[1])
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
-    assert proc.stderr.strip().splitlines()[-1] == f"bench_studies.py: error: {missing}: no such study file"
-    assert proc.stdout == ""  # refused before the first study ran
+    root = Path(__file__).resolve().parents[1]
+    for given in (str(missing), "nowhere/missing.toml"):  # a relative path is named as given, not under studies/
+        proc = subprocess.run([sys.executable, str(root / "bench" / "bench_studies.py"), "stick_slip_map.toml", given],
+                              capture_output=True, text=True, timeout=50, cwd=tmp_path)
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+        assert proc.stderr.strip().splitlines()[-1] == f"bench_studies.py: error: {given}: no such study file"
+        assert proc.stdout == ""  # refused before the first study ran
