@@ -1,13 +1,13 @@
 """Top-drive controllers: discrete-time, physical gains, tuning rules from the plant."""
 
 from controllers.base import Controller, TorqueController
-from controllers.industrial import INDUSTRIAL, build_industrial
+from controllers.industrial import INDUSTRIAL, build_industrial, check_industrial
 from controllers.linear import CONTROLLER_INPUTS, LinearController
 from controllers.open_loop import OpenLoop
 from plants.validation import ConfigError
 
 __all__ = ["Controller", "TorqueController", "OpenLoop", "LinearController", "CONTROLLERS", "CONTROLLER_INPUTS", "build_controller",
-           "controller_keys"]
+           "controller_keys", "check_settings"]
 
 #: Controller names known to the command line, with a one-line description.
 CONTROLLERS = {
@@ -31,6 +31,20 @@ def controller_keys(name: str) -> tuple[str, ...]:
     return CONTROLLER_KEYS.get(name, ())
 
 
+def check_settings(name: str, settings: dict) -> None:
+    """Refuse the ``settings`` of controller ``name`` that no plant makes valid — an unknown key, a number given
+    as text, an NMPC setting out of its range — before any plant is built (a study checks them at load, not in
+    every case). What depends on the plant is checked when the controller is built (:func:`build_controller`)."""
+    if name == "nmpc":
+        from controllers.nmpc_setup import validated_settings  # CasADi is loaded only when asked for
+
+        validated_settings(settings)
+    elif name in INDUSTRIAL:
+        check_industrial(name, settings)
+    elif settings:
+        raise ConfigError(f"controller.{next(iter(settings))}: unknown; the {name} controller has no settings")
+
+
 def build_controller(name: str, plant, scenario, settings: dict | None = None, design=None):
     """The controller ``name`` tuned for ``plant`` (its tuning rules), with ``settings`` overriding; with a
     ``design`` plant, tuned on that one (the NMPC: predicting with it) to run on ``plant``."""
@@ -38,8 +52,7 @@ def build_controller(name: str, plant, scenario, settings: dict | None = None, d
     if design is not None and name != "nmpc":
         plant = design
     if name == "open-loop":
-        if settings:
-            raise ConfigError(f"controller.{next(iter(settings))}: unknown; the open-loop drive has no settings")
+        check_settings(name, settings)
         return OpenLoop.from_plant(plant, scenario)
     if name == "nmpc":
         from controllers.nmpc_setup import build_nmpc  # CasADi is loaded only when asked for

@@ -28,10 +28,10 @@ import numpy as np
 from controllers.linear import LinearController
 from plants.drive import DriveLimits
 from plants.modes import natural_frequencies
-from plants.validation import ConfigError, require_nonnegative, require_positive
+from plants.validation import ConfigError, require_finite, require_nonnegative, require_positive
 
-__all__ = ["CONTROLLER_KEYS", "INDUSTRIAL", "build_industrial", "build_pi", "build_soft_speed", "build_soft_torque",
-           "build_z_torque"]
+__all__ = ["CONTROLLER_KEYS", "INDUSTRIAL", "build_industrial", "check_industrial", "build_pi", "build_soft_speed",
+           "build_soft_torque", "build_z_torque"]
 
 _ERROR = np.array([1.0, -1.0, 0.0, 0.0])  # ω_ref − ω_td as a row on (ω_ref, ω_td, torque_surface, torque_td)
 
@@ -216,10 +216,17 @@ INDUSTRIAL = {"pi": build_pi, "soft-speed": build_soft_speed, "soft-torque": bui
               "z-torque": build_z_torque}
 
 
+def check_industrial(name: str, settings: dict) -> None:
+    """Refuse a key of ``settings`` that is not one of :data:`CONTROLLER_KEYS` ``[name]``, or a value that is not a
+    number (every setting of these controllers is one; their ranges are checked when they are built)."""
+    for key, value in settings.items():
+        if key not in CONTROLLER_KEYS[name]:
+            raise ConfigError(f"controller.{key}: not a setting of {name!r}; valid: {', '.join(CONTROLLER_KEYS[name])}")
+        require_finite(f"controller.{key}", value)
+
+
 def build_industrial(name: str, plant, settings: dict) -> LinearController:
     """The industrial controller ``name`` tuned for ``plant`` by its rules, ``settings`` (its keys of
     :data:`CONTROLLER_KEYS`) overriding."""
-    for key in settings:
-        if key not in CONTROLLER_KEYS[name]:
-            raise ConfigError(f"controller.{key}: not a setting of {name!r}; valid: {', '.join(CONTROLLER_KEYS[name])}")
+    check_industrial(name, settings)
     return INDUSTRIAL[name](plant, **settings)

@@ -71,7 +71,8 @@ from plants.sources import PlantSource
 from plants.validation import ConfigError, require_integer, require_nonnegative, require_positive
 
 __all__ = ["build_nmpc", "NMPC_KEYS", "MAX_DEFAULT_MODEL_STATES", "MEASURED_SOLVE_TIME", "expected_solve_time",
-           "SlowModelWarning", "PoorModelWarning", "ROM_STEADY_GAIN_TOLERANCE", "SCHEME_SETTINGS"]
+           "SlowModelWarning", "PoorModelWarning", "ROM_STEADY_GAIN_TOLERANCE", "SCHEME_SETTINGS",
+           "validated_settings"]
 
 #: A run's plant with more states than this is predicted by default with its balanced ROM, not itself.
 MAX_DEFAULT_MODEL_STATES = 40
@@ -133,7 +134,9 @@ SCHEME_SETTINGS = {"rti": ("qp_solver", "rti_tolerance", "rti_iterations", "rti_
 _NONNEGATIVE = ("rti_tolerance", "weight_td", "weight_floor", "speed_floor", "ekf_sigma_bit", "ekf_sigma_td", "ekf_sigma_disturbance")
 
 
-def _validated(settings: dict) -> dict:
+def validated_settings(settings: dict) -> dict:
+    """The NMPC's settings: ``settings`` over :data:`~controllers.nmpc.NMPC_DEFAULTS`, each checked (kind, range,
+    consistency, the solvers' plug-ins, a compiler for the C backend) — all that does not depend on a plant."""
     for key in settings:
         if key not in NMPC_DEFAULTS:
             raise ConfigError(f"controller.{key}: not a setting of 'nmpc'; valid: {', '.join(NMPC_KEYS)}")
@@ -287,7 +290,7 @@ def _model_friction(model_plant, s: dict):
 def build_nmpc(plant, scenario, settings: dict | None = None, model_plant=None) -> Nmpc:
     """The NMPC for running ``plant`` under ``scenario``, predicting with ``model_plant`` if given,
     else with the model ``settings["model"]`` names."""
-    s = _validated(dict(settings or {}))
+    s = validated_settings(dict(settings or {}))
     if model_plant is not None and s["model"] is not None:
         raise ConfigError("controller.model: the prediction model is given twice (the study's design plant and model)")
     model_plant, default_note = (model_plant, None) if model_plant is not None else _model_plant(plant, scenario, s)

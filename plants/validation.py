@@ -47,6 +47,8 @@ def require_finite(field: str, value: float) -> float:
     """Return ``value`` as float, or raise naming ``field`` if it is not a finite number."""
     if isinstance(value, bool):  # float(True) is 1.0: a TOML true is not a number
         raise ConfigError(f"{field} = {value!r}: expected a number")
+    if isinstance(value, str):  # float("100") is 100.0: a quoted TOML value is text (--set converts numbers first)
+        raise ConfigError(f"{field} = {value!r}: expected a number, got text")
     try:
         number = float(value)
     except (TypeError, ValueError, OverflowError):

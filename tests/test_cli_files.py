@@ -97,6 +97,7 @@ def test_linear_needs_a_phase_for_the_paper_plants(capsys):
     (("length = 2000.0", "length = -2000.0"), "length = -2000.0"),
     (("polar_moment = 1.884e-5 # m⁴", "outer_diameter = 0.1\ninner_diameter = 0.12"), "inner_diameter = 0.12"),
     (("radius = 0.2032", "radius = 0.0"), "bit.radius = 0.0"),
+    (("radius = 0.2032", 'radius = "0.2032"'), "bit.radius = '0.2032': expected a number, got text"),
     (("damping = 40.0 ", "dampin = 40.0 "), "unknown key 'dampin'"),
 ])
 def test_bad_plant_file_on_the_command_line(tmp_path, capsys, edit, words):

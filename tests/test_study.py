@@ -317,6 +317,18 @@ BAD = [
      ["controllers[0].set.wob_kN", "not a setting of 'pi'", "valid: dt, kp, ki"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\n'
      'controllers = [{name = "open-loop", set = { k = 3 }}]\n', ["controllers[0].set.k", "has no settings"]),
+    # a setting no plant makes valid: at load too (a number in quotes ran as the number before, in every case)
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\n'
+     'controllers = [{name = "pi", set = { kp = "3" }}]\n',
+     ["controllers[0]: controller.kp = '3'", "expected a number, got text"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\n'
+     'controllers = [{name = "nmpc", set = { scheme = "sqp-rti" }}]\n',
+     ["controllers[0]: controller.scheme = 'sqp-rti'", "converged, rti"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\n'
+     'controllers = [{name = "nmpc", set = { horizon = 0.01 }}]\n',
+     ["controllers[0]: controller.horizon = 0.01", "shorter than the sample period"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
+     'duration = "60"\n', ["duration = '60'", "expected a number, got text"]),
 ]
 
 

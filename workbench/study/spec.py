@@ -43,7 +43,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from controllers import CONTROLLERS, controller_keys
+from controllers import CONTROLLERS, check_settings, controller_keys
 from plants.validation import ConfigError, check_keys, read_toml, require_positive, whole_multiple
 from workbench.analysis.metrics import DEFAULT_WINDOW
 from workbench.analysis.verdict import Thresholds
@@ -150,6 +150,10 @@ def _controller(path: Path, i: int, table: dict, labels: set) -> ControllerEntry
     if unknown := [k for k in settings if k not in controller_keys(name)]:  # (found here, not in each case's run)
         valid = ", ".join(controller_keys(name)) or f"none, the {name} controller has no settings"
         raise ConfigError(f"{where}.set.{unknown[0]}: not a setting of {name!r}; valid: {valid}")
+    try:
+        check_settings(name, settings)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
     return ControllerEntry(label, name, design, tuple(sorted(settings.items())))
 
 
