@@ -195,6 +195,25 @@ def test_a_report_with_no_feasible_trial_says_so_in_both_formats(tmp_path):
     assert "tuned (trial 1)" in md and "tuned (trial 1)" in page
 
 
+@pytest.mark.timeout(60)
+def test_the_figures_of_a_run_where_nothing_completed_are_drawn_without_a_warning(tmp_path):
+    """Every trial and the default tuning failed (a fixed setting no design case takes): the history and trade-off
+    figures are still written, with no matplotlib warning (an empty legend printed one to the user)."""
+    import warnings
+
+    from workbench.tune.outputs import history_figure, pareto_figure
+
+    spec = tune.load(_write(tmp_path))
+    assert len(spec.objective.names) == 2  # (the trade-off figure is drawn for a weighed objective)
+    failed = Evaluation(None, error="controller.dt = 0.0001: expected a positive whole multiple of dt = 0.001 s")
+    history = [{"trial": i, "params": {"k": 4.0, "f_t": 0.3}, "evaluation": failed} for i in range(3)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        paths = (history_figure(history, spec, failed, tmp_path / "history.png"),
+                 pareto_figure(history, spec, failed, None, tmp_path / "pareto.png"))
+    assert all(p.stat().st_size > 0 for p in paths)
+
+
 @pytest.mark.timeout(300)
 def test_processes_and_dask_give_the_serial_history(tmp_path):
     """The batches' cases on two processes and on a Dask cluster: the same trials, the same history."""

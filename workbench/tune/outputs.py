@@ -131,7 +131,11 @@ def pareto_figure(history: list[dict], spec: TuneSpec, default, chosen: dict | N
                     mec="tab:orange", mew=2, label=f"chosen (trial {chosen['trial']})")
         ax.set(xlabel=spec.objective.label(name), ylabel=spec.objective.label(),
                title="trade-off on the design plants" + _not_shown(history, done))
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+        else:  # (no trial completed and the default tuning failed: an empty plot would look like a broken one)
+            ax.text(0.5, 0.5, "no trial completed and the default tuning failed:\nnothing to show",
+                    transform=ax.transAxes, ha="center", va="center")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return path
