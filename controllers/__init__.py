@@ -1,13 +1,13 @@
 """Top-drive controllers: discrete-time, physical gains, tuning rules from the plant."""
 
 from controllers.base import Controller, TorqueController
-from controllers.industrial import INDUSTRIAL, build_industrial, check_industrial
+from controllers.industrial import INDUSTRIAL, SAMPLE_PERIOD, build_industrial, check_industrial
 from controllers.linear import CONTROLLER_INPUTS, LinearController
 from controllers.open_loop import OpenLoop
-from plants.validation import ConfigError
+from plants.validation import ConfigError, require_positive
 
 __all__ = ["Controller", "TorqueController", "OpenLoop", "LinearController", "CONTROLLERS", "CONTROLLER_INPUTS", "build_controller",
-           "controller_keys", "check_settings"]
+           "controller_keys", "check_settings", "sample_periods"]
 
 #: Controller names known to the command line, with a one-line description.
 CONTROLLERS = {
@@ -43,6 +43,22 @@ def check_settings(name: str, settings: dict) -> None:
         check_industrial(name, settings)
     elif settings:
         raise ConfigError(f"controller.{next(iter(settings))}: unknown; the {name} controller has no settings")
+
+
+def sample_periods(name: str, settings: dict) -> dict[str, float]:
+    """The periods [s] at which controller ``name`` with ``settings`` runs, which no plant changes: ``dt``, its
+    sample period, and for the NMPC ``drive_dt``, its drive's current loop (the industrial controllers' drive
+    ticks with them); each the one given or its default; none for the open loop. The simulation step must divide
+    each (:func:`workbench.sim.loop.simulate`); that ``drive_dt`` divides ``dt`` is :func:`check_settings`'."""
+    if name == "nmpc":
+        from controllers.nmpc import NMPC_DEFAULTS  # CasADi is loaded only when asked for
+
+        defaults = {"dt": NMPC_DEFAULTS["dt"], "drive_dt": NMPC_DEFAULTS["drive_dt"]}
+    elif name in INDUSTRIAL:
+        defaults = {"dt": SAMPLE_PERIOD}
+    else:
+        return {}
+    return {key: require_positive(f"controller.{key}", settings.get(key, value)) for key, value in defaults.items()}
 
 
 def build_controller(name: str, plant, scenario, settings: dict | None = None, design=None):

@@ -30,7 +30,7 @@ from plants.drive import DriveLimits
 from plants.modes import natural_frequencies
 from plants.validation import ConfigError, require_finite, require_nonnegative, require_positive
 
-__all__ = ["CONTROLLER_KEYS", "INDUSTRIAL", "build_industrial", "check_industrial", "build_pi", "build_soft_speed",
+__all__ = ["CONTROLLER_KEYS", "INDUSTRIAL", "SAMPLE_PERIOD", "build_industrial", "check_industrial", "build_pi", "build_soft_speed",
            "build_soft_torque", "build_z_torque"]
 
 _ERROR = np.array([1.0, -1.0, 0.0, 0.0])  # ω_ref − ω_td as a row on (ω_ref, ω_td, torque_surface, torque_td)
@@ -45,6 +45,10 @@ def _impedance(plant, given):
             f"plant {plant.name!r} has no pipe to take the impedance Z from: set controller.impedance [N·m·s/rad]"
         )
     return z
+
+
+#: The industrial controllers' sample period [s] unless ``controller.dt`` is given (their drive ticks with them).
+SAMPLE_PERIOD = 0.01
 
 
 def _stiff_kp(plant, dt, z) -> tuple[float, str]:
@@ -101,7 +105,7 @@ def _check(dt, torque_limit, **gains):
         require_nonnegative(f"controller.{key}", value)
 
 
-def build_pi(plant, dt=0.01, kp=None, ki=None, torque_limit=DriveLimits.torque_limit, impedance=None) -> LinearController:
+def build_pi(plant, dt=SAMPLE_PERIOD, kp=None, ki=None, torque_limit=DriveLimits.torque_limit, impedance=None) -> LinearController:
     """Stiff PI speed control: K_p = 50·Z (capped at J_td·π/(4·dt), so that the speed loop's crossover stays below a quarter of the Nyquist frequency of the sample period dt [s]), K_i = 5·J_td unless given."""
     require_positive("controller.dt", dt)
     _either("impedance", impedance, "kp", kp, "K_p (K_p = 50·Z)")
@@ -111,7 +115,7 @@ def build_pi(plant, dt=0.01, kp=None, ki=None, torque_limit=DriveLimits.torque_l
     return _assemble("pi", dt, kp, ki, torque_limit, {"kp": kp, "ki": ki, "kp_rule": rule})
 
 
-def build_soft_speed(plant, dt=0.01, k=None, f_t=None, kp=None, ki=None, j_comp=0.0, torque_limit=DriveLimits.torque_limit,
+def build_soft_speed(plant, dt=SAMPLE_PERIOD, k=None, f_t=None, kp=None, ki=None, j_comp=0.0, torque_limit=DriveLimits.torque_limit,
                      impedance=None) -> LinearController:
     """Tuned PI: K_p = k·Z [N·m·s/rad] (k = 4 unless given), K_i = (2π·f_t)²·J_td [N·m/rad], f_t [Hz] the first
     torsional frequency (top held) unless given; or K_p = ``kp``, K_i = ``ki`` given (the config's k and f_t are
@@ -145,7 +149,7 @@ def _high_pass(dt, tau):
     return tau / (tau + dt)
 
 
-def build_soft_torque(plant, dt=0.01, z_st=None, tau_hp=None, kp=None, ki=None, torque_limit=DriveLimits.torque_limit,
+def build_soft_torque(plant, dt=SAMPLE_PERIOD, z_st=None, tau_hp=None, kp=None, ki=None, torque_limit=DriveLimits.torque_limit,
                       impedance=None, correction_limit=0.5) -> LinearController:
     """Surface-torque feedback: c = HPF(torque_surface)/Z_st [rad/s], Z_st = 4·Z [N·m·s/rad], corner f_1/10 [Hz]
     (``tau_hp`` [s]); stiff inner PI; ``correction_limit`` the bound on c as a fraction of ω_ref.
@@ -174,7 +178,7 @@ def build_soft_torque(plant, dt=0.01, z_st=None, tau_hp=None, kp=None, ki=None, 
                      correction_limit=correction_limit)
 
 
-def build_z_torque(plant, dt=0.01, alpha=0.25, tau_hp=20.0, tau_lp=0.1, kp=None, ki=None, torque_limit=DriveLimits.torque_limit,
+def build_z_torque(plant, dt=SAMPLE_PERIOD, alpha=0.25, tau_hp=20.0, tau_lp=0.1, kp=None, ki=None, torque_limit=DriveLimits.torque_limit,
                    impedance=None, correction_limit=0.5) -> LinearController:
     """Impedance matching: c = α·HPF(LPF(τ_motor − J_td·dω_td/dt))/Z [rad/s] (α dimensionless, ``tau_hp``,
     ``tau_lp`` [s], Z [N·m·s/rad]); stiff inner PI; ``correction_limit`` as a fraction of ω_ref.

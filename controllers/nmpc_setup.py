@@ -68,7 +68,7 @@ from plants.catalog import PLANTS
 from plants.friction import FrictionLaw
 from plants.rom import RomPlant, balanced_channels, reduce_plant
 from plants.sources import PlantSource
-from plants.validation import ConfigError, require_integer, require_nonnegative, require_positive
+from plants.validation import ConfigError, require_integer, require_nonnegative, require_positive, whole_multiple
 
 __all__ = ["build_nmpc", "NMPC_KEYS", "MAX_DEFAULT_MODEL_STATES", "MEASURED_SOLVE_TIME", "expected_solve_time",
            "SlowModelWarning", "PoorModelWarning", "ROM_STEADY_GAIN_TOLERANCE", "SCHEME_SETTINGS",
@@ -153,8 +153,9 @@ def validated_settings(settings: dict) -> dict:
     n = round(s["horizon"] / s["dt"])
     if abs(n * s["dt"] - s["horizon"]) > 1e-9 * s["horizon"]:
         raise ConfigError(f"controller.horizon = {s['horizon']!r} s: expected a whole multiple of controller.dt = {s['dt']!r} s")
-    if s["drive_dt"] > s["dt"]:
-        raise ConfigError(f"controller.drive_dt = {s['drive_dt']!r} s: expected <= controller.dt = {s['dt']!r} s")
+    if not whole_multiple(s["dt"], s["drive_dt"]):
+        raise ConfigError(f"controller.drive_dt = {s['drive_dt']!r} s: expected a period that divides controller.dt "
+                          f"= {s['dt']!r} s (a whole number of the drive's ticks to a sample, so <= dt)")
     s["torque_min"] = -s["torque_limit"] if s["torque_min"] is None else float(s["torque_min"])
     s["torque_max"] = s["torque_limit"] if s["torque_max"] is None else float(s["torque_max"])
     lo, hi = s["torque_min"], s["torque_max"]

@@ -329,6 +329,16 @@ BAD = [
      ["controllers[0]: controller.horizon = 0.01", "shorter than the sample period"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\ncontrollers = [{name = "pi"}]\n'
      'duration = "60"\n', ["duration = '60'", "expected a number, got text"]),
+    # periods the simulation step does not divide (every case of that controller on that plant failed in its loop)
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\n'
+     'controllers = [{name = "soft-speed", set = { dt = 0.0015 }}]\n',
+     ["controller 'soft-speed': controller.dt = 0.0015 s is not a whole multiple", "dt = 0.001 s of plant 'two-dof'"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}, {name = "two-dof", label = "coarse", '
+     'dt = 0.003}]\ncontrollers = [{name = "pi"}]\n',
+     ["controller 'pi': controller.dt = 0.01 s (its default) is not a whole multiple", "0.003 s of plant 'coarse'"]),
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\n'
+     'controllers = [{name = "nmpc", set = { drive_dt = 0.03 }}]\n',
+     ["controllers[0]: controller.drive_dt = 0.03 s", "divides controller.dt = 0.05 s"]),
 ]
 
 

@@ -280,6 +280,8 @@ BAD = [
     ('controller = "soft-speed"', 'controller = "open-loop"', "controller = 'open-loop': expected one of"),
     ('seed = 0', 'seed = 0\nmethod = "cmaes"', "optimiser.method = 'cmaes' searches one objective"),
     ('trials = 12', 'trials = 0', "optimiser.trials = 0: expected an integer >= 1"),
+    ('window = 20.0', 'window = 20.0\nset = { dt = 0.0001 }',
+     "controller 'soft-speed': controller.dt = 0.0001 s is not a whole multiple of the simulation step dt = 0.001 s"),
     ('wob_kN = { distribution = "uniform", low = 40, high = 70 }',
      'wob = { distribution = "uniform", low = 4e4, high = 7e4 }\n[grid]\nwob_kN = [50]',
      "uncertainty.parameters.wob: sets the scenario's wob, as grid.wob_kN does"),

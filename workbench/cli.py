@@ -15,7 +15,7 @@ from plants import PLANTS
 from plants.validation import AfterRunWarning, ConfigError, one_line
 from workbench.errors import SimulationError
 from workbench.overrides import parse_assignments, settings_file_overrides
-from workbench.sim.scenarios import RECORD_INTERVAL, SCENARIOS
+from workbench.sim.scenarios import RECORD_INTERVAL, SCENARIOS, SIMULATION_STEP
 
 __all__ = ["main", "command_help", "output_folder", "HELP_WIDTH"]
 
@@ -388,7 +388,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="top-drive controller, one of: " + ", ".join(CONTROLLERS) + " (default open-loop)")
     sim.add_argument("--duration", type=float,
                      help="simulated time [s], a multiple of --record-interval (default: the scenario's)")
-    sim.add_argument("--dt", type=float, default=1e-3, help="simulation step [s] (default 0.001)")
+    sim.add_argument("--dt", type=float, default=SIMULATION_STEP, help=f"simulation step [s] (default {SIMULATION_STEP:g})")
     sim.add_argument("--record-interval", type=float, default=RECORD_INTERVAL,
                      help="sampling interval of the written signals [s], a multiple of --dt "
                           f"(default {RECORD_INTERVAL:g})")

@@ -26,7 +26,7 @@ from workbench.sim.compiled_loop import program_for
 from workbench.sim.engine import Engine, engine_for
 from workbench.sim.measurements import Measurements, MeasurementSpec
 from workbench.sim.result import SimResult
-from workbench.sim.scenarios import RECORD_INTERVAL, setpoint, with_reference_speed
+from workbench.sim.scenarios import RECORD_INTERVAL, SIMULATION_STEP, setpoint, with_reference_speed
 
 __all__ = ["simulate", "SimulationError", "LOOPS"]
 
@@ -36,7 +36,7 @@ def simulate(
     scenario,
     controller: Controller | None = None,
     *,
-    dt: float = 1e-3,
+    dt: float = SIMULATION_STEP,
     record_interval: float = RECORD_INTERVAL,
     duration: float | None = None,
     record_states: bool = False,

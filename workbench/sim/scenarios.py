@@ -15,7 +15,8 @@ from plants.equilibria import equilibria
 from plants.validation import ConfigError, read_toml, require_finite, require_nonnegative, require_positive
 
 __all__ = ["Scenario", "SCENARIOS", "PAPER_SCENARIOS", "get_scenario", "SCENARIO_KEYS", "apply_scenario_overrides",
-           "setting_of", "same_field", "RPM", "with_reference_speed", "setpoint", "RECORD_INTERVAL"]
+           "setting_of", "same_field", "RPM", "with_reference_speed", "setpoint", "RECORD_INTERVAL",
+           "SIMULATION_STEP"]
 
 #: One revolution per minute in rad/s.
 RPM = 2.0 * math.pi / 60.0
@@ -27,6 +28,9 @@ MAX_TORQUE = 1e8  # N·m
 #: The interval [s] at which a run is recorded unless told otherwise (:func:`workbench.sim.loop.simulate`'s
 #: ``record_interval``; every case of a study): a run's duration is a whole multiple of its record interval.
 RECORD_INTERVAL = 0.01
+#: The simulation step [s] unless told otherwise (:func:`workbench.sim.loop.simulate`'s ``dt``, ``workbench
+#: simulate --dt``, a study's plant without ``dt``); it divides a controller's sample period and its drive's.
+SIMULATION_STEP = 1e-3
 
 
 @dataclass(frozen=True)

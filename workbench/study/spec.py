@@ -43,15 +43,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from controllers import CONTROLLERS, check_settings, controller_keys
+from controllers import CONTROLLERS, check_settings, controller_keys, sample_periods
 from plants.validation import ConfigError, check_keys, read_toml, require_positive, whole_multiple
 from workbench.analysis.metrics import DEFAULT_WINDOW
 from workbench.analysis.verdict import Thresholds
-from workbench.sim.scenarios import RECORD_INTERVAL, setting_of
+from workbench.sim.scenarios import RECORD_INTERVAL, SIMULATION_STEP, setting_of
 from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
 __all__ = ["PlantEntry", "ControllerEntry", "StudySpec", "load_study", "parse_plant", "parse_scenario", "parse_grid",
-           "parse_thresholds", "parse_durations", "check_axes"]
+           "parse_thresholds", "parse_durations", "check_axes", "check_sample_periods"]
 
 _TOP = ("name", "description", "duration", "window", "reference", "scenarios", "plants", "controllers", "grid",
         "verdict", "uncertainty")
@@ -200,6 +200,27 @@ def check_axes(path: Path, grid: tuple, uncertainty: Uncertainty | None, where: 
         named[setting_of(key)] = (axis, key)
 
 
+def check_sample_periods(path: Path, plants, controllers, searched: tuple[str, ...] = ()) -> None:
+    """Refuse a controller whose sample period, or its drive's (:func:`controllers.sample_periods`, the given or
+    default ``dt`` and ``drive_dt``), is not a whole number of a plant's simulation steps (its ``dt``, default
+    :data:`~workbench.sim.scenarios.SIMULATION_STEP`): each of its cases on that plant would fail. ``searched``:
+    settings a tuner varies, not checked (each trial's cases check theirs)."""
+    for c in controllers:
+        settings = {k: v for k, v in c.settings if k not in searched}
+        try:
+            periods = {k: v for k, v in sample_periods(c.name, settings).items() if k not in searched}
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
+        for p in plants:
+            step = p.dt if p.dt is not None else SIMULATION_STEP
+            for key, period in periods.items():
+                if not whole_multiple(period, step):
+                    given = "" if key in settings else " (its default)"
+                    raise ConfigError(f"{path}: controller {c.label!r}: controller.{key} = {period!r} s{given} is not a "
+                                      f"whole multiple of the simulation step dt = {step!r} s of plant {p.label!r}; "
+                                      "expected a multiple of it (or another dt for that plant)")
+
+
 def parse_durations(path: Path, table: dict, duration: float, window: float) -> tuple[float, float]:
     """The file's ``duration`` and ``window`` [s] (defaults given), each > 0, the window no longer than a run, the
     duration a whole multiple of the record interval :data:`~workbench.sim.scenarios.RECORD_INTERVAL`."""
@@ -241,6 +262,7 @@ def load_study(path) -> StudySpec:
     controllers = tuple(_controller(path, i, c, set(labels)) for i, c in enumerate(table["controllers"]))
     if len({c.label for c in controllers}) != len(controllers):
         raise ConfigError(f"{path}: controllers: labels must be unique, got {[c.label for c in controllers]}")
+    check_sample_periods(path, plants, controllers)
     scenarios = tuple(parse_scenario(path, i, s) for i, s in enumerate(table["scenarios"]))
     duration, window = parse_durations(path, table, 100.0, DEFAULT_WINDOW)
     reference = table.get("reference")

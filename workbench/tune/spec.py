@@ -58,8 +58,8 @@ from pathlib import Path
 from controllers import CONTROLLERS, controller_keys
 from plants.validation import ConfigError, check_keys, read_toml, require_finite, require_integer, require_positive
 from workbench.analysis.verdict import Thresholds
-from workbench.study.spec import (PlantEntry, check_axes, parse_durations, parse_grid, parse_plant, parse_scenario,
-                                  parse_thresholds)
+from workbench.study.spec import (ControllerEntry, PlantEntry, check_axes, check_sample_periods, parse_durations,
+                                  parse_grid, parse_plant, parse_scenario, parse_thresholds)
 from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
 __all__ = ["Range", "Objective", "Optimiser", "TuneSpec", "load_tuning", "METHODS", "MEASURES", "PROBABILITY",
@@ -272,6 +272,8 @@ def load_tuning(path) -> TuneSpec:
     labels = [p.label for p in (*design, *verify)]
     if len(set(labels)) != len(labels):
         raise ConfigError(f"{path}: design and verify: plant labels must be unique, got {labels}")
+    check_sample_periods(path, (*design, *verify), (ControllerEntry(controller, controller, None, tuple(fixed.items())),),
+                         tuple(r.key for r in search))
     duration, window = parse_durations(path, table, 60.0, 30.0)
     grid = parse_grid(path, table.get("grid", {}))
     uncertainty = parse_uncertainty(path, table["uncertainty"]) if "uncertainty" in table else None
