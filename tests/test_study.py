@@ -334,8 +334,11 @@ BAD = [
      'controllers = [{name = "soft-speed", set = { dt = 0.0015 }}]\n',
      ["controller 'soft-speed': controller.dt = 0.0015 s is not a whole multiple", "dt = 0.001 s of plant 'two-dof'"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}, {name = "two-dof", label = "coarse", '
-     'dt = 0.003}]\ncontrollers = [{name = "pi"}]\n',
-     ["controller 'pi': controller.dt = 0.01 s (its default) is not a whole multiple", "0.003 s of plant 'coarse'"]),
+     'dt = 0.002}]\ncontrollers = [{name = "soft-speed", set = { dt = 0.005 }}]\n',
+     ["controller 'soft-speed': controller.dt = 0.005 s is not a whole multiple", "0.002 s of plant 'coarse'"]),
+    # a step that does not divide the record interval (every case on that plant failed in its loop)
+    ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof", dt = 0.003}]\n'
+     'controllers = [{name = "open-loop"}]\n', ["plants[0].dt = 0.003 s", "divides the record interval 0.01 s"]),
     ('name = "x"\nscenarios = ["phase2-smooth"]\nplants = [{name = "two-dof"}]\n'
      'controllers = [{name = "nmpc", set = { drive_dt = 0.03 }}]\n',
      ["controllers[0]: controller.drive_dt = 0.03 s", "divides controller.dt = 0.05 s"]),

@@ -126,6 +126,9 @@ def parse_plant(path: Path, i: int, table: dict, section: str = "plants") -> Pla
             raise ConfigError(f"{where}.name = {name!r}: unknown; expected one of {', '.join([*PLANTS, 'rom'])}")
         kind, label = ("rom" if name == "rom" else "catalog"), name
     dt = require_positive(f"{where}.dt", table["dt"]) if "dt" in table else None
+    if dt is not None and not whole_multiple(RECORD_INTERVAL, dt):
+        raise ConfigError(f"{where}.dt = {dt!r} s: expected a simulation step that divides the record interval "
+                          f"{RECORD_INTERVAL:g} s (every case is recorded at it)")
     return PlantEntry(str(table.get("label", label)), kind, name, _settings(where, table.get("set", {})), dt)
 
 
@@ -215,8 +218,7 @@ def check_sample_periods(path: Path, plants, controllers, searched: tuple[str, .
             step = p.dt if p.dt is not None else SIMULATION_STEP
             for key, period in periods.items():
                 if not whole_multiple(period, step):
-                    given = "" if key in settings else " (its default)"
-                    raise ConfigError(f"{path}: controller {c.label!r}: controller.{key} = {period!r} s{given} is not a "
+                    raise ConfigError(f"{path}: controller {c.label!r}: controller.{key} = {period!r} s is not a "
                                       f"whole multiple of the simulation step dt = {step!r} s of plant {p.label!r}; "
                                       "expected a multiple of it (or another dt for that plant)")
 
