@@ -103,22 +103,25 @@ def test_the_compiled_controller_gives_the_python_torque_sequence(name, estimato
 
 
 @pytest.mark.timeout(300)
-@pytest.mark.parametrize("globalization, start", [("none", "shifted"), ("trust-region", "shifted"), ("none", "held")])
+@pytest.mark.parametrize("globalization, start", [("none", "shifted"), ("trust-region", "shifted"), ("none", "held"),
+                                                  ("trust-region", "held")])
 def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(globalization, start, tmp_path,
                                                                             monkeypatch):
     """10 s of the 2-DOF predicting the 200-DOF in phase-2 stick–slip from the stuck bit. Its hard QP fails in
     two samples of the start-up (6 and 7: the voltage limit cannot be met, measured), so the QP with the voltage
-    limit softened is solved there, and with the trust region four steps of sample 7 are rejected (measured).
-    The compiled library and the exported iteration in CasADi's virtual machine give the Python backend's drive
-    torque within 1e-10 relative (measured 8.0e-13 on the first machine; on two AMD EPYCs, to every digit, 8.2e-12
-    in the VM and 1.1e-12 in C, 8.1e-12 and 9.4e-13 with the trust region, and with ``rti_start = held`` 2.0e-12
-    and 4.9e-13 after 997 iterations against 698; it grows to ~1e-9 by 20 s, where this closed loop's stick–slip
-    amplifies round-off, so the bound is 12× the largest measured, and a wrong start in the C gave 4.8e-2), the
-    same iterations, and no failed sample. Before the generated code was freed of CasADi's early return on a failed QP, the C failed the
-    samples the softened QP serves. With the trust region the count may differ by one trial at a sample whose
-    iteration ended in rejected steps (restored: the plan kept is the last accepted one): since the plant's
-    kernel does IEEE arithmetic (2026-12-24) sample 7 takes 7 trials in Python and 6 in the VM and in C, the
-    last four of Python's rejected, the torque the same within the bound."""
+    limit softened is solved there. The compiled library and the exported iteration in CasADi's virtual machine
+    give the Python backend's drive torque within 1e-10 relative, the same iterations, and no failed sample.
+    Measured on one BLAS thread (the suite's, tests/conftest.py; AMD EPYC, 2026-12-25), VM and C: 5.3e-12 and
+    9.9e-13 (shifted start), 5.3e-12 and 9.8e-13 with the trust region, 1.4e-11 and 6.0e-12 (held start), 1.1e-12
+    and 2.2e-12 with both; the difference grows to ~1e-9 by 20 s, where this closed loop's stick–slip amplifies
+    round-off, so the bound is 7× the largest measured, and a wrong start in the C gave 4.8e-2. Before the
+    generated code was freed of CasADi's early return on a failed QP, the C failed the samples the softened QP
+    serves. With the trust region the held start rejects steps at sample 7, and at the softened samples how many
+    steps are rejected turns on the last digits, so the count of trials may differ there, the torque the same
+    within the bound (restored: the plan kept is the last accepted one). Measured: with the held start Python
+    restores a rejected step five times at sample 7 (once on two BLAS threads), the VM takes three trials fewer
+    there (998 in 10 s against 1001), the C as many; with the shifted start Python rejects none (four on two
+    BLAS threads) and the C takes one trial more at sample 7 (699 against 698)."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     samples, rejected = [0], []  # the samples the Python iteration stepped; those where it rejected a step
     step, restore = RealTimeIteration.step, RealTimeIteration._restore
@@ -134,18 +137,20 @@ def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(glob
         runs[backend] = simulate(plant, scenario, build_nmpc(plant, scenario, dict(settings, backend=backend)),
                                  duration=10.0)
         if backend == "python":
-            assert (len(rejected) > 0) == (globalization == "trust-region")
+            assert (len(rejected) > 0) == ((globalization, start) == ("trust-region", "held"))
             assert samples[0] == len(runs["python"].log["iterations"])
-            judged = set(rejected)
+            judged = set(rejected)  # (the VM backend steps through the same class)
     python = runs["python"]
-    assert sum("voltage limit softened" in str(s) for s in python.log["status"]) >= 2
+    softened = {i for i, s in enumerate(python.log["status"]) if "voltage limit softened" in str(s)}
+    assert softened == {6, 7}
+    judged = judged | softened if globalization == "trust-region" else set()
     scale = np.max(np.abs(python["torque_td"]))
     for backend in ("casadi", "c"):
         assert np.max(np.abs(runs[backend]["torque_td"] - python["torque_td"])) <= 1e-10 * scale
         assert np.all(np.asarray(runs[backend].log["success"], dtype=bool))
         theirs, ours = np.asarray(runs[backend].log["iterations"]), np.asarray(python.log["iterations"])
         apart = np.flatnonzero(theirs != ours)
-        assert set(apart.tolist()) <= judged and np.all(np.abs(theirs - ours)[apart] <= 1), (backend, apart, judged)
+        assert set(apart.tolist()) <= judged, (backend, apart, judged)
 
 
 @pytest.mark.timeout(300)

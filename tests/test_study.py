@@ -397,6 +397,19 @@ def test_one_blas_thread_reaches_every_blas_in_a_fresh_process():
     assert set(threads.values()) == {1}, threads
 
 
+@pytest.mark.timeout(120)
+def test_the_command_line_runs_every_blas_on_one_thread_as_the_cases_do():
+    """`workbench simulate` of a study's case gives the case's digits only on the case's single BLAS thread (on
+    two, a 10 s NMPC run with the trust region rejected four steps at sample 7 that on one it takes): a command
+    runs inside :func:`workbench.threads.one_blas_thread` even where BLAS would start two threads."""
+    code = ("import workbench.cli as cli\nfrom workbench.threads import blas_threads\n"
+            "cli._cmd_list = lambda args: print(blas_threads()) or 0\nraise SystemExit(cli.main(['list']))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=100,
+                         env={**os.environ, "OPENBLAS_NUM_THREADS": "2"}).stdout
+    threads = ast.literal_eval(out)
+    assert len(threads) >= 3 and set(threads.values()) == {1}, threads
+
+
 def test_cases_computed_by_other_code_are_recomputed(reference, tmp_path):
     """Each case records the version and fingerprint of the code that computed it; a rerun
     recomputes a case whose fingerprint is not the current code's (as after an upgrade) and

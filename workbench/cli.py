@@ -16,6 +16,7 @@ from plants.validation import AfterRunWarning, ConfigError, one_line
 from workbench.errors import SimulationError
 from workbench.overrides import parse_assignments, settings_file_overrides
 from workbench.sim.scenarios import RECORD_INTERVAL, SCENARIOS, SIMULATION_STEP
+from workbench.threads import one_blas_thread
 
 __all__ = ["main", "command_help", "output_folder", "HELP_WIDTH"]
 
@@ -502,7 +503,7 @@ def main(argv: list[str] | None = None) -> int:
     command = args.command + (f" {args.study_command}" if args.command == "study" else "")
     held: list[str] = []  # AfterRunWarning lines: printed once the command has run, none after a refusal
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), one_blas_thread():  # (a study's cases run on one too: the same digits)
             warnings.showwarning = functools.partial(_one_line_warning, held=held)
             return args.func(args)
     except ConfigError as exc:

@@ -3,7 +3,8 @@
 Multithreaded BLAS may sum in a different order from run to run, and a closed
 loop near a stick–slip boundary amplifies such last-digit differences (measured:
 an NMPC case's ssi 0.083, 0.092 or 0.095 by BLAS threading), so study cases run
-on one BLAS thread each and the parallelism is across cases.
+on one BLAS thread each and the parallelism is across cases; the command line
+(:func:`workbench.cli.main`) and the test suite run on one too.
 
 threadpoolctl finds numpy's, scipy's and slycot's OpenBLAS by their file names,
 but not CasADi's (``libcasadi-tp-openblas``, which IPOPT's MUMPS calls), and it
