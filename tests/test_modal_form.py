@@ -36,15 +36,18 @@ def _form(A):
 
 
 def test_a_condition_under_the_limit_is_accepted_where_only_the_exact_value_clears_it():
-    A = _system(200, 1e9)
+    # κ₂ set to 2e9: on one BLAS thread (the suite's) κ₂ of the computed eigenvectors is 0.28 of the limit and
+    # the norm bound 2.8× it (on two threads 0.40 and 4.1×); at 1e9 the bound was 1.96× on one thread.
+    A = _system(200, 2e9)
     V = np.linalg.eig(A)[1]
     W = np.linalg.inv(V)
     condition = np.linalg.cond(V)  # the reference: κ₂ of the eigenvectors the code sees, by an SVD
     bound = np.sqrt(np.prod([np.linalg.norm(M, o) for M in (V, W) for o in (1, np.inf)]))
     assert condition < MAX_EIGENVECTOR_CONDITION / 2 < 4 * MAX_EIGENVECTOR_CONDITION < 2 * bound
     form = _form(A)
-    # The form reproduces A: V·diag(λ)·W over the kept modes (all real here, weight 1); measured 3.1e-7
-    # relative, the scale of κ₂·ε = 6e-7; the bound 10× the measurement, 5× κ₂·ε (LAPACK differs by machine).
+    # The form reproduces A: V·diag(λ)·W over the kept modes (all real here, weight 1); measured 7.9e-8
+    # relative (3.1e-7 at κ₂ 1e9 on another machine), under the scale κ₂·ε = 6.2e-7; the bound 5× κ₂·ε
+    # (LAPACK differs by machine).
     rebuilt = np.real((form.V * (form.weight * form.lam)) @ form.W)
     assert np.max(np.abs(rebuilt - A)) < 3e-6 * np.max(np.abs(A))
 

@@ -401,9 +401,10 @@ def test_one_blas_thread_reaches_every_blas_in_a_fresh_process():
 def test_the_command_line_runs_every_blas_on_one_thread_as_the_cases_do():
     """`workbench simulate` of a study's case gives the case's digits only on the case's single BLAS thread (on
     two, a 10 s NMPC run with the trust region rejected four steps at sample 7 that on one it takes): a command
-    runs inside :func:`workbench.threads.one_blas_thread` even where BLAS would start two threads."""
+    runs inside :func:`workbench.threads.one_blas_thread` even where BLAS would start two threads (`list`, which
+    does no linear algebra, does not: tests/test_cli_errors.py keeps it from loading the numerical stack)."""
     code = ("import workbench.cli as cli\nfrom workbench.threads import blas_threads\n"
-            "cli._cmd_list = lambda args: print(blas_threads()) or 0\nraise SystemExit(cli.main(['list']))\n")
+            "cli._cmd_linear = lambda args: print(blas_threads()) or 0\nraise SystemExit(cli.main(['linear']))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=100,
                          env={**os.environ, "OPENBLAS_NUM_THREADS": "2"}).stdout
     threads = ast.literal_eval(out)

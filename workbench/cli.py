@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import os
 import sys
@@ -377,12 +378,12 @@ def _parser() -> argparse.ArgumentParser:
                         help="show the Python traceback of an internal error")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
 
-    def command(name, help_text, func, parent=sub):
+    def command(name, help_text, func, parent=sub, numerical=True):
         p = parent.add_parser(name, help=help_text, description=help_text, parents=[common])
-        p.set_defaults(func=func)
+        p.set_defaults(func=func, numerical=numerical)  # (numerical: runs inside one_blas_thread, see main)
         return p
 
-    command("list", "plants, scenarios and controllers", _cmd_list)
+    command("list", "plants, scenarios and controllers", _cmd_list, numerical=False)
     sim = command("simulate", "simulate plants under a scenario", _cmd_simulate)
     _plant_arguments(sim, many=True)
     sim.add_argument("--controller", default="open-loop", choices=list(CONTROLLERS), metavar="NAME",
@@ -503,7 +504,9 @@ def main(argv: list[str] | None = None) -> int:
     command = args.command + (f" {args.study_command}" if args.command == "study" else "")
     held: list[str] = []  # AfterRunWarning lines: printed once the command has run, none after a refusal
     try:
-        with warnings.catch_warnings(), one_blas_thread():  # (a study's cases run on one too: the same digits)
+        # A numerical command's linear algebra on one BLAS thread, as a study's cases run theirs: the same digits
+        # (`list` does none, and answers without loading the numerical stack that finding every BLAS loads).
+        with warnings.catch_warnings(), (one_blas_thread() if args.numerical else contextlib.nullcontext()):
             warnings.showwarning = functools.partial(_one_line_warning, held=held)
             return args.func(args)
     except ConfigError as exc:
