@@ -31,12 +31,15 @@ CASES = [
     (["--set", "foo=1"], ["foo", "unknown", "top_drive.inertia"]),
     (["--set", "n_dof=100"], ["n_dof", "unknown"]),  # two-dof has no n_dof
     (["--plant", "multi-dof", "--set", "n_dof=2"], ["n_dof", "2", ">= 3"]),
-    (["--dt", "0.5"], ["dt", "0.5", "expected dt <="]),
-    (["--plant", "multi-dof", "--dt", "0.02"], ["dt", "0.02", "expected dt <= 0.0114"]),
+    (["--dt", "0.5", "--record-interval", "0.5"], ["dt", "0.5", "expected dt <="]),
+    (["--plant", "multi-dof", "--dt", "0.02", "--record-interval", "0.02"], ["dt", "0.02", "expected dt <= 0.0114"]),
     (["--controller", "pid"], ["controller", "pid", "open-loop"]),
     (["--set", "top_drive.kind=steam"], ["top_drive.kind", "steam", "dc-motor"]),
     (["--set", "omega_rpm"], ["omega_rpm", "KEY=VALUE"]),
-    (["--record-interval", "0.0015"], ["record_interval", "0.0015", "multiple of dt"]),
+    (["--record-interval", "0.0015"], ["--record-interval 0.0015 s", "multiple of --dt 0.001 s (the default)"]),
+    # the default record interval named as the default, not as if typed
+    (["--dt", "0.003"], ["--record-interval 0.01 s (the default)", "multiple of --dt 0.003 s"]),
+    (["--dt", "0"], ["--dt 0", "> 0"]),
     (["--controller", "pi", "--set", "controller.kp=-1"], ["controller.kp", "-1", ">= 0"]),
     (["--controller", "soft-speed", "--set", "controller.k=-4"], ["controller.k", "-4", ">= 0"]),
     (["--controller", "pi", "--set", "controller.dt=0"], ["controller.dt", "0", "> 0"]),
@@ -49,9 +52,9 @@ CASES = [
     (["--controller", "pi", "--set", "drive.slew=5"], ["drive.slew", "drive.torque_rate_limit"]),
     (["--duration", "-1"], ["duration", "-1", "> 0"]),
     # A remainder after the last record was simulated and not recorded; under half a step, nothing was run.
-    (["--duration", "12.345"], ["duration", "12.345", "whole multiple of the record interval 0.01 s"]),
-    (["--duration", "0.0004"], ["duration", "0.0004", "whole multiple of the record interval 0.01 s"]),
-    (["--duration", "1.5", "--record-interval", "1"], ["duration", "1.5", "record interval 1 s"]),
+    (["--duration", "12.345"], ["--duration 12.345 s", "whole multiple of --record-interval 0.01 s (the default)"]),
+    (["--duration", "0.0004"], ["--duration 0.0004 s", "whole multiple of --record-interval 0.01 s (the default)"]),
+    (["--duration", "1.5", "--record-interval", "1"], ["--duration 1.5 s", "--record-interval 1 s:"]),
     # The bit turns forward: the metrics (ssi, peak ratio, settling band) are relative to a positive ω_D.
     (["--set", "omega_rpm=-60"], ["omega_rpm", "-60", "> 0"]),
     (["--set", "omega_d=0"], ["omega_d", "0", "> 0"]),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import functools
+import math
 import os
 import sys
 import tempfile
@@ -13,7 +14,7 @@ from pathlib import Path
 
 from controllers import CONTROLLERS
 from plants import PLANTS
-from plants.validation import AfterRunWarning, ConfigError, one_line
+from plants.validation import AfterRunWarning, ConfigError, one_line, whole_multiple
 from workbench.errors import SimulationError
 from workbench.overrides import parse_assignments, settings_file_overrides
 from workbench.sim.scenarios import RECORD_INTERVAL, SCENARIOS, SIMULATION_STEP
@@ -94,6 +95,25 @@ def _overrides(args) -> dict:
     return {**given, **parse_assignments(args.set)}
 
 
+def _steps(args) -> tuple[float, float]:
+    """The simulation step and the record interval [s] of ``--dt`` and ``--record-interval`` (their defaults where
+    left out), checked with ``--duration`` at the edge and named as typed: each > 0, the record interval a whole
+    multiple of the step, the duration of the record interval."""
+    dt = SIMULATION_STEP if args.dt is None else args.dt
+    interval = RECORD_INTERVAL if args.record_interval is None else args.record_interval
+    for name, value in (("--dt", dt), ("--record-interval", interval), ("--duration", args.duration)):
+        if value is not None and not (math.isfinite(value) and value > 0.0):
+            raise ConfigError(f"{name} {value:g}: expected a finite number of seconds > 0")
+    dt_name = f"--dt {dt:g} s" + (" (the default)" if args.dt is None else "")
+    interval_name = f"--record-interval {interval:g} s" + (" (the default)" if args.record_interval is None else "")
+    if not whole_multiple(interval, dt):
+        raise ConfigError(f"{interval_name}: expected a whole multiple of {dt_name} (each record is a step's end)")
+    if args.duration is not None and not whole_multiple(args.duration, interval):
+        raise ConfigError(f"--duration {args.duration:g} s: expected a whole multiple of {interval_name}: the run "
+                          "is recorded to its end, and a remainder would be simulated and not recorded")
+    return dt, interval
+
+
 def _cmd_simulate(args) -> int:
     from workbench.analysis.verdict import verdict
     from workbench.runs import simulate_and_write
@@ -114,10 +134,11 @@ def _cmd_simulate(args) -> int:
         print(f"{name}: verdict {verdict(metrics)} (the whole rig at the default thresholds, docs/metrics.md)")
         print(f"{name}: written to {Path(args.out) / name}/", flush=True)
 
+    dt, interval = _steps(args)
     simulate_and_write(
         _names(args.plant), args.scenario, _overrides(args), Path(args.out),
         plant_files=args.plant_file or [], scenario_file=args.scenario_file, controller=args.controller,
-        dt=args.dt, record_interval=args.record_interval, duration=args.duration, plots=not args.no_plots,
+        dt=dt, record_interval=interval, duration=args.duration, plots=not args.no_plots,
         profiles=_times(args.profiles), on_written=written,
     )
     print(f"results in {args.out}/")
@@ -390,8 +411,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="top-drive controller, one of: " + ", ".join(CONTROLLERS) + " (default open-loop)")
     sim.add_argument("--duration", type=float,
                      help="simulated time [s], a multiple of --record-interval (default: the scenario's)")
-    sim.add_argument("--dt", type=float, default=SIMULATION_STEP, help=f"simulation step [s] (default {SIMULATION_STEP:g})")
-    sim.add_argument("--record-interval", type=float, default=RECORD_INTERVAL,
+    sim.add_argument("--dt", type=float, help=f"simulation step [s] (default {SIMULATION_STEP:g})")
+    sim.add_argument("--record-interval", type=float,
                      help="sampling interval of the written signals [s], a multiple of --dt "
                           f"(default {RECORD_INTERVAL:g})")
     sim.add_argument("--out", required=True, type=output_folder, help="output directory")
