@@ -282,12 +282,29 @@ BAD = [
     ('trials = 12', 'trials = 0', "optimiser.trials = 0: expected an integer >= 1"),
     ('window = 20.0', 'window = 20.0\nset = { dt = 0.0001 }',
      "controller 'soft-speed': controller.dt = 0.0001 s is not a whole multiple of the simulation step dt = 0.001 s"),
+    # a searched sample period: a continuous range, or a grid not on the plant's steps, would fail trials' cases
+    ('f_t = { low = 0.05, high = 1.0, log = true }', 'f_t = { low = 0.05, high = 1.0, log = true }\n'
+     'dt = { low = 0.005, high = 0.05 }', "search.dt: a sample period drawn from a continuous range"),
+    ('f_t = { low = 0.05, high = 1.0, log = true }', 'f_t = { low = 0.05, high = 1.0, log = true }\n'
+     'dt = { low = 0.005, high = 0.05, step = 0.0025 }',
+     "search.dt: step = 0.0025 s is not a whole multiple of the simulation step dt = 0.001 s of plant 'two-dof'"),
+    ('f_t = { low = 0.05, high = 1.0, log = true }', 'f_t = { low = 0.05, high = 1.0, log = true }\n'
+     'dt = { low = 0.0055, high = 0.05, step = 0.005 }', "search.dt: low = 0.0055 s is not a whole multiple"),
     ('wob_kN = { distribution = "uniform", low = 40, high = 70 }',
      'wob = { distribution = "uniform", low = 4e4, high = 7e4 }\n[grid]\nwob_kN = [50]',
      "uncertainty.parameters.wob: sets the scenario's wob, as grid.wob_kN does"),
     ('[constraints]', '[verification]\ngrid = { wob_kN = [40, 60], wob = [5e4] }\n[constraints]',
      "verification.grid.wob: sets the scenario's wob, as verification.grid.wob_kN does"),
 ]
+
+
+def test_a_sample_period_searched_on_the_plants_steps_is_accepted(tmp_path):
+    """A grid of sample periods whose low and step are whole numbers of the plant's 1 ms step loads: each value
+    it can draw is one (the refusals are in BAD)."""
+    text = TUNING.replace('f_t = { low = 0.05, high = 1.0, log = true }',
+                          'f_t = { low = 0.05, high = 1.0, log = true }\ndt = { low = 0.005, high = 0.05, step = 0.005 }')
+    spec = tune.load(_write(tmp_path, text))
+    assert [(r.key, r.low, r.step) for r in spec.search][-1] == ("dt", 0.005, 0.005)
 
 
 def test_a_map_axis_replaces_the_uncertain_key_that_sets_the_same_value(tmp_path):

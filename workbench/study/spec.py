@@ -207,7 +207,8 @@ def check_sample_periods(path: Path, plants, controllers, searched: tuple[str, .
     """Refuse a controller whose sample period, or its drive's (:func:`controllers.sample_periods`, the given or
     default ``dt`` and ``drive_dt``), is not a whole number of a plant's simulation steps (its ``dt``, default
     :data:`~workbench.sim.scenarios.SIMULATION_STEP`): each of its cases on that plant would fail. ``searched``:
-    settings a tuner varies (never among a controller's fixed ones), not checked: each trial's cases check theirs."""
+    settings a tuner varies (never among a controller's fixed ones), not checked here: the tuner checks
+    the values it can draw (:func:`workbench.tune.spec.check_searched_periods`)."""
     for c in controllers:
         try:
             periods = {k: v for k, v in sample_periods(c.name, dict(c.settings)).items() if k not in searched}

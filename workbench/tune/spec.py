@@ -55,11 +55,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from controllers import CONTROLLERS, controller_keys
-from plants.validation import ConfigError, check_keys, read_toml, require_finite, require_integer, require_positive
+from controllers import CONTROLLERS, controller_keys, sample_periods
+from plants.validation import (ConfigError, check_keys, read_toml, require_finite, require_integer, require_positive,
+                               whole_multiple)
 from workbench.analysis.verdict import Thresholds
 from workbench.study.spec import (ControllerEntry, PlantEntry, check_axes, check_sample_periods, parse_durations,
                                   parse_grid, parse_plant, parse_scenario, parse_thresholds)
+from workbench.sim.scenarios import SIMULATION_STEP
 from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
 __all__ = ["Range", "Objective", "Optimiser", "TuneSpec", "load_tuning", "METHODS", "MEASURES", "PROBABILITY",
@@ -245,6 +247,30 @@ def _verification(path: Path, table) -> tuple[tuple, int | None]:
     return parse_grid(path, table.get("grid", {}), "verification.grid"), samples
 
 
+def check_searched_periods(path: Path, plants, controller: str, search) -> None:
+    """Refuse a searched sample period (a key of :func:`controllers.sample_periods`) that some trials could draw
+    as no whole number of a plant's simulation step (its ``dt``, default
+    :data:`~workbench.sim.scenarios.SIMULATION_STEP`), whose cases would then fail: a continuous range (its draws
+    are almost never such a multiple), or a grid (``step``, or 1 s for ``integer``) whose ``low`` or step is not
+    a whole multiple of the plant's step (every value of a grid whose low and step are is one)."""
+    periods = sample_periods(controller, {})
+    for r in search:
+        if r.key not in periods:
+            continue
+        step = 1.0 if r.integer else r.step
+        if step is None:
+            raise ConfigError(f"{path}: search.{r.key}: a sample period drawn from a continuous range is almost never "
+                              "a whole number of simulation steps, and a trial's cases would fail; expected step = "
+                              "a whole multiple of every plant's step (dt)")
+        for p in plants:
+            plant_step = p.dt if p.dt is not None else SIMULATION_STEP
+            for name, value in (("low", r.low), ("integer = true: its step" if r.integer else "step", step)):
+                if not whole_multiple(value, plant_step):
+                    raise ConfigError(f"{path}: search.{r.key}: {name} = {value!r} s is not a whole multiple of the "
+                                      f"simulation step dt = {plant_step!r} s of plant {p.label!r}; expected a "
+                                      "multiple of it (or another dt for that plant)")
+
+
 def load_tuning(path) -> TuneSpec:
     """Read and validate a tuning file (:class:`~plants.validation.ConfigError` naming the file and key)."""
     path = Path(path)
@@ -274,6 +300,7 @@ def load_tuning(path) -> TuneSpec:
         raise ConfigError(f"{path}: design and verify: plant labels must be unique, got {labels}")
     check_sample_periods(path, (*design, *verify), (ControllerEntry(controller, controller, None, tuple(fixed.items())),),
                          tuple(r.key for r in search))
+    check_searched_periods(path, (*design, *verify), controller, search)
     duration, window = parse_durations(path, table, 60.0, 30.0)
     grid = parse_grid(path, table.get("grid", {}))
     uncertainty = parse_uncertainty(path, table["uncertainty"]) if "uncertainty" in table else None
