@@ -78,7 +78,7 @@ NMPC_DEFAULTS = {
     "torque_min": None, "torque_max": None,
     "dt": 0.05, "horizon": 2.0, "drive_dt": 0.01,
     "weight_bit": 1.0, "weight_td": 0.1, "weight_rate": 0.1, "weight_floor": 100.0, "speed_floor": 0.3,
-    "friction_smoothing": 0.1, "torque_limit": DriveLimits.torque_limit,
+    "friction_smoothing": 0.5, "torque_limit": DriveLimits.torque_limit,
     "torque_rate_limit": DriveLimits.torque_rate_limit, "voltage_limit": DriveLimits.voltage_limit,
     "current_time_constant": DriveLimits.current_time_constant, "scheme": "rti", "qp_solver": "daqp",
     "rti_iterations": 20, "rti_tolerance": 1e-6, "rti_globalization": "none", "rti_start": "shifted",

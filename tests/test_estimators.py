@@ -1,4 +1,8 @@
-"""The EKF and a late MWD bit speed: fused at the sample it was taken, as a filter given it on time would have."""
+"""The EKF and a late MWD bit speed: fused at the sample it was taken, as a filter given it on time would have.
+
+The values these tests' docstrings give as measured are, where a test does not set
+``controller.friction_smoothing``, the NMPC's with its friction surrogate 0.1 rad/s wide (its default until
+2026-12-25); every assertion was checked again at the default since then, 0.5 rad/s."""
 
 import numpy as np
 import pytest

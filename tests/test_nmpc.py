@@ -1,4 +1,8 @@
-"""The NMPC (issue 5): its prediction model, closed loops on the 2-DOF, estimator, fallback path."""
+"""The NMPC (issue 5): its prediction model, closed loops on the 2-DOF, estimator, fallback path.
+
+The values these tests' docstrings give as measured are, where a test does not set
+``controller.friction_smoothing``, the NMPC's with its friction surrogate 0.1 rad/s wide (its default until
+2026-12-25); every assertion was checked again at the default since then, 0.5 rad/s."""
 
 from __future__ import annotations
 
@@ -21,12 +25,13 @@ START_UP = 10.0
 
 @lru_cache(maxsize=None)
 def nmpc_run(scenario_name: str, estimator: str, duration: float = 60.0, scheme: str = "converged",
-             max_iter: int | None = None):
+             max_iter: int | None = None, **extra):
     """The NMPC on the 2-DOF predicting with itself; the converged scheme unless ``scheme`` says otherwise (the
-    real-time iteration's own tests are in tests/test_rti.py), at its default iteration limit unless given."""
+    real-time iteration's own tests are in tests/test_rti.py), at its default iteration limit unless given;
+    ``extra``: further ``controller.*`` settings."""
     scenario = get_scenario(scenario_name)
     plant = plants.build_plant("two-dof", scenario.phase)
-    settings = {"estimator": estimator, "scheme": scheme}
+    settings = {"estimator": estimator, "scheme": scheme, **extra}
     if max_iter is not None:
         settings["max_iter"] = max_iter
     controller = build_controller("nmpc", plant, scenario, settings)
@@ -141,8 +146,11 @@ def _failures_around_breakaway(result) -> tuple[int, int]:
 def test_start_up_from_the_stuck_bit_and_steady_operation_have_no_failed_solves(scenario):
     """At 25 iterations a solve, with each solve's last iterate carried to the next sample, only the first
     (cold) solve fails: measured 1 start-up failure in each scenario, where a cold start after every failure
-    failed 10 (phase 1) and 39 (phase 2) solves, all while the bit was still stuck; steady operation has none."""
-    result = nmpc_run(scenario, "true", max_iter=25)
+    failed 10 (phase 1) and 39 (phase 2) solves, all while the bit was still stuck; steady operation has none.
+    With the friction surrogate 0.1 rad/s wide (the default before 2026-12-25), kept here so that a start-up
+    failure is there to be counted apart: at the default 0.5 rad/s even the cold solve converges (measured, 0
+    failures in either scenario)."""
+    result = nmpc_run(scenario, "true", max_iter=25, friction_smoothing=0.1)
     metrics = all_metrics(result)
     startup, steady = _failures_around_breakaway(result)
     assert (metrics["nmpc_failures_startup"], metrics["nmpc_failures"]) == (startup, steady)

@@ -1,6 +1,10 @@
 """The NMPC exported as C (controllers/rti_codegen.py, controllers/nmpc_export.py): the generated iteration
 against the numba kernels, the compiled controller against the Python one in closed loop, the export compiled
-by `make` alone into a library that needs only libc and libm, and bad input in one line."""
+by `make` alone into a library that needs only libc and libm, and bad input in one line.
+
+The values these tests' docstrings give as measured are, where a test does not set
+``controller.friction_smoothing``, the NMPC's with its friction surrogate 0.1 rad/s wide (its default until
+2026-12-25); every assertion was checked again at the default since then, 0.5 rad/s."""
 
 from __future__ import annotations
 
@@ -121,7 +125,9 @@ def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(glob
     within the bound (restored: the plan kept is the last accepted one). Measured: with the held start Python
     restores a rejected step five times at sample 7 (once on two BLAS threads), the VM takes three trials fewer
     there (998 in 10 s against 1001), the C as many; with the shifted start Python rejects none (four on two
-    BLAS threads) and the C takes one trial more at sample 7 (699 against 698)."""
+    BLAS threads) and the C takes one trial more at sample 7 (699 against 698). All with the friction surrogate
+    0.1 rad/s wide (the default before 2026-12-25), kept here: at the default 0.5 rad/s the trust region rejects
+    no step in this run (measured), and the path that restores a rejected plan would go unexercised."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     samples, rejected = [0], []  # the samples the Python iteration stepped; those where it rejected a step
     step, restore = RealTimeIteration.step, RealTimeIteration._restore
@@ -131,7 +137,8 @@ def test_the_compiled_controller_softens_and_judges_steps_as_the_python_one(glob
     scenario = get_scenario("phase2-stick-slip")
     plant = plants.build_plant("multi-dof", scenario.phase)
     scenario = with_reference_speed(plant, scenario)
-    settings = {"model": "two-dof", "scheme": "rti", "rti_globalization": globalization, "rti_start": start}
+    settings = {"model": "two-dof", "scheme": "rti", "rti_globalization": globalization, "rti_start": start,
+                "friction_smoothing": 0.1}
     runs = {}
     for backend in ("python", "casadi", "c"):
         runs[backend] = simulate(plant, scenario, build_nmpc(plant, scenario, dict(settings, backend=backend)),

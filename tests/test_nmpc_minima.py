@@ -1,6 +1,10 @@
 """``studies/nmpc_minima.py``: replayed from the converged scheme's own warm start, the real-time iteration
 reaches IPOPT's minimum where the problem has one (the 2-DOF prediction model on its own plant), so the
-partings the script counts on mismatched plants are the NLP's, not the replay's."""
+partings the script counts on mismatched plants are the NLP's, not the replay's.
+
+The values these tests' docstrings give as measured are, where a test does not set
+``controller.friction_smoothing``, the NMPC's with its friction surrogate 0.1 rad/s wide (its default until
+2026-12-25); every assertion was checked again at the default since then, 0.5 rad/s."""
 
 from __future__ import annotations
 

@@ -2,7 +2,11 @@
 steady state by central differences of converged solves, the estimator linearised there too (the
 true state, or the EKF with its steady gain), closed with the plant and the drive's current loop.
 Checked against the nonlinear closed loop: a 0.1 rad/s reference step after 35 s of smooth drilling
-on the 2-DOF (the same run without the step subtracted)."""
+on the 2-DOF (the same run without the step subtracted).
+
+The values these tests' docstrings give as measured are, where a test does not set
+``controller.friction_smoothing``, the NMPC's with its friction surrogate 0.1 rad/s wide (its default until
+2026-12-25); every assertion was checked again at the default since then, 0.5 rad/s."""
 
 from dataclasses import replace
 

@@ -1,6 +1,10 @@
 """The NMPC's real-time iteration (controllers/rti.py) against independent references: the prediction model's
 own implicit step (a separate Newton solve, controllers/prediction.py), finite differences of that step, and
-the converged multiple-shooting NLP solved by IPOPT to 1e-12."""
+the converged multiple-shooting NLP solved by IPOPT to 1e-12.
+
+The values these tests' docstrings give as measured are, where a test does not set
+``controller.friction_smoothing``, the NMPC's with its friction surrogate 0.1 rad/s wide (its default until
+2026-12-25); every assertion was checked again at the default since then, 0.5 rad/s."""
 
 from __future__ import annotations
 
@@ -24,9 +28,9 @@ SCENARIO = get_scenario("phase2-stick-slip")
 
 
 @lru_cache(maxsize=None)
-def _controller(model: str):
+def _controller(model: str, **extra):
     plant = plants.build_plant("two-dof", SCENARIO.phase)
-    settings = {"model": model, "scheme": "rti"}
+    settings = {"model": model, "scheme": "rti", **extra}
     if model == "rom":
         settings["model_order"] = 16
     return build_controller("nmpc", plant, SCENARIO, settings)
@@ -323,12 +327,13 @@ def test_the_trust_region_reaches_the_nlps_optimum_where_full_steps_cycle():
     """At :data:`CYCLING_STATE` full steps cycle (period 3) to the 20-iteration limit and end 0.55 T_n (first command)
     and 9.3e-3 (objective, relative) from the optimum IPOPT to 1e-12 finds started from their plan (asserted over 0.3
     and 5e-3). In the same 20 iterations the trust region, every step decreasing the objective, ends 0.057 T_n and
-    1.3e-4 from the optimum IPOPT finds from its plan (bounds 0.1 and 3e-4)."""
+    1.3e-4 from the optimum IPOPT finds from its plan (bounds 0.1 and 3e-4). The state was found with the friction
+    surrogate 0.1 rad/s wide (the default before 2026-12-25), which this test keeps: at the default 0.5 rad/s full
+    steps converge there in 5 iterations (measured), the smoother NLP having no cycle to break."""
     x, u = np.array(CYCLING_STATE[0]), CYCLING_STATE[1]
     r = SCENARIO.omega_d
-    full = _controller("two-dof")
-    trust = build_controller("nmpc", plants.build_plant("two-dof", SCENARIO.phase), SCENARIO,
-                             {"model": "two-dof", "scheme": "rti", "rti_globalization": "trust-region"})
+    full = _controller("two-dof", friction_smoothing=0.1)
+    trust = _controller("two-dof", friction_smoothing=0.1, rti_globalization="trust-region")
     full._build_nlp()
     precise = ca.nlpsol("precise", "ipopt", full._nlp, {
         **SOLVERS["ipopt"][1], "expand": True, "ipopt.tol": 1e-12, "ipopt.acceptable_tol": 1e-12,
