@@ -65,7 +65,7 @@ from workbench.sim.scenarios import SIMULATION_STEP
 from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
 __all__ = ["Range", "Objective", "Optimiser", "TuneSpec", "load_tuning", "METHODS", "MEASURES", "PROBABILITY",
-           "MARGINS", "RUN_METRICS", "with_trials"]
+           "MARGINS", "RUN_METRICS", "with_trials", "check_searched_periods"]
 
 #: The optimisers (optuna samplers); tpe takes constraints and several objectives natively, cmaes one objective
 #: (constraints as a penalty), random is the baseline.
