@@ -98,6 +98,46 @@ def test_condensed_outputs_are_exact_at_the_rollout_and_their_derivative_is_the_
             np.testing.assert_allclose(Y[i][:, j], column, rtol=1e-5, atol=1e-5 * np.max(np.abs(column)))
 
 
+def _whole_qp_by_qpoases(rti):
+    """The iteration's QP in ``rti``'s arrays, every row in it, solved by qpOASES (another active-set solver)."""
+    n, rows = rti.At.shape
+    qp = ca.conic("reference", "qpoases", {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(rows, n)},
+                  {"printLevel": "none", "sparse": False})
+    sol = qp(h=rti.H, g=rti.g, a=rti.At.T, lba=rti.lba, uba=rti.uba, lbx=rti.lbx, ubx=rti.ubx)
+    return np.asarray(sol["x"]).ravel(), np.asarray(sol["lam_a"]).ravel()
+
+
+@pytest.mark.parametrize("case", ["no row binds", "torque limit binds"])
+def test_the_qp_solved_bounds_first_is_the_whole_qps_solution(case):
+    """daqp solves the QP with the moves' bounds alone first and the whole QP only where a row is violated
+    (controllers.rti.BOUNDS_FIRST): at 60 % of ω_D from steady state no row binds and the whole QP is not
+    solved; starting at 97 % of the torque limit towards three times ω_D the torque rows bind (32 measured) and
+    it is. Either way the moves and the rows' multipliers are qpOASES's on the whole QP: measured within 8.9e-15
+    and 3.9e-15 of the largest move, bound 1e-10 (qpOASES's own precision); multipliers within 1e-8 relative."""
+    nmpc = _controller("two-dof")
+    m, rti = nmpc.model, nmpc.rti
+    assert rti.bounds_first
+    n = rti.n
+    if case == "no row binds":
+        x, u_last = m.steady_state(0.6 * SCENARIO.omega_d)
+        r = SCENARIO.omega_d
+    else:
+        x, u_last = m.steady_state(SCENARIO.omega_d)[0], 0.97 * rti.limits[1]
+        r = 3.0 * SCENARIO.omega_d
+    rti._prepare_data(rti.free_parts(x, 0.0), r, u_last, np.full(n, u_last))
+    rti.evaluate()  # (a call counted, so that the whole QP's count below has a start)
+    before = rti.buffer.stats()["n_call_solver"]
+    rti.lam_a[:] = 1.0  # (stale multipliers: the bounds' pass must set the rows' to zero)
+    ok, _ = rti._solve_qp()
+    whole_solves = rti.buffer.stats()["n_call_solver"] - before
+    z, lam_a = _whole_qp_by_qpoases(rti)
+    assert ok
+    assert whole_solves == (0 if case == "no row binds" else 1)
+    assert (np.count_nonzero(lam_a) == 0) == (case == "no row binds")
+    np.testing.assert_allclose(rti.z, z, rtol=0, atol=1e-10 * np.max(np.abs(z)))
+    np.testing.assert_allclose(rti.lam_a, lam_a, rtol=1e-8, atol=1e-8 * max(1.0, np.max(np.abs(lam_a))))
+
+
 @pytest.mark.parametrize("model", ["two-dof", "rom"])
 def test_rti_fixed_point_is_the_converged_nlp_solution(model):
     """Iterated at one state without shifting, the RTI converges to the multiple-shooting NLP's solution solved
