@@ -244,14 +244,18 @@ def _rollout(q, u_map, f_map, beta, U, ts, tc, gamma, eps, phi, fr, slope):
 
 
 @njit(cache=True, fastmath=False)
-def _condense(q, y_free, u_maps, f_maps, phi, fr, slope, y0, Y):
-    """Outputs y_i = y0[i] + Y[i]·U (i = ω_bit, ω_td, voltage) with the friction linearised at the rollout
-    (φ̄, T̃_f(φ̄), s) (in place). ``q`` and ``y_free`` the free parts of φ and of the outputs (x̂, T̃_f,0, d)."""
+def _condense(q, y_free, moves_u, moves_out, f_maps, f_out, phi, fr, slope, tn, u_last, G, base):
+    """The outputs ω_bit, ω_td and voltage at the N nodes, stacked (3N), as y = base + G·z in the moves
+    z_k = (T*_k − T*_k−1)/T_n, with the friction linearised at the rollout (φ̄, T̃_f(φ̄), s) (in place). ``q`` and
+    ``y_free`` (3N) the free parts of φ and of the outputs (x̂, T̃_f,0, d); ``moves_u`` the maps from U (4, N, N)
+    times L₁, the lower-triangular ones (U = u_last + T_n·L₁·z), and ``moves_out`` those of the outputs stacked
+    (3N × N); ``f_maps`` (4, N, N) the maps from F and ``f_out`` the outputs' stacked (3N × N)."""
     n = q.shape[0]
     a = fr - slope * phi  # F ≈ a + s∘φ
-    L, Pu = f_maps[0], u_maps[0]
-    # φ = w0 + W·U: (I − L·diag(s))·[w0 W] = [q + L·a, Pu], forward substitution (lower triangular)
-    w0, W = np.zeros(n), np.zeros((n, n))
+    L = f_maps[0]
+    # φ = w0 + V·U (V := the sensitivity W times L₁, U = u_last + T_n·L₁·z): (I − L·diag(s))·[w0 V] = [q + L·a,
+    # Pu·L₁], forward substitution (lower triangular: φ_k depends on z_0..z_k only)
+    w0, V = np.zeros(n), np.zeros((n, n))
     for k in range(n):
         diag = 1.0 - L[k, k] * slope[k]
         acc = q[k]
@@ -260,58 +264,60 @@ def _condense(q, y_free, u_maps, f_maps, phi, fr, slope, y0, Y):
         for j in range(k):
             acc += L[k, j] * slope[j] * w0[j]
         w0[k] = acc / diag
-        for c in range(k + 1):  # φ_k depends on T*_0..T*_k only
-            acc = Pu[k, c]
-            for j in range(c, k):
-                acc += L[k, j] * slope[j] * W[j, c]
-            W[k, c] = acc / diag
-    fw0 = a + slope * w0
-    sW = W * slope.reshape(n, 1)
-    for i in range(3):
-        y0[i] = y_free[i] + f_maps[i + 1] @ fw0
-        Y[i] = u_maps[i + 1] + f_maps[i + 1] @ sW
+        row = V[k]
+        for c in range(k + 1):
+            row[c] = moves_u[0, k, c]
+        for j in range(k):
+            coupling = L[k, j] * slope[j]
+            for c in range(j + 1):
+                row[c] += coupling * V[j, c]
+        for c in range(k + 1):
+            row[c] /= diag
+    sV = V * slope.reshape(n, 1)
+    G[:, :] = (moves_out + f_out @ sV) * tn
+    base[:] = y_free + f_out @ (a + slope * w0) + (u_last / tn) * G[:, 0]
 
 
 @njit(cache=True, fastmath=False)
-def _qp_data(y0, Y, guess, r, u_last, tn, weights, limits, has_voltage, H, g, At, lba, uba):
-    """The parts of the QP in z_k = (T*_k − T*_k−1)/T_n that change from one iteration to the next (in place):
-    ``H`` (N × N), ``g``, the voltage columns of ``At`` (N × rows: A transposed, i.e. A column-major) and the
-    row bounds. Rows: T*_k within the torque limits (their coefficients, and the bounds on z, are constant:
-    :class:`RealTimeIteration` sets them once), then (dc-motor) |V_k| within the voltage limit. The soft speed
-    floor's penalty w_floor·max(0, r_f − ω_b)² acts at the nodes where the bit speed along ``guess`` is below
-    the floor r_f."""
-    n = y0.shape[1]
+def _qp_data(G, base, guess, r, u_last, tn, weights, limits, has_voltage, H, g, At, lba, uba):
+    """The parts of the QP in z that change from one iteration to the next (in place), from the outputs
+    y = base + G·z (:func:`_condense`): ``H`` (N × N), ``g``, the voltage columns of ``At`` (N × rows: A
+    transposed, i.e. A column-major) and the row bounds. Rows: T*_k within the torque limits (their
+    coefficients, and the bounds on z, are constant: :class:`RealTimeIteration` sets them once), then
+    (dc-motor) |V_k| within the voltage limit. The soft speed floor's penalty w_floor·max(0, r_f − ω_b)² acts at
+    the nodes where the bit speed along ``guess`` is below the floor r_f. The cost is the sum of squares of
+    S·z + e (tracking of ω_bit and ω_td, the floor), so H = 2·(SᵀS + w_rate·I) and g = 2·Sᵀe."""
+    n = G.shape[1]
     wb, wt, wr, wf, floor = weights[0], weights[1], weights[2], weights[3], weights[4]
     t_min, t_max, vmax = limits[0], limits[1], limits[3]
     scale = max(abs(r), 1.0)
-    # y = y0' + T_n·(Y·C)·z with C the lower-triangular ones (U = u_last + T_n·C·z)
-    G = np.zeros((3, n, n))
-    base = np.zeros((3, n))
-    for i in range(3):
-        for k in range(n):
-            acc = 0.0
-            for j in range(n - 1, -1, -1):
-                acc += Y[i, k, j]
-                G[i, k, j] = acc * tn
-            base[i, k] = y0[i, k] + u_last * acc
-    bit_guess = y0[0] + Y[0] @ guess
-    active = np.zeros(n)
+    zg = np.empty(n)  # the moves of guess
+    previous = u_last
     for k in range(n):
-        if bit_guess[k] < floor * r:
-            active[k] = 1.0
-    gb, gt = G[0] / scale, G[1] / scale
-    eb, et, ef = (base[0] - r) / scale, (base[1] - r) / scale, (base[0] - floor * r) / scale
-    gba = gb * active.reshape(n, 1)
-    H[:, :] = 2.0 * (wb * (gb.T @ gb) + wt * (gt.T @ gt) + wf * (gba.T @ gba))
-    g[:] = 2.0 * (wb * (gb.T @ eb) + wt * (gt.T @ et) + wf * (gba.T @ ef))
+        zg[k] = (guess[k] - previous) / tn
+        previous = guess[k]
+    bit_guess = base[:n] + G[:n] @ zg
+    S, e = np.empty((3 * n, n)), np.empty(3 * n)
+    sb, st, sf = math.sqrt(wb) / scale, math.sqrt(wt) / scale, math.sqrt(wf) / scale
+    for k in range(n):
+        on = 1.0 if bit_guess[k] < floor * r else 0.0
+        for j in range(n):
+            S[k, j] = sb * G[k, j]
+            S[n + k, j] = st * G[n + k, j]
+            S[2 * n + k, j] = on * sf * G[k, j]
+        e[k] = sb * (base[k] - r)
+        e[n + k] = st * (base[n + k] - r)
+        e[2 * n + k] = on * sf * (base[k] - floor * r)
+    H[:, :] = 2.0 * (S.T @ S)
+    g[:] = 2.0 * (S.T @ e)
     for k in range(n):
         H[k, k] += 2.0 * wr
         lba[k], uba[k] = (t_min - u_last) / tn, (t_max - u_last) / tn
     if has_voltage:
         for k in range(n):
             for j in range(n):
-                At[j, n + k] = G[2, k, j] / vmax
-            lba[n + k], uba[n + k] = (-vmax - base[2, k]) / vmax, (vmax - base[2, k]) / vmax
+                At[j, n + k] = G[2 * n + k, j] / vmax
+            lba[n + k], uba[n + k] = (-vmax - base[2 * n + k]) / vmax, (vmax - base[2 * n + k]) / vmax
 
 
 @njit(cache=True, fastmath=False)
@@ -431,6 +437,11 @@ class RealTimeIteration:
         self.trust_region = s["rti_globalization"] == "trust-region"
         self.held_start = s["rti_start"] == "held"
         self.c = Condensed.of(model, n)
+        #: The maps from U times L₁ (U = u_last + T_n·L₁·z, L₁ the lower-triangular ones): from the moves z/T_n;
+        #: ``moves_out`` the outputs' (rows 1–3) stacked, 3N × N, and ``f_out`` their maps from F (:func:`_condense`).
+        self.moves_u = np.ascontiguousarray(self.c.u @ np.tril(np.ones((n, n))))
+        self.moves_out = np.ascontiguousarray(self.moves_u[1:].reshape(3 * n, n))
+        self.f_out = np.ascontiguousarray(self.c.f[1:].reshape(3 * n, n))
         self.weights = np.array([s["weight_bit"], s["weight_td"], s["weight_rate"], s["weight_floor"],
                                  s["speed_floor"]])
         self.limits = np.array([s["torque_min"], s["torque_max"], s["torque_rate_limit"] * s["dt"],
@@ -515,9 +526,10 @@ class RealTimeIteration:
         n = self.n
         q, y_free = free
         phi, fr, slope, unconverged = self.trajectory(q, guess) if path is None else path
-        y0, Y = np.zeros((3, n)), np.zeros((3, n, n))
-        _condense(q, y_free, self.c.u, self.c.f, phi, fr, slope, y0, Y)
-        _qp_data(y0, Y, guess, r, u_last, self.tn, self.weights, self.limits, self.c.has_voltage,
+        G, base = np.empty((3 * n, n)), np.empty(3 * n)
+        _condense(q, y_free.reshape(-1), self.moves_u, self.moves_out, self.c.f, self.f_out, phi, fr, slope, self.tn,
+                  u_last, G, base)
+        _qp_data(G, base, guess, r, u_last, self.tn, self.weights, self.limits, self.c.has_voltage,
                  self.H, self.g, self.At, self.lba, self.uba)
         return unconverged
 

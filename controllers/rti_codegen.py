@@ -99,8 +99,9 @@ def _rollout(rti: RealTimeIteration, q, U):
 
 def _triangular(rti: RealTimeIteration, q, a, s):
     """(w0, W) with φ = w0 + W·U: (I − L·diag(s))·[w0 W] = [q + L·a, Pu] by forward substitution, a row at a
-    time (MX), as :func:`controllers.rti._condense` solves it. W is lower triangular in its structure too (φ_k
-    depends on T*_0..T*_k), so the products that use it skip its upper part."""
+    time (MX), as :func:`controllers.rti._condense` solves it (there for W times the lower-triangular ones, the
+    sensitivity to the moves). W is lower triangular in its structure too (φ_k depends on T*_0..T*_k), so the
+    products that use it skip its upper part."""
     c, n = rti.c, rti.n
     L, Pu = c.f[0], c.u[0]
     rhs = q + ca.mtimes(_sparse(L), a)
@@ -135,7 +136,7 @@ def iteration_function(rti: RealTimeIteration, name: str = "rti_iteration") -> c
     free = _free_parts(rti, x_hat, d)
     q = free[0]
     phi, fr, slope, unconverged = _rollout(rti, q, guess)
-    # condensing (controllers.rti._condense)
+    # condensing (controllers.rti._condense, here in U; there in the moves)
     a = fr - slope * phi
     w0, W = _triangular(rti, q, a, slope)
     fw0 = a + slope * w0

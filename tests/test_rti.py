@@ -73,29 +73,40 @@ def test_rollout_is_the_prediction_models_implicit_step(model, start):
 
 @pytest.mark.parametrize("model", ["two-dof", "rom"])
 def test_condensed_outputs_are_exact_at_the_rollout_and_their_derivative_is_the_steps(model):
-    """At the linearisation point the condensed outputs equal the stepped ones (measured within 1e-14 of their
-    largest value; bound 1e-12); their columns W_y equal central differences of the stepped outputs in each
-    command (measured within 1.5e-6 relative, the differences' own truncation error; bound 1e-5)."""
+    """At the linearisation point the condensed outputs y = base + G·z (z the moves from the last command)
+    equal the stepped ones (measured within 5.6e-15 of their largest value, 2026-12-25; bound 1e-12); their
+    derivatives in each command, (G[:, j] − G[:, j+1])/T_n, equal central differences of the stepped outputs in
+    that command, step 1e-4·T_s (measured within 8.5e-8 relative on the ROM and 2.4e-9 on the 2-DOF, the
+    differences' own error; bound 1e-6)."""
     nmpc = _controller(model)
     m, rti = nmpc.model, nmpc.rti
     n = rti.n
     x = m.steady_state(0.5 * SCENARIO.omega_d)[0]
     U = _commands(m, n, 2)
+    u_last = 0.9 * U[0]
     q, y_free = rti.free_parts(x, 0.0)
     phi, fr, slope, _ = rti.trajectory(q, U)
-    y0, Y = np.zeros((3, n)), np.zeros((3, n, n))
-    _condense(q, y_free, rti.c.u, rti.c.f, phi, fr, slope, y0, Y)
+    G, base = np.zeros((3 * n, n)), np.zeros(3 * n)
+    _condense(q, y_free.reshape(-1), rti.moves_u, rti.moves_out, rti.c.f, rti.f_out, phi, fr, slope, rti.tn,
+              u_last, G, base)
+    z = np.diff(np.concatenate([[u_last], U])) / rti.tn
+    y = base + G @ z
     stepped = _stepped_outputs(m, x, U)
-    for i, ref in enumerate(stepped[:2] + (stepped[2],) if m.voltage is not None else stepped[:2]):
-        np.testing.assert_allclose(y0[i] + Y[i] @ U, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
-    h = 1e-3 * m.t_static
+    outputs = 3 if m.voltage is not None else 2
+    for i in range(outputs):
+        ref = stepped[i]
+        np.testing.assert_allclose(y[i * n:(i + 1) * n], ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+    h = 1e-4 * m.t_static
+    by_command = (G - np.hstack([G[:, 1:], np.zeros((3 * n, 1))])) / rti.tn  # ∂y/∂T*_j: z_j less z_j+1
     for j in (0, n // 2, n - 1):
         up, down = U.copy(), U.copy()
         up[j] += h
         down[j] -= h
         columns = [(a - b) / (2 * h) for a, b in zip(_stepped_outputs(m, x, up), _stepped_outputs(m, x, down))]
-        for i, column in enumerate(columns[:3] if m.voltage is not None else columns[:2]):
-            np.testing.assert_allclose(Y[i][:, j], column, rtol=1e-5, atol=1e-5 * np.max(np.abs(column)))
+        for i in range(outputs):
+            column = columns[i]
+            np.testing.assert_allclose(by_command[i * n:(i + 1) * n, j], column, rtol=1e-6,
+                                       atol=1e-6 * np.max(np.abs(column)))
 
 
 def _whole_qp_by_qpoases(rti):
