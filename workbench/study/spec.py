@@ -70,6 +70,12 @@ class PlantEntry:
     overrides: tuple  # ((key, value), ...)
     dt: float | None = None
 
+    @property
+    def step(self) -> float:
+        """Its simulation step [s]: ``dt``, or the simulator's default
+        :data:`~workbench.sim.scenarios.SIMULATION_STEP`."""
+        return self.dt if self.dt is not None else SIMULATION_STEP
+
 
 @dataclass(frozen=True)
 class ControllerEntry:
@@ -215,11 +221,10 @@ def check_sample_periods(path: Path, plants, controllers, searched: tuple[str, .
         except ConfigError as exc:
             raise ConfigError(f"{path}: {exc}") from None
         for p in plants:
-            step = p.dt if p.dt is not None else SIMULATION_STEP
             for key, period in periods.items():
-                if not whole_multiple(period, step):
+                if not whole_multiple(period, p.step):
                     raise ConfigError(f"{path}: controller {c.label!r}: controller.{key} = {period!r} s is not a "
-                                      f"whole multiple of the simulation step dt = {step!r} s of plant {p.label!r}; "
+                                      f"whole multiple of the simulation step dt = {p.step!r} s of plant {p.label!r}; "
                                       "expected a multiple of it (or another dt for that plant)")
 
 

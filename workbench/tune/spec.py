@@ -61,7 +61,6 @@ from plants.validation import (ConfigError, check_keys, read_toml, require_finit
 from workbench.analysis.verdict import Thresholds
 from workbench.study.spec import (ControllerEntry, PlantEntry, check_axes, check_sample_periods, parse_durations,
                                   parse_grid, parse_plant, parse_scenario, parse_thresholds)
-from workbench.sim.scenarios import SIMULATION_STEP
 from workbench.study.uncertainty import Uncertainty, parse_uncertainty
 
 __all__ = ["Range", "Objective", "Optimiser", "TuneSpec", "load_tuning", "METHODS", "MEASURES", "PROBABILITY",
@@ -263,11 +262,10 @@ def check_searched_periods(path: Path, plants, controller: str, search) -> None:
                               "a whole number of simulation steps, and a trial's cases would fail; expected step = "
                               "a whole multiple of every plant's step (dt)")
         for p in plants:
-            plant_step = p.dt if p.dt is not None else SIMULATION_STEP
             for name, value in (("low", r.low), ("integer = true: its step" if r.integer else "step", step)):
-                if not whole_multiple(value, plant_step):
+                if not whole_multiple(value, p.step):
                     raise ConfigError(f"{path}: search.{r.key}: {name} = {value!r} s is not a whole multiple of the "
-                                      f"simulation step dt = {plant_step!r} s of plant {p.label!r}; expected a "
+                                      f"simulation step dt = {p.step!r} s of plant {p.label!r}; expected a "
                                       "multiple of it (or another dt for that plant)")
 
 
