@@ -441,9 +441,10 @@ _FAILED_QP_RETURN = re.compile(r"if \(!d_qp\.success\) \{\s*return -1;\s*\}")
 
 
 def _keep_going_on_failed_qps(source: Path, expected: int) -> None:
-    """Remove from the generated ``source`` the early return after each of its ``expected`` QP solves
-    (:data:`_FAILED_QP_RETURN`), so that the compiled iteration, as the virtual machine does, goes on to its own
-    test of the QP's solution (``ok``) and, where the hard QP failed, to the QP with the voltage limit softened.
+    """Remove from the generated ``source`` the early return after each of its ``expected`` QP solves (the QP
+    with the moves' bounds alone, the whole QP and, dc-motor, the one with the voltage limit softened;
+    :data:`_FAILED_QP_RETURN`), so that the compiled iteration, as the virtual machine does, goes on to its own
+    tests of the QP's solution (``ok``) and, where the hard QP failed, to the QP with the voltage limit softened.
     Raises RuntimeError if the generated code does not hold that check ``expected`` times (another CasADi)."""
     marker = "/* a failed QP: judged by the iteration's own test (ok) */"
     text, found = _FAILED_QP_RETURN.subn(marker, source.read_text())
@@ -469,7 +470,7 @@ def export_nmpc(nmpc, out, reference: float = 1.0) -> dict:
     for mwd, name in ((False, "nmpc_ekf"), (True, "nmpc_ekf_mwd")):
         generator.add(ekf_function(nmpc.rti, _ekf_of(nmpc), mwd, name))
     generator.generate(f"{out}{os.sep}")
-    _keep_going_on_failed_qps(out / "nmpc_generated.c", 2 if nmpc.rti.soft is not None else 1)
+    _keep_going_on_failed_qps(out / "nmpc_generated.c", 3 if nmpc.rti.soft is not None else 2)
     header, body = _driver(nmpc)
     (out / "nmpc.h").write_text(header)
     (out / "nmpc.c").write_text(body)

@@ -4,7 +4,8 @@
 horizon, weights and limits fixed as constants), the computation of one iteration of
 :meth:`~controllers.rti.RealTimeIteration.step` — the free response at x̂, the nonlinear rollout along the
 guess, the condensing, the QP's data and the QP itself (the ``daqp`` conic plug-in, which CasADi generates
-as C that calls DAQP's library) — with the same formulas in the same order as the numba kernels of
+as C that calls DAQP's library; with its moves' bounds alone first, the whole QP in a branch that runs only
+where that solution violates a row) — with the same formulas in the same order as the numba kernels of
 :mod:`controllers.rti`:
 
     rti_iteration(x_hat[nx], r, u_last, d, guess[N], z0[N], lam_x0[N], lam_a0[rows], radius)
@@ -98,12 +99,12 @@ def _rollout(rti: RealTimeIteration, q, U):
 
 
 def _triangular(rti: RealTimeIteration, q, a, s):
-    """(w0, W) with φ = w0 + W·U: (I − L·diag(s))·[w0 W] = [q + L·a, Pu] by forward substitution, a row at a
-    time (MX), as :func:`controllers.rti._condense` solves it (there for W times the lower-triangular ones, the
-    sensitivity to the moves). W is lower triangular in its structure too (φ_k depends on T*_0..T*_k), so the
-    products that use it skip its upper part."""
+    """(w0, V) with φ = w0 + V·U' (V the sensitivity to U times the lower-triangular ones L₁, U = u_last +
+    T_n·L₁·z): (I − L·diag(s))·[w0 V] = [q + L·a, Pu·L₁] by forward substitution, a row at a time (MX), as
+    :func:`controllers.rti._condense` solves it. V is lower triangular in its structure too (φ_k depends on
+    z_0..z_k), so the products that use it skip its upper part."""
     c, n = rti.c, rti.n
-    L, Pu = c.f[0], c.u[0]
+    L, Pu = c.f[0], rti.moves_u[0]
     rhs = q + ca.mtimes(_sparse(L), a)
     w0, rows = [], []
     for k in range(n):
@@ -136,53 +137,65 @@ def iteration_function(rti: RealTimeIteration, name: str = "rti_iteration") -> c
     free = _free_parts(rti, x_hat, d)
     q = free[0]
     phi, fr, slope, unconverged = _rollout(rti, q, guess)
-    # condensing (controllers.rti._condense, here in U; there in the moves)
+    # condensing (controllers.rti._condense): the outputs stacked, y = base + G·z
     a = fr - slope * phi
-    w0, W = _triangular(rti, q, a, slope)
-    fw0 = a + slope * w0
-    sW = W * ca.repmat(slope, 1, n)
-    y0 = [free[i + 1] + ca.mtimes(_sparse(c.f[i + 1]), fw0) for i in range(3)]
-    Y = [_sparse(c.u[i + 1]) + ca.mtimes(_sparse(c.f[i + 1]), sW) for i in range(3)]
+    w0, V = _triangular(rti, q, a, slope)
+    sV = V * ca.repmat(slope, 1, n)
+    f_out = _sparse(rti.f_out)
+    G = (_sparse(rti.moves_out) + ca.mtimes(f_out, sV)) * tn
+    base = ca.vertcat(*free[1:]) + ca.mtimes(f_out, a + slope * w0) + (u_last / tn) * G[:, 0]
     # the QP's data (controllers.rti._qp_data)
     wb, wt, wr, wf, floor = (float(v) for v in rti.weights)
     t_min, t_max, _, vmax = (float(v) for v in rti.limits)
     scale = ca.fmax(ca.fabs(r), 1.0)
-    ones = _sparse(np.tril(np.ones((n, n))))  # G[k, j] = T_n·Σ_{l >= j} Y[k, l] (lower triangular, as Y)
-    G = [tn * ca.mtimes(Y[i], ones) for i in range(3)]
-    base = [y0[i] + u_last * ca.sum2(Y[i]) for i in range(3)]
-    bit_guess = y0[0] + ca.mtimes(Y[0], guess)
+    zg = (guess - ca.vertcat(u_last, guess[:-1])) / tn  # the moves of guess
+    bit_guess = base[:n] + ca.mtimes(G[:n, :], zg)
     active = ca.if_else(bit_guess < floor * r, 1.0, 0.0)
-    gb, gt = G[0] / scale, G[1] / scale
-    eb, et, ef = (base[0] - r) / scale, (base[1] - r) / scale, (base[0] - floor * r) / scale
-    gba = gb * ca.repmat(active, 1, n)
-    H = 2.0 * (wb * ca.mtimes(gb.T, gb) + wt * ca.mtimes(gt.T, gt) + wf * ca.mtimes(gba.T, gba)) + 2.0 * wr * ca.DM.eye(n)
-    H = ca.densify(H)
-    g = 2.0 * (wb * ca.mtimes(gb.T, eb) + wt * ca.mtimes(gt.T, et) + wf * ca.mtimes(gba.T, ef))
+    sb, st, sf = np.sqrt(wb) / scale, np.sqrt(wt) / scale, np.sqrt(wf) / scale
+    S = ca.vertcat(sb * G[:n, :], st * G[n:2 * n, :], ca.repmat(active * sf, 1, n) * G[:n, :])
+    e = ca.vertcat(sb * (base[:n] - r), st * (base[n:2 * n] - r), active * sf * (base[:n] - floor * r))
+    H = ca.densify(2.0 * ca.mtimes(S.T, S) + 2.0 * wr * ca.DM.eye(n))
+    g = 2.0 * ca.mtimes(S.T, e)
     A = ca.DM(np.tril(np.ones((n, n))))
     lba, uba = ca.repmat((t_min - u_last) / tn, n, 1), ca.repmat((t_max - u_last) / tn, n, 1)
     lba = ca.fmax(lba, (guess - radius - u_last) / tn)  # the trust region (RealTimeIteration._iteration)
     uba = ca.fmax(ca.fmin(uba, (guess + radius - u_last) / tn), lba)
     if c.has_voltage:
-        A = ca.vertcat(A, G[2] / vmax)
-        lba = ca.vertcat(lba, (-vmax - base[2]) / vmax)
-        uba = ca.vertcat(uba, (vmax - base[2]) / vmax)
+        A = ca.vertcat(A, G[2 * n:, :] / vmax)
+        lba = ca.vertcat(lba, (-vmax - base[2 * n:]) / vmax)
+        uba = ca.vertcat(uba, (vmax - base[2 * n:]) / vmax)
     A = ca.densify(ca.MX(A))
     rate = float(rti.limits[2]) / tn
     lbx, ubx = ca.DM.ones(n) * -rate, ca.DM.ones(n) * rate
     plugin, options = QP_SOLVERS[rti.qp_plugin]
+    # the moves' bounds alone first, the whole QP only where that solution violates a row (RealTimeIteration._solve_qp)
+    bounds_qp = ca.conic("rti_bounds_qp", plugin, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity(0, n)},
+                         dict(options))
+    first = bounds_qp(h=H, g=g, lbx=lbx, ubx=ubx, x0=z0, lam_x0=lam_x0)
+    Az = ca.mtimes(A, first["x"])
+    # (no solver status in the generated code: the bounds QP's solution judged as _solved judges, its rows exactly)
+    in_bounds = ca.mmax(ca.vertcat(lbx - first["x"], first["x"] - ubx)) <= 1e-5
+    rows_hold = ca.logic_and(ca.logic_and(ca.mmin(Az - lba) >= 0.0, ca.mmax(Az - uba) <= 0.0),
+                             ca.logic_and(in_bounds, ca.fabs(ca.sum1(first["x"])) < ca.inf))
+    data = [H, g, A, lba, uba, z0, lam_x0, lam_a0]
+    symbols = [ca.MX.sym(f"b{i}", v.sparsity()) for i, v in enumerate(data + [first["x"], first["lam_x"]])]
+    taken = ca.Function("rti_bounds_taken", symbols, [symbols[-2], symbols[-1], ca.MX(ca.DM.zeros(rows, 1)),
+                                                       ca.MX(1.0)])
     qp = ca.conic("rti_qp", plugin, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(rows, n)}, dict(options))
-    sol = qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx, x0=z0, lam_x0=lam_x0, lam_a0=lam_a0)
-    z, lam_x, lam_a = sol["x"], sol["lam_x"], sol["lam_a"]
-    ok = _solved(A, z, lba, uba, lbx, ubx)
+    H_, g_, A_, lba_, uba_, z0_, lam_x0_, lam_a0_ = symbols[:8]
+    sol = qp(h=H_, g=g_, a=A_, lba=lba_, uba=uba_, lbx=lbx, ubx=ubx, x0=z0_, lam_x0=lam_x0_, lam_a0=lam_a0_)
+    whole = ca.Function("rti_whole", symbols, [sol["x"], sol["lam_x"], sol["lam_a"],
+                                               _solved(A_, sol["x"], lba_, uba_, lbx, ubx)])
+    z, lam_x, lam_a, ok = ca.Function.if_else("rti_rows", taken, whole)(rows_hold, *data, first["x"],
+                                                                        first["lam_x"])
     if c.has_voltage:  # the softened QP where the hard one failed (controllers.rti.SoftVoltageQp)
-        data = [H, g, A, lba, uba, z0, lam_x0, lam_a0]
         symbols = [ca.MX.sym(f"a{i}", v.sparsity()) for i, v in enumerate(data + [z, lam_x, lam_a])]
         keep = ca.Function("rti_hard", symbols, symbols[-3:] + [ca.MX(1.0)])
         soft = ca.Function("rti_soft", symbols, _soft_qp(rti, *symbols[:8], lbx, ubx))
         z, lam_x, lam_a, ok = ca.Function.if_else("rti_voltage", keep, soft)(ok, *data, z, lam_x, lam_a)
     plan = u_last + tn * ca.cumsum(z)
     change = ca.mmax(ca.fabs(plan - guess))
-    zg = (guess - ca.vertcat(u_last, guess[:-1])) / tn  # RealTimeIteration._predicted_decrease
+    # RealTimeIteration._predicted_decrease, zg the moves of guess (above)
     predicted = (0.5 * ca.bilin(H, zg, zg) + ca.dot(g, zg)) - (0.5 * ca.bilin(H, z, z) + ca.dot(g, z))
     return ca.Function(name, [x_hat, r, u_last, d, guess, z0, lam_x0, lam_a0, radius],
                        [z, lam_x, lam_a, plan, change, ok, unconverged, predicted],
