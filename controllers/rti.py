@@ -438,7 +438,7 @@ class RealTimeIteration:
         self.held_start = s["rti_start"] == "held"
         self.c = Condensed.of(model, n)
         #: The maps from U times L₁ (U = u_last + T_n·L₁·z, L₁ the lower-triangular ones): from the moves z/T_n;
-        #: ``moves_out`` the outputs' (rows 1–3) stacked, 3N × N, and ``f_out`` their maps from F (:func:`_condense`).
+        #: ``moves_out`` the outputs' (rows 1–3) stacked, 3N × N, and ``f_out`` their maps from F (``_condense``).
         self.moves_u = np.ascontiguousarray(self.c.u @ np.tril(np.ones((n, n))))
         self.moves_out = np.ascontiguousarray(self.moves_u[1:].reshape(3 * n, n))
         self.f_out = np.ascontiguousarray(self.c.f[1:].reshape(3 * n, n))
