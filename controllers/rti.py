@@ -244,15 +244,14 @@ def _rollout(q, u_map, f_map, beta, U, ts, tc, gamma, eps, phi, fr, slope):
 
 
 @njit(cache=True, fastmath=False)
-def _condense(q, y_free, moves_u, moves_out, f_maps, f_out, phi, fr, slope, tn, u_last, G, base):
+def _condense(q, y_free, L, moves_phi, moves_out, f_out, phi, fr, slope, tn, u_last, G, base):
     """The outputs ω_bit, ω_td and voltage at the N nodes, stacked (3N), as y = base + G·z in the moves
     z_k = (T*_k − T*_k−1)/T_n, with the friction linearised at the rollout (φ̄, T̃_f(φ̄), s) (in place). ``q`` and
-    ``y_free`` (3N) the free parts of φ and of the outputs (x̂, T̃_f,0, d); ``moves_u`` the maps from U (4, N, N)
-    times L₁, the lower-triangular ones (U = u_last + T_n·L₁·z), and ``moves_out`` those of the outputs stacked
-    (3N × N); ``f_maps`` (4, N, N) the maps from F and ``f_out`` the outputs' stacked (3N × N)."""
+    ``y_free`` (3N) the free parts of φ and of the outputs (x̂, T̃_f,0, d); ``L`` φ's map from F; ``moves_phi``
+    and ``moves_out`` (the outputs' stacked, 3N × N) the maps from U times L₁, the lower-triangular ones
+    (U = u_last + T_n·L₁·z); ``f_out`` the outputs' maps from F stacked (3N × N)."""
     n = q.shape[0]
     a = fr - slope * phi  # F ≈ a + s∘φ
-    L = f_maps[0]
     # φ = w0 + V·U (V := the sensitivity W times L₁, U = u_last + T_n·L₁·z): (I − L·diag(s))·[w0 V] = [q + L·a,
     # Pu·L₁], forward substitution (lower triangular: φ_k depends on z_0..z_k only)
     w0, V = np.zeros(n), np.zeros((n, n))
@@ -266,7 +265,7 @@ def _condense(q, y_free, moves_u, moves_out, f_maps, f_out, phi, fr, slope, tn, 
         w0[k] = acc / diag
         row = V[k]
         for c in range(k + 1):
-            row[c] = moves_u[0, k, c]
+            row[c] = moves_phi[k, c]
         for j in range(k):
             coupling = L[k, j] * slope[j]
             for c in range(j + 1):
@@ -437,10 +436,12 @@ class RealTimeIteration:
         self.trust_region = s["rti_globalization"] == "trust-region"
         self.held_start = s["rti_start"] == "held"
         self.c = Condensed.of(model, n)
-        #: The maps from U times L₁ (U = u_last + T_n·L₁·z, L₁ the lower-triangular ones): from the moves z/T_n;
-        #: ``moves_out`` the outputs' (rows 1–3) stacked, 3N × N, and ``f_out`` their maps from F (``_condense``).
-        self.moves_u = np.ascontiguousarray(self.c.u @ np.tril(np.ones((n, n))))
-        self.moves_out = np.ascontiguousarray(self.moves_u[1:].reshape(3 * n, n))
+        #: The maps from U times L₁ (U = u_last + T_n·L₁·z, L₁ the lower-triangular ones), from the moves z/T_n:
+        #: φ's (``moves_phi``, N × N) and the outputs' stacked (``moves_out``, 3N × N); ``f_out`` the outputs' maps
+        #: from F stacked (3N × N) (``_condense``).
+        moves = self.c.u @ np.tril(np.ones((n, n)))
+        self.moves_phi = np.ascontiguousarray(moves[0])
+        self.moves_out = np.ascontiguousarray(moves[1:].reshape(3 * n, n))
         self.f_out = np.ascontiguousarray(self.c.f[1:].reshape(3 * n, n))
         self.weights = np.array([s["weight_bit"], s["weight_td"], s["weight_rate"], s["weight_floor"],
                                  s["speed_floor"]])
@@ -527,8 +528,8 @@ class RealTimeIteration:
         q, y_free = free
         phi, fr, slope, unconverged = self.trajectory(q, guess) if path is None else path
         G, base = np.empty((3 * n, n)), np.empty(3 * n)
-        _condense(q, y_free.reshape(-1), self.moves_u, self.moves_out, self.c.f, self.f_out, phi, fr, slope, self.tn,
-                  u_last, G, base)
+        _condense(q, y_free.reshape(-1), self.c.f[0], self.moves_phi, self.moves_out, self.f_out, phi, fr, slope,
+                  self.tn, u_last, G, base)
         _qp_data(G, base, guess, r, u_last, self.tn, self.weights, self.limits, self.c.has_voltage,
                  self.H, self.g, self.At, self.lba, self.uba)
         return unconverged

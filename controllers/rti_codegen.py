@@ -104,7 +104,7 @@ def _triangular(rti: RealTimeIteration, q, a, s):
     :func:`controllers.rti._condense` solves it. V is lower triangular in its structure too (φ_k depends on
     z_0..z_k), so the products that use it skip its upper part."""
     c, n = rti.c, rti.n
-    L, Pu = c.f[0], rti.moves_u[0]
+    L, Pu = c.f[0], rti.moves_phi
     rhs = q + ca.mtimes(_sparse(L), a)
     w0, rows = [], []
     for k in range(n):

@@ -87,7 +87,7 @@ def test_condensed_outputs_are_exact_at_the_rollout_and_their_derivative_is_the_
     q, y_free = rti.free_parts(x, 0.0)
     phi, fr, slope, _ = rti.trajectory(q, U)
     G, base = np.zeros((3 * n, n)), np.zeros(3 * n)
-    _condense(q, y_free.reshape(-1), rti.moves_u, rti.moves_out, rti.c.f, rti.f_out, phi, fr, slope, rti.tn,
+    _condense(q, y_free.reshape(-1), rti.c.f[0], rti.moves_phi, rti.moves_out, rti.f_out, phi, fr, slope, rti.tn,
               u_last, G, base)
     z = np.diff(np.concatenate([[u_last], U])) / rti.tn
     y = base + G @ z
