@@ -123,8 +123,9 @@ def test_the_qp_solved_bounds_first_is_the_whole_qps_solution(case):
     """daqp solves the QP with the moves' bounds alone first and the whole QP only where a row is violated
     (controllers.rti.BOUNDS_FIRST): at 60 % of ω_D from steady state no row binds and the whole QP is not
     solved; starting at 97 % of the torque limit towards three times ω_D the torque rows bind (32 measured) and
-    it is. Either way the moves and the rows' multipliers are qpOASES's on the whole QP: measured within 8.9e-15
-    and 3.9e-15 of the largest move, bound 1e-10 (qpOASES's own precision); multipliers within 1e-8 relative."""
+    it is. Either way the moves and the rows' multipliers are qpOASES's on the whole QP: the moves measured
+    within 1.4e-14 and 3.9e-14 of the largest move, the multipliers within 0 and 1.5e-15 of the largest (or of
+    1); bound 1e-12 for both (25× the largest measured)."""
     nmpc = _controller("two-dof")
     m, rti = nmpc.model, nmpc.rti
     assert rti.bounds_first
@@ -145,8 +146,8 @@ def test_the_qp_solved_bounds_first_is_the_whole_qps_solution(case):
     assert ok
     assert whole_solves == (0 if case == "no row binds" else 1)
     assert (np.count_nonzero(lam_a) == 0) == (case == "no row binds")
-    np.testing.assert_allclose(rti.z, z, rtol=0, atol=1e-10 * np.max(np.abs(z)))
-    np.testing.assert_allclose(rti.lam_a, lam_a, rtol=1e-8, atol=1e-8 * max(1.0, np.max(np.abs(lam_a))))
+    np.testing.assert_allclose(rti.z, z, rtol=0, atol=1e-12 * np.max(np.abs(z)))
+    np.testing.assert_allclose(rti.lam_a, lam_a, rtol=0, atol=1e-12 * max(1.0, np.max(np.abs(lam_a))))
 
 
 @pytest.mark.parametrize("model", ["two-dof", "rom"])
